@@ -1,0 +1,35 @@
+"""mdpkit: finite Markov decision problems — models, planning, learning, POMDPs and inverse RL."""
+
+from __future__ import annotations
+
+from mdpkit import worlds
+from mdpkit.errors import ConvergenceWarning, MDPKitError, ParseError, SolverError, ValidationError
+from mdpkit.model import MDP, POMDP, Grid
+from mdpkit.planning import (
+    Solution,
+    evaluate_policy,
+    policy_iteration,
+    q_from_v,
+    solve,
+    value_iteration,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "MDP",
+    "POMDP",
+    "ConvergenceWarning",
+    "Grid",
+    "MDPKitError",
+    "ParseError",
+    "Solution",
+    "SolverError",
+    "ValidationError",
+    "evaluate_policy",
+    "policy_iteration",
+    "q_from_v",
+    "solve",
+    "value_iteration",
+    "worlds",
+]

@@ -1,0 +1,59 @@
+"""Small helpers shared by several modules: random generators, atomic writes."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+
+from mdpkit.errors import ValidationError
+
+
+def as_generator(rng: np.random.Generator | int | None, *, name: str = "rng") -> np.random.Generator:
+    """Return a ``numpy.random.Generator`` from a Generator or an integer seed (SPEC 7).
+
+    ``None`` is refused: mdpkit never draws from hidden global state, so every
+    sampling call names its randomness.
+    """
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
+        if rng < 0:
+            raise ValidationError(f"{name} seed must be >= 0, got {rng}")
+        return np.random.default_rng(int(rng))
+    raise ValidationError(
+        f"{name} must be a numpy.random.Generator or an int seed, got {type(rng).__name__}"
+    )
+
+
+def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], None]) -> Path:
+    """Write a file through ``write(fh)`` into a temporary sibling, then rename it into place.
+
+    Either the whole new file appears at ``path`` or nothing changes there.
+    """
+    target = Path(path)
+    directory = target.parent if str(target.parent) else Path(".")
+    if not directory.is_dir():
+        raise ValidationError(f"cannot write {str(target)!r}: folder {str(directory)!r} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return target
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    data = text.encode("utf-8")
+    return atomic_write(path, lambda fh: fh.write(data))

@@ -1,0 +1,442 @@
+"""Validated, immutable model containers: :class:`MDP` and :class:`POMDP`.
+
+Every input form is turned into one canonical form here, once:
+``P`` becomes a float64 CSR matrix of shape ``(S*A, S)`` whose row ``x*A + a``
+is the distribution of the next state after action ``a`` in state ``x``;
+``r`` becomes a read-only float64 array of shape ``(S, A)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from mdpkit._typing import FloatArray, IntArray
+from mdpkit._util import as_generator
+from mdpkit.errors import ValidationError
+
+__all__ = ["MDP", "POMDP", "ROW_SUM_TOL", "Grid"]
+
+#: Absolute tolerance on every row sum of ``P`` (and of ``O``): ``|sum - 1| <= ROW_SUM_TOL``.
+ROW_SUM_TOL = 1e-9
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+def _labels(labels: Any, n: int, field_name: str, default_prefix: str = "") -> tuple[str, ...]:
+    if labels is None:
+        return tuple(f"{default_prefix}{i}" for i in range(n))
+    out = tuple(str(s) for s in labels)
+    if len(out) != n:
+        raise ValidationError(f"{field_name} has {len(out)} entries, expected {n}")
+    return out
+
+
+def _index_str(k: int, shape: tuple[int, ...]) -> str:
+    return "[" + ", ".join(str(int(i)) for i in np.unravel_index(k, shape)) + "]"
+
+
+def _check_finite_nonneg(values: np.ndarray, name: str, locate) -> None:
+    bad = ~np.isfinite(values)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValidationError(f"{name}{locate(i)} is {values[i]}, expected a finite number")
+    neg = values < 0
+    if neg.any():
+        i = int(np.flatnonzero(neg)[0])
+        raise ValidationError(f"{name}{locate(i)} is {values[i]:.6g}, expected >= 0")
+
+
+def _canonical_P(P: Any) -> tuple[sp.csr_array, int, int]:
+    """Return ``(P as CSR (S*A, S), S, A)`` from a dense ``(S, A, S)`` or sparse ``(S*A, S)`` input."""
+    if sp.issparse(P):
+        if P.ndim != 2:
+            raise ValidationError(f"sparse P must be 2-D (S*A, S), got shape {P.shape}")
+        n_rows, S = P.shape
+        if S == 0:
+            raise ValidationError("P has no states (shape (S*A, 0))")
+        if n_rows % S:
+            raise ValidationError(
+                f"sparse P has shape {P.shape}: rows must be S*A for S = {S} columns"
+            )
+        A = n_rows // S
+        if A == 0:
+            raise ValidationError(f"sparse P has shape {P.shape}: no actions")
+        csr = sp.csr_array(P, dtype=np.float64, copy=True)
+        csr.sum_duplicates()
+        csr.sort_indices()
+        def locate(k: int) -> str:
+            row = int(np.searchsorted(csr.indptr, k, side="right") - 1)
+            return f"[{row // A}, {row % A}, {int(csr.indices[k])}]"
+        _check_finite_nonneg(csr.data, "P", locate)
+        csr.eliminate_zeros()
+        return csr, S, A
+    arr = np.asarray(P)
+    if arr.dtype == object or not np.issubdtype(arr.dtype, np.number):
+        raise ValidationError(f"P must be a numeric array, got dtype {arr.dtype}")
+    arr = arr.astype(np.float64)
+    if arr.ndim != 3 or arr.shape[0] != arr.shape[2]:
+        raise ValidationError(f"dense P must have shape (S, A, S), got {arr.shape}")
+    S, A, _ = arr.shape
+    if S == 0 or A == 0:
+        raise ValidationError(f"P has shape {arr.shape}: needs at least one state and one action")
+    flat = arr.reshape(-1)
+    _check_finite_nonneg(flat, "P", lambda k: _index_str(k, arr.shape))
+    csr = sp.csr_array(arr.reshape(S * A, S))
+    csr.sort_indices()
+    return csr, S, A
+
+
+def _check_rows(csr: sp.csr_array, S: int, A: int, name: str = "P") -> None:
+    sums = np.add.reduceat(csr.data, csr.indptr[:-1]) if csr.nnz else np.zeros(S * A)
+    sums[np.diff(csr.indptr) == 0] = 0.0
+    bad = np.abs(sums - 1.0) > ROW_SUM_TOL
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise ValidationError(
+            f"{name}[{k // A}, {k % A}, :] sums to {sums[k]:.10g}, expected 1 "
+            f"(tolerance {ROW_SUM_TOL:g})"
+        )
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Geometry of a grid world, kept for plots and text renderings.
+
+    Attributes
+    ----------
+    layout : tuple of str
+        The ASCII map, top row first (``.`` free, ``#`` obstacle, ``G`` goal, ``~`` puddle).
+    cells : (S, 2) int array
+        ``(row, column)`` of each state of one stage, in state order.
+    n_stages : int
+        Number of task stages; state ``i*S + x`` is cell ``x`` in stage ``i``.
+    stage_titles : tuple of str
+        One title per stage (empty for a plain grid).
+    """
+
+    layout: tuple[str, ...]
+    cells: IntArray
+    n_stages: int = 1
+    stage_titles: tuple[str, ...] = ()
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.layout)
+
+    @property
+    def n_cols(self) -> int:
+        return len(self.layout[0])
+
+    @property
+    def n_cells(self) -> int:
+        """States per stage."""
+        return int(self.cells.shape[0])
+
+    def cells_of(self, char: str) -> list[tuple[int, int]]:
+        """``(row, column)`` of every map cell holding ``char``."""
+        return [(i, j) for i, row in enumerate(self.layout) for j, c in enumerate(row) if c == char]
+
+    def state_at(self, row: int, col: int) -> int | None:
+        """The stage-0 state index of a cell, or ``None`` for an obstacle."""
+        hit = np.flatnonzero((self.cells[:, 0] == row) & (self.cells[:, 1] == col))
+        return int(hit[0]) if hit.size else None
+
+    def with_stages(self, n_stages: int, titles: tuple[str, ...]) -> Grid:
+        return dataclasses.replace(self, n_stages=n_stages, stage_titles=titles)
+
+
+@dataclass(frozen=True, init=False, eq=False)
+class MDP:
+    """A finite discounted Markov decision problem ``(X, A, P, r, gamma)``.
+
+    Parameters
+    ----------
+    P : array_like (S, A, S) or sparse matrix (S*A, S)
+        ``P[x, a, y] = P(X(t+1) = y | X(t) = x, A(t) = a)``. Each row must sum to 1
+        within :data:`ROW_SUM_TOL`; entries must be finite and non-negative.
+    r : array_like (S, A) or (S,)
+        Expected reward ``r(x, a)``; a state reward ``(S,)`` is broadcast to every action.
+    gamma : float
+        Discount in ``[0, 1]``. ``gamma = 1`` is stored, but the infinite-horizon
+        methods refuse it with a clear error (see :func:`require_discounted`).
+    state_labels, action_labels : sequence of str, optional
+        Human labels; defaults are ``"0", "1", ...`` and ``"a0", "a1", ...``.
+    geometry : Grid, optional
+        Grid geometry for plots (set by :mod:`mdpkit.worlds`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = MDP(np.ones((2, 1, 2)) / 2, np.array([[0.0], [1.0]]), 0.9)
+    >>> m.n_states, m.n_actions, m.P.shape
+    (2, 1, (2, 2))
+    """
+
+    P: sp.csr_array
+    r: FloatArray
+    gamma: float
+    state_labels: tuple[str, ...]
+    action_labels: tuple[str, ...]
+    geometry: Grid | None = field(default=None)
+
+    def __init__(
+        self,
+        P: Any,
+        r: Any,
+        gamma: float,
+        *,
+        state_labels: Any = None,
+        action_labels: Any = None,
+        geometry: Grid | None = None,
+    ) -> None:
+        csr, S, A = _canonical_P(P)
+        _check_rows(csr, S, A)
+        reward = _canonical_r(r, S, A)
+        g = _canonical_gamma(gamma)
+        for arr in (csr.data, csr.indices, csr.indptr):
+            _readonly(arr)
+        if geometry is not None and geometry.n_cells * geometry.n_stages != S:
+            raise ValidationError(
+                f"geometry describes {geometry.n_cells * geometry.n_stages} states, P has {S}"
+            )
+        object.__setattr__(self, "P", csr)
+        object.__setattr__(self, "r", _readonly(reward))
+        object.__setattr__(self, "gamma", g)
+        object.__setattr__(self, "state_labels", _labels(state_labels, S, "state_labels"))
+        object.__setattr__(self, "action_labels", _labels(action_labels, A, "action_labels", "a"))
+        object.__setattr__(self, "geometry", geometry)
+
+    # ----------------------------------------------------------------- basics
+    @property
+    def n_states(self) -> int:
+        return int(self.r.shape[0])
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.r.shape[1])
+
+    @property
+    def nnz(self) -> int:
+        """Number of stored non-zero transition probabilities, nnz(P)."""
+        return int(self.P.nnz)
+
+    def __repr__(self) -> str:
+        return (
+            f"MDP(n_states={self.n_states}, n_actions={self.n_actions}, "
+            f"nnz={self.nnz}, gamma={self.gamma})"
+        )
+
+    def dense_P(self) -> FloatArray:
+        """``P`` as a dense ``(S, A, S)`` array (memory ``S*A*S`` floats: small models only)."""
+        return self.P.toarray().reshape(self.n_states, self.n_actions, self.n_states)
+
+    def transition(self, a: int) -> sp.csr_array:
+        """The ``(S, S)`` CSR matrix ``P_a`` with entries ``P[x, a, y]``."""
+        a = self._check_action(a)
+        return sp.csr_array(self.P[np.arange(self.n_states) * self.n_actions + a])
+
+    def with_reward(self, r: Any) -> MDP:
+        """A copy with reward ``r`` of shape ``(S, A)``, or ``(S,)`` broadcast to every action."""
+        return self._replace(r=_canonical_r(r, self.n_states, self.n_actions))
+
+    def with_gamma(self, gamma: float) -> MDP:
+        """A copy with discount ``gamma``."""
+        return self._replace(gamma=_canonical_gamma(gamma))
+
+    def with_geometry(self, geometry: Grid | None) -> MDP:
+        """A copy carrying other plot geometry."""
+        return MDP(
+            self.P, self.r, self.gamma, state_labels=self.state_labels,
+            action_labels=self.action_labels, geometry=geometry,
+        )
+
+    def _replace(self, **changes: Any) -> MDP:
+        new = object.__new__(MDP)
+        for f in ("P", "r", "gamma", "state_labels", "action_labels", "geometry"):
+            object.__setattr__(new, f, changes.get(f, getattr(self, f)))
+        if isinstance(new.r, np.ndarray):
+            _readonly(new.r)
+        return new
+
+    def _check_action(self, a: Any) -> int:
+        if not isinstance(a, (int, np.integer)) or not 0 <= a < self.n_actions:
+            raise ValidationError(f"action {a!r} out of range 0..{self.n_actions - 1}")
+        return int(a)
+
+    # --------------------------------------------------------------- sampling
+    @cached_property
+    def _search_key(self) -> FloatArray:
+        """Monotone sampling key: ``row + (running sum of P.data within the row)``.
+
+        Row ``k``'s entries lie in ``(k, k+1]`` with its last entry exactly ``k+1``, so one
+        ``searchsorted`` over the whole array samples any batch of rows at once.
+        """
+        indptr = self.P.indptr
+        counts = np.diff(indptr)
+        c = np.cumsum(self.P.data)
+        before = np.concatenate(([0.0], c))[indptr[:-1]]
+        key = c - np.repeat(before, counts)
+        key[indptr[1:] - 1] = 1.0
+        key += np.repeat(np.arange(counts.size, dtype=np.float64), counts)
+        return _readonly(key)
+
+    def step(self, x: Any, a: Any, rng: Any) -> tuple[Any, Any]:
+        """Sample ``(y, reward)`` for one pair or for equal-length arrays of states and actions.
+
+        ``y ~ P[x, a, :]`` by inverse-CDF search inside CSR row ``x*A + a``, vectorised over the
+        batch; ``reward = r[x, a]`` (rewards are deterministic in mdpkit). Cost ``O(n log k)``
+        for ``n`` pairs with at most ``k`` successors each.
+        """
+        gen = as_generator(rng)
+        scalar = np.ndim(x) == 0 and np.ndim(a) == 0
+        xs = np.atleast_1d(np.asarray(x))
+        acts = np.atleast_1d(np.asarray(a))
+        if xs.shape != acts.shape or xs.ndim != 1:
+            raise ValidationError(
+                f"x and a must be scalars or equal-length 1-D arrays, got shapes "
+                f"{np.shape(x)} and {np.shape(a)}"
+            )
+        for name, v, n in (("x", xs, self.n_states), ("a", acts, self.n_actions)):
+            if v.size and (not np.issubdtype(v.dtype, np.integer) or v.min() < 0 or v.max() >= n):
+                bad = v[(v < 0) | (v >= n)] if np.issubdtype(v.dtype, np.number) else v
+                raise ValidationError(
+                    f"{name} must hold integers in 0..{n - 1}, got {bad[:1].tolist() or v.dtype}"
+                )
+        rows = xs.astype(np.int64) * self.n_actions + acts.astype(np.int64)
+        y = _sample_rows(self.P.indptr, self.P.indices, self._search_key, rows, gen.random(rows.size))
+        rew = self.r[xs, acts]
+        if scalar:
+            return int(y[0]), float(rew[0])
+        return y, rew
+
+
+def _sample_rows(indptr, indices, key, rows, u) -> IntArray:
+    """Vectorised inverse-CDF sampling of one column per CSR row (no Python loop)."""
+    pos = np.searchsorted(key, rows + u, side="right")
+    pos = np.clip(pos, indptr[rows], indptr[rows + 1] - 1)
+    return indices[pos].astype(np.int64)
+
+
+def _canonical_r(r: Any, S: int, A: int) -> FloatArray:
+    arr = np.asarray(r)
+    if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.complexfloating):
+        raise ValidationError(f"r must be a real numeric array, got dtype {arr.dtype}")
+    arr = np.array(arr, dtype=np.float64)
+    if arr.shape == (S,):
+        arr = np.repeat(arr[:, None], A, axis=1)
+    if arr.shape != (S, A):
+        raise ValidationError(f"r must have shape (S, A) = ({S}, {A}) or (S,), got {arr.shape}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        i, j = (int(v) for v in np.argwhere(bad)[0])
+        raise ValidationError(f"r[{i}, {j}] is {arr[i, j]}, expected a finite number")
+    return arr
+
+
+def _canonical_gamma(gamma: Any) -> float:
+    try:
+        g = float(gamma)
+    except (TypeError, ValueError):
+        raise ValidationError(f"gamma must be a number in [0, 1), got {gamma!r}") from None
+    if not np.isfinite(g) or not 0.0 <= g <= 1.0:
+        raise ValidationError(f"gamma is {gamma!r}, expected 0 <= gamma < 1 (or 1 where supported)")
+    return g
+
+
+def require_discounted(mdp: MDP, method: str) -> None:
+    """Raise unless ``mdp.gamma < 1``: infinite-horizon methods need a contraction."""
+    if mdp.gamma >= 1.0:
+        raise ValidationError(
+            f"gamma = 1 is not supported by {method}: the infinite-horizon value may be "
+            "unbounded; use gamma < 1 (or a finite-horizon method where one exists)"
+        )
+
+
+@dataclass(frozen=True, init=False, eq=False)
+class POMDP:
+    """A finite POMDP: an :class:`MDP` plus observations ``O[y, a, z] = P(Z(t+1)=z | X(t+1)=y, A(t)=a)``.
+
+    Parameters
+    ----------
+    mdp : MDP
+        The underlying (hidden-state) model.
+    O : array_like (S, A, Z)
+        Observation probabilities; every ``O[y, a, :]`` must sum to 1.
+    start : array_like (S,), optional
+        Initial belief; uniform when omitted.
+    observation_labels : sequence of str, optional
+    """
+
+    mdp: MDP
+    O: FloatArray
+    start: FloatArray
+    observation_labels: tuple[str, ...]
+
+    def __init__(self, mdp: MDP, O: Any, *, start: Any = None, observation_labels: Any = None) -> None:
+        if not isinstance(mdp, MDP):
+            raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
+        S, A = mdp.n_states, mdp.n_actions
+        arr = np.asarray(O)
+        if not np.issubdtype(arr.dtype, np.number):
+            raise ValidationError(f"O must be a numeric array, got dtype {arr.dtype}")
+        arr = np.array(arr, dtype=np.float64)
+        if arr.ndim != 3 or arr.shape[:2] != (S, A) or arr.shape[2] == 0:
+            raise ValidationError(f"O must have shape (S, A, Z) = ({S}, {A}, Z), got {arr.shape}")
+        flat = arr.reshape(-1)
+        _check_finite_nonneg(flat, "O", lambda k: _index_str(k, arr.shape))
+        sums = arr.sum(axis=2)
+        bad = np.abs(sums - 1.0) > ROW_SUM_TOL
+        if bad.any():
+            y, a = (int(v) for v in np.argwhere(bad)[0])
+            raise ValidationError(
+                f"O[{y}, {a}, :] sums to {sums[y, a]:.10g}, expected 1 (tolerance {ROW_SUM_TOL:g})"
+            )
+        if start is None:
+            b0 = np.full(S, 1.0 / S)
+        else:
+            b0 = np.array(start, dtype=np.float64)
+            if b0.shape != (S,):
+                raise ValidationError(f"start must have shape ({S},), got {b0.shape}")
+            _check_finite_nonneg(b0, "start", lambda k: f"[{k}]")
+            if abs(b0.sum() - 1.0) > ROW_SUM_TOL:
+                raise ValidationError(
+                    f"start sums to {b0.sum():.10g}, expected 1 (tolerance {ROW_SUM_TOL:g})"
+                )
+        object.__setattr__(self, "mdp", mdp)
+        object.__setattr__(self, "O", _readonly(arr))
+        object.__setattr__(self, "start", _readonly(b0))
+        object.__setattr__(
+            self, "observation_labels",
+            _labels(observation_labels, arr.shape[2], "observation_labels", "o"),
+        )
+
+    @property
+    def n_states(self) -> int:
+        return self.mdp.n_states
+
+    @property
+    def n_actions(self) -> int:
+        return self.mdp.n_actions
+
+    @property
+    def n_observations(self) -> int:
+        return int(self.O.shape[2])
+
+    @property
+    def gamma(self) -> float:
+        return self.mdp.gamma
+
+    def __repr__(self) -> str:
+        return (
+            f"POMDP(n_states={self.n_states}, n_actions={self.n_actions}, "
+            f"n_observations={self.n_observations}, gamma={self.gamma})"
+        )

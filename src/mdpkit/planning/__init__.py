@@ -1,0 +1,24 @@
+"""Planning: policy evaluation, value iteration, policy iteration on the sparse model."""
+
+from __future__ import annotations
+
+from mdpkit.planning.evaluation import evaluate_policy, q_from_v
+from mdpkit.planning.kernels import as_policy, bellman_residual, greedy, policy_model, q_values
+from mdpkit.planning.policy_iteration import policy_iteration
+from mdpkit.planning.result import Solution
+from mdpkit.planning.solve import solve
+from mdpkit.planning.value_iteration import value_iteration
+
+__all__ = [
+    "Solution",
+    "as_policy",
+    "bellman_residual",
+    "evaluate_policy",
+    "greedy",
+    "policy_iteration",
+    "policy_model",
+    "q_from_v",
+    "q_values",
+    "solve",
+    "value_iteration",
+]

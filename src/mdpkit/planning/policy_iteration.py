@@ -1,0 +1,93 @@
+"""Policy iteration with exact evaluation, assignment 2.3."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from mdpkit._typing import FloatArray, IntArray
+from mdpkit.errors import ConvergenceWarning, ValidationError
+from mdpkit.model import MDP, require_discounted
+from mdpkit.planning.evaluation import solve_linear
+from mdpkit.planning.kernels import as_policy, greedy, policy_model, q_values
+from mdpkit.planning.result import Solution
+
+__all__ = ["policy_iteration"]
+
+
+def policy_iteration(
+    mdp: MDP,
+    *,
+    policy0: Any = None,
+    tol: float = 1e-8,
+    max_iter: int = 10_000,
+    callback: Callable[[int, IntArray, FloatArray], None] | None = None,
+) -> Solution:
+    r"""Optimal values and policy by policy iteration (Howard; Puterman 1994, §6.4).
+
+    Repeats: evaluate :math:`v_\pi = (I - \gamma P_\pi)^{-1} r_\pi` exactly (sparse LU), then
+    improve :math:`\pi(x) \leftarrow \arg\max_a Q_{v_\pi}(x, a)`, keeping the current action
+    unless another beats it by more than ``tol`` (this prevents cycling between tied actions).
+    Terminates in finitely many steps; cost per step is one sparse factorisation plus
+    ``O(nnz(P) + S*A)``.
+
+    Parameters
+    ----------
+    policy0 : (S,) int array, optional
+        Starting policy (default: greedy in the immediate reward ``r``).
+    tol : float
+        Improvement threshold and tie tolerance.
+
+    Returns
+    -------
+    Solution
+        ``policy`` is greedy in the final ``Q``, ties within ``2 * tol`` broken toward the
+        lowest action index (the same rule as :func:`value_iteration`).
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> sol = policy_iteration(worlds.lab("stochastic"))
+    >>> int(sol.policy[15]), sol.iterations < 10
+    (4, True)
+    """
+    require_discounted(mdp, "policy_iteration")
+    if not tol > 0:
+        raise ValidationError(f"tol must be > 0, got {tol!r}")
+    S = mdp.n_states
+    if policy0 is None:
+        pol = greedy(np.asarray(mdp.r), 0.0)
+    else:
+        pol = as_policy(mdp, policy0, "policy0")
+        if pol.ndim != 1:
+            raise ValidationError("policy0 must be deterministic, shape (S,)")
+    start = time.perf_counter()
+    converged = False
+    k = 0
+    while k < max_iter:
+        P_pi, r_pi = policy_model(mdp, pol)
+        V = solve_linear(P_pi, r_pi, mdp.gamma)
+        Q = q_values(mdp, V)
+        k += 1
+        if callback is not None:
+            callback(k, pol, V)
+        current = Q[np.arange(S), pol]
+        better = Q.max(axis=1) > current + tol
+        if not better.any():
+            converged = True
+            break
+        pol = np.where(better, greedy(Q, 0.0), pol)
+    seconds = time.perf_counter() - start
+    if not converged:
+        warnings.warn(
+            f"policy_iteration stopped at max_iter={max_iter}", ConvergenceWarning, stacklevel=2
+        )
+    residual = float(np.max(np.abs(Q.max(axis=1) - V)))
+    return Solution(
+        V=V, Q=Q, policy=greedy(Q, 2 * tol), iterations=k, seconds=seconds,
+        residual=residual, converged=converged, method="policy_iteration",
+    )

@@ -1,0 +1,8 @@
+"""Model builders: ASCII grid worlds, the lab's worlds, task augmentation, the lab POMDP."""
+
+from __future__ import annotations
+
+from mdpkit.worlds.grid import ACTIONS, grid
+from mdpkit.worlds.lab import LAB_WORLDS, LAYOUTS, lab
+
+__all__ = ["ACTIONS", "LAB_WORLDS", "LAYOUTS", "grid", "lab"]

@@ -1,0 +1,138 @@
+"""Grid worlds from ASCII maps, with the lab's noise model.
+
+States are the non-``#`` cells numbered column by column, top to bottom, left to
+right (the handout's figures); the lab label of a state is its index plus one.
+Actions are ``N, S, E, W, NoOp``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import scipy.sparse as sp
+
+from mdpkit.errors import ValidationError
+from mdpkit.model import MDP, Grid
+
+__all__ = ["grid", "ACTIONS", "MOVES"]
+
+ACTIONS: tuple[str, ...] = ("N", "S", "E", "W", "NoOp")
+#: (row, column) displacement of each action.
+MOVES: tuple[tuple[int, int], ...] = ((-1, 0), (1, 0), (0, 1), (0, -1), (0, 0))
+_CHARS = {".", "#", "G", "~"}
+
+
+def _parse_layout(layout: Sequence[str] | str) -> tuple[str, ...]:
+    rows = tuple(layout.split()) if isinstance(layout, str) else tuple(str(r) for r in layout)
+    if not rows or not rows[0]:
+        raise ValidationError("layout is empty: give one string per row, e.g. ['....', '...G']")
+    width = len(rows[0])
+    for i, row in enumerate(rows):
+        if len(row) != width:
+            raise ValidationError(f"layout row {i} has {len(row)} cells, row 0 has {width}")
+        for j, c in enumerate(row):
+            if c not in _CHARS:
+                raise ValidationError(
+                    f"layout[{i}][{j}] is {c!r}, expected one of '.', '#', 'G', '~'"
+                )
+    if all(c == "#" for row in rows for c in row):
+        raise ValidationError("layout has no free cell")
+    return rows
+
+
+def grid(
+    layout: Sequence[str] | str,
+    success: float = 0.65,
+    fail: float = 0.15,
+    slip: float = 0.20,
+    *,
+    gamma: float = 0.95,
+    goal_reward: float = 1.0,
+    puddle_reward: float = -1.0,
+) -> MDP:
+    """Build the grid-world MDP of an ASCII map (LAB.md, "Grid worlds").
+
+    A move ``N/S/E/W`` goes to the intended cell with probability ``success`` (staying
+    put if that is the border or an obstacle), does nothing with probability ``fail``,
+    and with probability ``slip`` lands in a free 4-neighbour of the current cell chosen
+    uniformly (staying put if there is none). ``NoOp`` always stays.
+    Rewards: ``r[g, NoOp] = goal_reward`` at each goal ``G`` and ``r[p, :] += puddle_reward``
+    at each puddle ``~``; everything else is 0.
+
+    The model is built directly in sparse form: at most ``5 * S * 6`` stored entries.
+
+    Parameters
+    ----------
+    layout : list of str, or one whitespace-separated str
+        One string per row, top row first.
+    success, fail, slip : float
+        The noise model; non-negative and summing to 1. ``grid(m, 1, 0, 0)`` is deterministic.
+
+    Examples
+    --------
+    >>> m = grid(["..", ".G"], 1.0, 0.0, 0.0)
+    >>> m.n_states, m.state_labels
+    (4, ('1', '2', '3', '4'))
+    """
+    rows = _parse_layout(layout)
+    for name, v in (("success", success), ("fail", fail), ("slip", slip)):
+        if not np.isfinite(v) or v < 0:
+            raise ValidationError(f"{name} is {v!r}, expected a probability >= 0")
+    total = success + fail + slip
+    if abs(total - 1.0) > 1e-9:
+        raise ValidationError(
+            f"success + fail + slip = {total:.10g}, expected 1 (tolerance 1e-09)"
+        )
+    n_rows, n_cols = len(rows), len(rows[0])
+    cells = np.array(
+        [(i, j) for j in range(n_cols) for i in range(n_rows) if rows[i][j] != "#"], dtype=np.int64
+    )
+    S, A = len(cells), len(ACTIONS)
+    index = -np.ones((n_rows, n_cols), dtype=np.int64)
+    index[cells[:, 0], cells[:, 1]] = np.arange(S)
+
+    def target(x: int, move: tuple[int, int]) -> int:
+        i, j = cells[x, 0] + move[0], cells[x, 1] + move[1]
+        if 0 <= i < n_rows and 0 <= j < n_cols and index[i, j] >= 0:
+            return int(index[i, j])
+        return x
+
+    row_ids: list[int] = []
+    cols: list[int] = []
+    vals: list[float] = []
+    for x in range(S):
+        neighbours = [y for y in (target(x, m) for m in MOVES[:4]) if y != x]
+        for a, move in enumerate(MOVES):
+            k = x * A + a
+            if a == 4:
+                row_ids.append(k)
+                cols.append(x)
+                vals.append(1.0)
+                continue
+            row_ids += [k, k]
+            cols += [target(x, move), x]
+            vals += [success, fail]
+            if neighbours:
+                share = slip / len(neighbours)
+                row_ids += [k] * len(neighbours)
+                cols += neighbours
+                vals += [share] * len(neighbours)
+            else:
+                row_ids.append(k)
+                cols.append(x)
+                vals.append(slip)
+    P = sp.csr_array((vals, (row_ids, cols)), shape=(S * A, S))
+    r = np.zeros((S, A))
+    for i, j in ((i, j) for i, row in enumerate(rows) for j, c in enumerate(row) if c == "~"):
+        r[index[i, j], :] += puddle_reward
+    for i, j in ((i, j) for i, row in enumerate(rows) for j, c in enumerate(row) if c == "G"):
+        r[index[i, j], 4] += goal_reward
+    geometry = Grid(layout=rows, cells=cells)
+    cells.flags.writeable = False
+    return MDP(
+        P, r, gamma,
+        state_labels=[str(x + 1) for x in range(S)],
+        action_labels=ACTIONS,
+        geometry=geometry,
+    )
