@@ -41,6 +41,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MDPKitError as exc:
         print(f"mdpkit {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        sys.stderr.close()
+        return 141
     except OSError as exc:
         print(f"mdpkit {args.command}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "),
               file=sys.stderr)

@@ -96,8 +96,7 @@ def _canonical_P(P: Any) -> tuple[sp.csr_array, int, int]:
 
 
 def _check_rows(csr: sp.csr_array, S: int, A: int, name: str = "P") -> None:
-    sums = np.add.reduceat(csr.data, csr.indptr[:-1]) if csr.nnz else np.zeros(S * A)
-    sums[np.diff(csr.indptr) == 0] = 0.0
+    sums = np.asarray(csr.sum(axis=1), dtype=np.float64).reshape(-1)
     bad = np.abs(sums - 1.0) > ROW_SUM_TOL
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
@@ -121,12 +120,15 @@ class Grid:
         Number of task stages; state ``i*S + x`` is cell ``x`` in stage ``i``.
     stage_titles : tuple of str
         One title per stage (empty for a plain grid).
+    stage_goals : tuple of int
+        The cell (stage-0 state index) each stage heads for; plots shade it instead of ``G``.
     """
 
     layout: tuple[str, ...]
     cells: IntArray
     n_stages: int = 1
     stage_titles: tuple[str, ...] = ()
+    stage_goals: tuple[int, ...] = ()
 
     @property
     def n_rows(self) -> int:
@@ -150,8 +152,20 @@ class Grid:
         hit = np.flatnonzero((self.cells[:, 0] == row) & (self.cells[:, 1] == col))
         return int(hit[0]) if hit.size else None
 
-    def with_stages(self, n_stages: int, titles: tuple[str, ...]) -> Grid:
-        return dataclasses.replace(self, n_stages=n_stages, stage_titles=titles)
+    def with_stages(
+        self, n_stages: int, titles: tuple[str, ...], goals: tuple[int, ...] = ()
+    ) -> Grid:
+        """The same map repeated over ``n_stages`` task stages (state ``i*S + x``)."""
+        return dataclasses.replace(
+            self, n_stages=n_stages, stage_titles=tuple(titles), stage_goals=tuple(goals)
+        )
+
+    def goal_cells(self, stage: int = 0) -> list[tuple[int, int]]:
+        """``(row, column)`` cells to shade as the goal of ``stage``."""
+        if self.stage_goals:
+            x = self.stage_goals[stage]
+            return [(int(self.cells[x, 0]), int(self.cells[x, 1]))]
+        return self.cells_of("G")
 
 
 @dataclass(frozen=True, init=False, eq=False)

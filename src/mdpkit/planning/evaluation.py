@@ -45,8 +45,8 @@ def evaluate_policy(
 
     >>> from mdpkit import worlds
     >>> m = worlds.lab("deterministic")
-    >>> float(evaluate_policy(m, [4] * 16)[15])  # NoOp forever at the goal: 1 / (1 - 0.95)
-    20.000000000000018
+    >>> round(float(evaluate_policy(m, [4] * 16)[15]), 9)  # NoOp forever at the goal: 1/(1-0.95)
+    20.0
     """
     require_discounted(mdp, "evaluate_policy")
     if not tol > 0:

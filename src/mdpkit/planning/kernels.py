@@ -64,7 +64,7 @@ def as_policy(mdp: MDP, policy: Any, name: str = "policy") -> FloatArray | IntAr
         if not np.issubdtype(arr.dtype, np.integer):
             if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)):
                 x = int(np.flatnonzero(~np.isfinite(arr) | (arr != np.round(arr)))[0])
-                raise ValidationError(f"{name}[{x}] is {arr[x]!r}, expected an integer action")
+                raise ValidationError(f"{name}[{x}] is {arr[x]}, expected an integer action")
         out = arr.astype(np.int64)
         bad = (out < 0) | (out >= A)
         if bad.any():

@@ -1,0 +1,95 @@
+"""``mdpkit solve WORLD [--method vi|pi] [--goals 10,16] [--json] [--plot FILE]``."""
+
+from __future__ import annotations
+
+import argparse
+
+from mdpkit.commands._common import add_world_argument, check_plot_path, emit_json, load_world
+from mdpkit.errors import ValidationError
+from mdpkit.model import MDP
+from mdpkit.planning import solve
+from mdpkit.plot.text import policy_text, values_text
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "solve",
+        help="solve a lab world or model file (value or policy iteration)",
+        description="Solve an MDP, print the handout-style summary and the policy on the grid.",
+    )
+    add_world_argument(p)
+    p.add_argument("--method", choices=("vi", "pi"), default="vi",
+                   help="value iteration (default) or policy iteration")
+    p.add_argument("--goals", metavar="G1,G2,...",
+                   help="visit these cells (lab labels, 1-based) in order, then stop (assignment 1.3)")
+    p.add_argument("--tol", type=float, default=1e-8,
+                   help="bound on max |V - V*| (default 1e-8)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    p.add_argument("--plot", metavar="FILE.png", help="write the policy drawn on the grid")
+    p.set_defaults(run=_run)
+
+
+def parse_goals(text: str) -> list[int]:
+    """``"10,16"`` (lab labels) -> ``[9, 15]`` (state indices)."""
+    items = [t.strip() for t in text.split(",")]
+    if not text.strip() or any(not t for t in items):
+        raise ValidationError(f"--goals {text!r}: expected comma-separated state labels like 10,16")
+    out = []
+    for t in items:
+        if not t.isdigit() or int(t) < 1:
+            raise ValidationError(f"--goals: {t!r} is not a state label (labels start at 1)")
+        out.append(int(t) - 1)
+    return out
+
+
+def _model(args: argparse.Namespace) -> MDP:
+    mdp = load_world(args.world)
+    if args.goals is None:
+        return mdp
+    from mdpkit.worlds import sequential
+
+    return sequential(mdp, parse_goals(args.goals))
+
+
+def _run(args: argparse.Namespace) -> int:
+    plot_path = check_plot_path(args.plot)
+    mdp = _model(args)
+    sol = solve(mdp, args.method, tol=args.tol)
+    if plot_path is not None:
+        from mdpkit import plot
+
+        title = f"{args.world}: optimal policy ({args.method.upper()})"
+        plot.save(plot.policy(mdp, sol.policy, title=title), plot_path)
+    if args.json:
+        emit_json({
+            "world": args.world,
+            "goals": None if args.goals is None else parse_goals(args.goals),
+            "method": sol.method,
+            "n_states": mdp.n_states,
+            "n_actions": mdp.n_actions,
+            "gamma": mdp.gamma,
+            "V": sol.V,
+            "Q": sol.Q,
+            "policy": sol.policy,
+            "iterations": sol.iterations,
+            "seconds": sol.seconds,
+            "seconds_per_iteration": sol.seconds_per_iteration,
+            "residual": sol.residual,
+            "converged": sol.converged,
+            "plot": None if plot_path is None else str(plot_path),
+        })
+        return 0
+    print(f"World: {args.world}" + (f", goals {args.goals}" if args.goals else "")
+          + f" ({mdp.n_states} states, {mdp.n_actions} actions, nnz(P) = {mdp.nnz}, "
+          f"gamma = {mdp.gamma:g})")
+    print(sol.summary())
+    print(f"Bellman residual: {sol.residual:.3g} (tolerance: max |V - V*| <= {args.tol:g})")
+    print()
+    print("Policy (↑ N  ↓ S  → E  ← W  ○ NoOp):")
+    print(policy_text(mdp, sol.policy))
+    print()
+    print("Values:")
+    print(values_text(mdp, sol.V, "{:.3f}"))
+    if plot_path is not None:
+        print(f"\nPolicy plot written to {plot_path}")
+    return 0

@@ -1,0 +1,12 @@
+"""Figures: policies and values on grids, learning curves, scaling plots, IRL and beliefs.
+
+Every function draws with matplotlib's object API (no pyplot state), takes an optional
+``ax`` and returns the :class:`matplotlib.figure.Figure`; :func:`save` writes a PNG atomically.
+"""
+
+from __future__ import annotations
+
+from mdpkit.plot.grid import policy, save, values
+from mdpkit.plot.text import policy_text, values_text
+
+__all__ = ["policy", "policy_text", "save", "values", "values_text"]

@@ -1,0 +1,186 @@
+"""Policies and per-state quantities drawn on a grid world (matplotlib object API).
+
+Cells follow the handout's figures: obstacle black, puddle red, goal shaded, each state
+labelled with its lab number in the top-left corner. Multi-stage (task-augmented) models
+get one panel per stage, side by side, titled with the goal that stage heads for.
+"""
+
+from __future__ import annotations
+
+import io as _io
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, FancyArrow, Rectangle
+
+from mdpkit._util import atomic_write
+from mdpkit.errors import ValidationError
+from mdpkit.model import MDP, Grid
+from mdpkit.planning.kernels import as_policy
+
+__all__ = ["policy", "values", "save", "grid_axes"]
+
+OBSTACLE = "#111111"
+PUDDLE = "#e05555"
+GOAL = "#b9dfb4"
+FREE = "#ffffff"
+ARROW = "#1f3b73"
+_DIRS = {0: (0.0, -1.0), 1: (0.0, 1.0), 2: (1.0, 0.0), 3: (-1.0, 0.0)}  # (dx, dy), y down
+
+
+def _geometry(mdp: MDP) -> Grid:
+    if mdp.geometry is None:
+        raise ValidationError(
+            "this model has no grid geometry to draw on (build it with mdpkit.worlds.grid)"
+        )
+    return mdp.geometry
+
+
+def grid_axes(n_panels: int, ax: Any = None, *, panel_size: float = 3.6) -> tuple[Figure, list[Axes]]:
+    """A figure with ``n_panels`` axes side by side, or the caller's axes (one per panel)."""
+    if ax is None:
+        fig = Figure(figsize=(panel_size * n_panels + 0.4, panel_size + 0.5), layout="constrained")
+        axes = list(np.atleast_1d(fig.subplots(1, n_panels)))
+        return fig, axes
+    axes = list(ax) if isinstance(ax, Sequence) or isinstance(ax, np.ndarray) else [ax]
+    if len(axes) != n_panels:
+        raise ValidationError(f"ax must hold {n_panels} axes (one per stage), got {len(axes)}")
+    return axes[0].figure, axes
+
+
+def _draw_cells(ax: Axes, geo: Grid, stage: int, fill: dict[tuple[int, int], Any] | None) -> None:
+    """Background of one panel: cell colours, borders, state labels."""
+    goals = set(geo.goal_cells(stage))
+    for i, row in enumerate(geo.layout):
+        for j, c in enumerate(row):
+            if c == "#":
+                color = OBSTACLE
+            elif fill is not None and (i, j) in fill:
+                color = fill[(i, j)]
+            elif c == "~":
+                color = PUDDLE
+            elif (i, j) in goals:
+                color = GOAL
+            else:
+                color = FREE
+            ax.add_patch(Rectangle((j, i), 1, 1, facecolor=color, edgecolor="#555555", lw=1.0))
+    if fill is not None:
+        for i, j in goals:
+            ax.add_patch(Rectangle((j + 0.04, i + 0.04), 0.92, 0.92, fill=False,
+                                   edgecolor="#2a8a2a", lw=2.5))
+        for i, j in geo.cells_of("~"):
+            ax.add_patch(Rectangle((j + 0.04, i + 0.04), 0.92, 0.92, fill=False,
+                                   edgecolor=PUDDLE, lw=2.5, ls="--"))
+    for x, (i, j) in enumerate(geo.cells):
+        ax.text(j + 0.06, i + 0.08, str(x + 1), fontsize=7, ha="left", va="top", color="#333333",
+                bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.8})
+    ax.set_xlim(0, geo.n_cols)
+    ax.set_ylim(geo.n_rows, 0)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def _stage_title(geo: Grid, stage: int, title: str | None) -> str | None:
+    if geo.n_stages > 1:
+        head = geo.stage_titles[stage] if stage < len(geo.stage_titles) else f"stage {stage + 1}"
+        return f"{title}: {head}" if title else head
+    return title
+
+
+def policy(mdp: MDP, policy: Any, ax: Any = None, *, title: str | None = None) -> Figure:
+    """Draw a policy on the grid: arrows for N/S/E/W, a ring for NoOp.
+
+    ``policy`` is ``(S,)`` actions or ``(S, A)`` probabilities (arrow length and ring size
+    scale with the probability). Returns the figure.
+    """
+    geo = _geometry(mdp)
+    pol = as_policy(mdp, policy)
+    probs = np.eye(mdp.n_actions)[pol] if pol.ndim == 1 else pol
+    fig, axes = grid_axes(geo.n_stages, ax)
+    S = geo.n_cells
+    for stage, a_x in enumerate(axes):
+        _draw_cells(a_x, geo, stage, None)
+        for x, (i, j) in enumerate(geo.cells):
+            cx, cy = j + 0.5, i + 0.5
+            on_dark = geo.layout[i][j] == "~"
+            color = "white" if on_dark else ARROW
+            p = probs[stage * S + x]
+            for a, (dx, dy) in _DIRS.items():
+                if a < mdp.n_actions and p[a] > 1e-9:
+                    length = 0.36 * p[a]
+                    back = 0.5 * length if p[a] > 1 - 1e-9 else 0.0
+                    a_x.add_patch(FancyArrow(
+                        cx - dx * back, cy - dy * back, dx * length, dy * length, width=0.05, head_width=0.17,
+                        head_length=min(0.13, length * 0.9), length_includes_head=True,
+                        color=color,
+                    ))
+            if mdp.n_actions > 4 and p[4] > 1e-9:
+                a_x.add_patch(Circle((cx, cy), 0.07 + 0.09 * p[4], fill=False, lw=2.2,
+                                     edgecolor=color))
+        t = _stage_title(geo, stage, title)
+        if t:
+            a_x.set_title(t, fontsize=10)
+    return fig
+
+
+def values(
+    mdp: MDP,
+    V: Any,
+    ax: Any = None,
+    *,
+    title: str | None = None,
+    cmap: str = "viridis",
+    annotate: bool = True,
+    fmt: str = "{:.2f}",
+    vmin: float | None = None,
+    vmax: float | None = None,
+    colorbar: bool = True,
+) -> Figure:
+    """Heat map of a per-state quantity ``V`` ``(S,)`` (values, rewards, beliefs) on the grid.
+
+    Obstacles stay black; the goal gets a green frame and a puddle a red dashed frame.
+    """
+    geo = _geometry(mdp)
+    arr = np.asarray(V, dtype=np.float64)
+    if arr.shape != (mdp.n_states,):
+        raise ValidationError(f"V must have shape ({mdp.n_states},), got {arr.shape}")
+    fig, axes = grid_axes(geo.n_stages, ax)
+    lo = float(np.min(arr)) if vmin is None else vmin
+    hi = float(np.max(arr)) if vmax is None else vmax
+    if hi <= lo:
+        hi = lo + 1.0
+    norm = Normalize(lo, hi)
+    from matplotlib import colormaps
+    from matplotlib.cm import ScalarMappable
+
+    cm = colormaps[cmap]
+    S = geo.n_cells
+    for stage, a_x in enumerate(axes):
+        vals = arr[stage * S:(stage + 1) * S]
+        fill = {(int(i), int(j)): cm(norm(v)) for (i, j), v in zip(geo.cells, vals, strict=True)}
+        _draw_cells(a_x, geo, stage, fill)
+        if annotate:
+            for (i, j), v in zip(geo.cells, vals, strict=True):
+                shade = norm(v)
+                a_x.text(j + 0.5, i + 0.55, fmt.format(v), ha="center", va="center", fontsize=8,
+                         color="white" if shade < 0.55 else "black")
+        t = _stage_title(geo, stage, title)
+        if t:
+            a_x.set_title(t, fontsize=10)
+    if colorbar:
+        fig.colorbar(ScalarMappable(norm=norm, cmap=cm), ax=axes, shrink=0.8)
+    return fig
+
+
+def save(fig: Figure, path: str | Path, *, dpi: int = 120) -> Path:
+    """Write ``fig`` as a PNG at ``path`` atomically (all or nothing); return the path."""
+    buf = _io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    data = buf.getvalue()
+    return atomic_write(path, lambda fh: fh.write(data))

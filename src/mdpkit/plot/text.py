@@ -1,0 +1,70 @@
+"""Plain-text renderings of policies and values on a grid (for the terminal and reports)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mdpkit.model import MDP
+from mdpkit.planning.kernels import as_policy
+
+__all__ = ["policy_text", "values_text", "SYMBOLS"]
+
+#: One character per action: N, S, E, W, NoOp.
+SYMBOLS = ("↑", "↓", "→", "←", "○")
+
+
+def _panels(mdp: MDP, cell_text: list[str], width: int) -> str:
+    geo = mdp.geometry
+    if geo is None:
+        return "\n".join(f"{lab:>6}  {t}" for lab, t in zip(mdp.state_labels, cell_text, strict=True))
+    S = geo.n_cells
+    blocks: list[list[str]] = []
+    for stage in range(geo.n_stages):
+        lines = []
+        for i, row in enumerate(geo.layout):
+            cells = []
+            for j, c in enumerate(row):
+                if c == "#":
+                    cells.append("#" * width)
+                else:
+                    x = geo.state_at(i, j)
+                    cells.append(cell_text[stage * S + x].center(width))
+            lines.append(" ".join(cells))
+        if geo.n_stages > 1:
+            head = geo.stage_titles[stage] if stage < len(geo.stage_titles) else f"stage {stage + 1}"
+            lines.insert(0, head)
+        w = max(len(line) for line in lines)
+        blocks.append([line.ljust(w) for line in lines])
+    height = max(len(b) for b in blocks)
+    out = []
+    for k in range(height):
+        out.append("   ".join(b[k] if k < len(b) else " " * len(b[0]) for b in blocks).rstrip())
+    return "\n".join(out)
+
+
+def policy_text(mdp: MDP, policy: Any) -> str:
+    """The policy as arrows on the grid (``○`` = NoOp, ``#`` = obstacle); stages side by side.
+
+    A stochastic policy shows its most probable action.
+
+    >>> from mdpkit import worlds, value_iteration
+    >>> m = worlds.lab("deterministic")
+    >>> print(policy_text(m, value_iteration(m).policy))
+    ↓ ↓ ↓ ↓
+    ↓ ↓ ↓ ↓
+    ↓ ↓ ↓ ↓
+    → → → ○
+    """
+    pol = as_policy(mdp, policy)
+    acts = pol if pol.ndim == 1 else np.argmax(pol, axis=1)
+    symbols = [SYMBOLS[a] if a < len(SYMBOLS) else str(a) for a in acts]
+    return _panels(mdp, symbols, 1)
+
+
+def values_text(mdp: MDP, V: Any, fmt: str = "{:.3f}") -> str:
+    """A per-state quantity printed on the grid; stages side by side."""
+    texts = [fmt.format(v) for v in np.asarray(V, dtype=np.float64)]
+    width = max(len(t) for t in texts)
+    return _panels(mdp, texts, width)

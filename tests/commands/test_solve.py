@@ -1,0 +1,86 @@
+"""``mdpkit solve`` and the CLI's error handling (src/mdpkit/cli.py, commands/solve.py)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import mdpkit
+from mdpkit import worlds
+from mdpkit.cli import main
+
+
+def test_text_output_has_the_handout_summary_and_the_policy(capsys):
+    assert main(["solve", "stochastic"]) == 0
+    out = capsys.readouterr().out
+    for line in ("Running value iteration... Done.", "Total running time:", "Total iterations:",
+                 "Average iteration time:"):
+        assert line in out
+    grid = out.split("NoOp):\n")[1].splitlines()[:4]
+    assert grid[3].split()[3] == "○"
+
+
+@pytest.mark.parametrize("method", ["vi", "pi"])
+def test_json_output(capsys, method, lab_world):
+    name, m = lab_world
+    assert main(["solve", name, "--method", method, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    exact = mdpkit.policy_iteration(m)
+    np.testing.assert_allclose(data["V"], exact.V, atol=1e-8)
+    assert data["policy"] == exact.policy.tolist()
+    assert data["iterations"] >= 1 and data["seconds"] >= 0
+
+
+def test_plot_option_writes_a_png(tmp_path, capsys):
+    target = tmp_path / "policy.png"
+    assert main(["solve", "hard_obstacle", "--plot", str(target)]) == 0
+    assert target.read_bytes()[:4] == b"\x89PNG"
+    assert str(target) in capsys.readouterr().out
+
+
+def test_unknown_world_is_one_line_and_exit_2(capsys):
+    assert main(["solve", "maze"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "unknown world 'maze'" in err and "deterministic, stochastic, hard_obstacle" in err
+
+
+def test_bad_plot_path_fails_before_any_work(capsys, tmp_path):
+    assert main(["solve", "stochastic", "--plot", str(tmp_path / "nope" / "p.png")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["solve", "stochastic", "--plot", str(tmp_path / "p.jpg")]) == 2
+
+
+def test_missing_model_file(capsys, tmp_path):
+    assert main(["solve", str(tmp_path / "model.npz")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_bad_goals_argument(capsys):
+    assert main(["solve", "deterministic", "--goals", "ten"]) == 2
+    assert "--goals" in capsys.readouterr().err
+    assert main(["solve", "deterministic", "--goals", "0"]) == 2
+
+
+def test_real_subprocess_json_and_error():
+    ok = subprocess.run([sys.executable, "-m", "mdpkit.cli", "solve", "deterministic", "--json"],
+                        capture_output=True, text=True, check=False)
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads(ok.stdout)["policy"][15] == 4
+    bad = subprocess.run([sys.executable, "-m", "mdpkit.cli", "solve", "nowhere"],
+                         capture_output=True, text=True, check=False)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr and bad.stdout == ""
+
+
+def test_gamma_one_model_file_gives_a_clean_error(tmp_path, capsys):
+    pytest.importorskip("mdpkit.io")
+    from mdpkit import io
+
+    m = worlds.lab("deterministic").with_gamma(1.0)
+    io.save(m, tmp_path / "undiscounted.npz")
+    assert main(["solve", str(tmp_path / "undiscounted.npz")]) == 2
+    assert "gamma = 1 is not supported" in capsys.readouterr().err

@@ -1,0 +1,26 @@
+"""Every docstring example in the package runs, and every public name is documented."""
+
+from __future__ import annotations
+
+import doctest
+import importlib
+import pkgutil
+
+import mdpkit
+
+
+def _modules():
+    for info in pkgutil.walk_packages(mdpkit.__path__, "mdpkit."):
+        yield importlib.import_module(info.name)
+
+
+def test_doctests_in_the_package():
+    failures = 0
+    for mod in _modules():
+        failures += doctest.testmod(mod, optionflags=doctest.ELLIPSIS).failed
+    assert failures == 0
+
+
+def test_every_public_name_has_a_docstring():
+    missing = [n for n in mdpkit.__all__ if not (getattr(mdpkit, n).__doc__ or "").strip()]
+    assert missing == []
