@@ -29,8 +29,10 @@ def random_mdp(
     gen = as_generator(rng)
     rows = n_states * n_actions
     k = n_successors
-    indices = np.sort(gen.integers(0, n_states, size=(rows, k), dtype=np.int32), axis=1)
-    data = gen.random((rows, k)) + 1e-3
+    indices = gen.integers(0, n_states, size=(rows, k), dtype=np.int32)
+    indices.sort(axis=1)
+    data = gen.random((rows, k))
+    data += 1e-3
     data /= data.sum(axis=1, keepdims=True)
     indptr = np.arange(0, rows * k + 1, k, dtype=np.int64)
     P = sp.csr_array((data.reshape(-1), indices.reshape(-1), indptr), shape=(rows, n_states))

@@ -84,3 +84,22 @@ def test_gamma_one_model_file_gives_a_clean_error(tmp_path, capsys):
     io.save(m, tmp_path / "undiscounted.npz")
     assert main(["solve", str(tmp_path / "undiscounted.npz")]) == 2
     assert "gamma = 1 is not supported" in capsys.readouterr().err
+
+
+def test_goals_solve_the_sequential_task_stage_by_stage(capsys, tmp_path):
+    target = tmp_path / "stages.png"
+    assert main(["solve", "deterministic", "--goals", "10,16", "--plot", str(target)]) == 0
+    out = capsys.readouterr().out
+    assert "32 states" in out
+    head = out.split("NoOp):\n")[1].splitlines()[0]
+    assert "to goal 10" in head and "to goal 16" in head
+    assert target.read_bytes()[:4] == b"\x89PNG"
+    assert main(["solve", "deterministic", "--goals", "10,16", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["n_states"] == 32 and data["goals"] == [9, 15]
+    assert data["policy"][16 + 15] == 4  # NoOp at 16 in the second stage
+
+
+def test_goal_label_out_of_range_is_reported_as_a_label(capsys):
+    assert main(["solve", "hard_obstacle", "--goals", "10,16"]) == 2
+    assert "16 is not a state label of hard_obstacle (valid 1..15)" in capsys.readouterr().err

@@ -48,7 +48,13 @@ def _model(args: argparse.Namespace) -> MDP:
         return mdp
     from mdpkit.worlds import sequential
 
-    return sequential(mdp, parse_goals(args.goals))
+    goals = parse_goals(args.goals)
+    for g in goals:
+        if g >= mdp.n_states:
+            raise ValidationError(
+                f"--goals: {g + 1} is not a state label of {args.world} (valid 1..{mdp.n_states})"
+            )
+    return sequential(mdp, goals)
 
 
 def _run(args: argparse.Namespace) -> int:

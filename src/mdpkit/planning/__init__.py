@@ -3,7 +3,14 @@
 from __future__ import annotations
 
 from mdpkit.planning.evaluation import evaluate_policy, q_from_v
-from mdpkit.planning.kernels import as_policy, bellman_residual, greedy, policy_model, q_values
+from mdpkit.planning.kernels import (
+    as_policy,
+    bellman_residual,
+    greedy,
+    policy_model,
+    q_values,
+    row_max,
+)
 from mdpkit.planning.policy_iteration import policy_iteration
 from mdpkit.planning.result import Solution
 from mdpkit.planning.solve import solve
@@ -19,6 +26,7 @@ __all__ = [
     "policy_model",
     "q_from_v",
     "q_values",
+    "row_max",
     "solve",
     "value_iteration",
 ]

@@ -21,6 +21,7 @@ __all__ = [
     "policy_matrix",
     "policy_model",
     "q_values",
+    "row_max",
 ]
 
 #: Tolerance on the row sums of a stochastic policy.
@@ -39,19 +40,31 @@ def q_values(mdp: MDP, V: FloatArray) -> FloatArray:
     return Q
 
 
+def row_max(Q: FloatArray) -> FloatArray:
+    """``max_a Q(x, a)`` as ``(S,)``: a running ``np.maximum`` over the A columns.
+
+    Faster than ``Q.max(axis=1)`` for the short rows of an ``(S, A)`` array (one pass per
+    action instead of a reduction per state).
+    """
+    out = Q[:, 0].copy()
+    for a in range(1, Q.shape[1]):
+        np.maximum(out, Q[:, a], out=out)
+    return out
+
+
 def greedy(Q: FloatArray, tol: float = 0.0) -> IntArray:
     """Greedy actions of ``Q`` ``(S, A)``: the lowest action index within ``tol`` of the row maximum.
 
     ``tol`` absorbs round-off so that actions tied in exact arithmetic break toward the
     lowest index deterministically.
     """
-    best = Q.max(axis=1, keepdims=True)
+    best = row_max(Q)[:, None]
     return np.argmax(Q >= best - tol, axis=1).astype(np.int64)
 
 
 def bellman_residual(mdp: MDP, V: FloatArray) -> float:
     """Sup-norm Bellman residual :math:`\\max_x |\\max_a Q_V(x, a) - V(x)|`."""
-    return float(np.max(np.abs(q_values(mdp, V).max(axis=1) - V)))
+    return float(np.max(np.abs(row_max(q_values(mdp, V)) - V)))
 
 
 def as_policy(mdp: MDP, policy: Any, name: str = "policy") -> FloatArray | IntArray:

@@ -11,7 +11,7 @@ import numpy as np
 from mdpkit._typing import FloatArray
 from mdpkit.errors import ConvergenceWarning, ValidationError
 from mdpkit.model import MDP, require_discounted
-from mdpkit.planning.kernels import greedy, q_values
+from mdpkit.planning.kernels import greedy, q_values, row_max
 from mdpkit.planning.result import Solution
 
 __all__ = ["value_iteration"]
@@ -74,7 +74,7 @@ def value_iteration(
     converged = False
     k = 0
     while k < max_iter:
-        V_new = q_values(mdp, V).max(axis=1)
+        V_new = row_max(q_values(mdp, V))
         delta = float(np.max(np.abs(V_new - V)))
         V = V_new
         k += 1
@@ -92,7 +92,7 @@ def value_iteration(
             ConvergenceWarning,
             stacklevel=2,
         )
-    residual = float(np.max(np.abs(Q.max(axis=1) - V)))
+    residual = float(np.max(np.abs(row_max(Q) - V)))
     return Solution(
         V=V, Q=Q, policy=greedy(Q, 2 * tol), iterations=k, seconds=seconds,
         residual=residual, converged=converged, method="value_iteration",

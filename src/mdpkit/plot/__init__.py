@@ -10,3 +10,4 @@ from mdpkit.plot.grid import policy, save, values
 from mdpkit.plot.text import policy_text, values_text
 
 __all__ = ["policy", "policy_text", "save", "values", "values_text"]
+from mdpkit.plot.scaling import scaling_curve as scaling_curve

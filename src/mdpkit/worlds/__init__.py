@@ -4,5 +4,6 @@ from __future__ import annotations
 
 from mdpkit.worlds.grid import ACTIONS, grid
 from mdpkit.worlds.lab import LAB_WORLDS, LAYOUTS, lab
+from mdpkit.worlds.sequential import sequential
 
-__all__ = ["ACTIONS", "LAB_WORLDS", "LAYOUTS", "grid", "lab"]
+__all__ = ["ACTIONS", "LAB_WORLDS", "LAYOUTS", "grid", "lab", "sequential"]

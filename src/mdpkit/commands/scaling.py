@@ -1,0 +1,104 @@
+"""``mdpkit scaling``: solve time of sequential tasks against their length (assignment 1.3 f)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from mdpkit._progress import progress
+from mdpkit.commands._common import check_plot_path, emit_json, load_world
+from mdpkit.scaling import ScalingResult, scaling_study
+from mdpkit.worlds import LAB_WORLDS
+
+__all__ = ["register"]
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "scaling",
+        help="time sequential tasks of length 1..K (assignment 1.3 f)",
+        description=(
+            "For each length L = 1..K, solve R tasks 'visit L random goals in order, then "
+            "stop' on WORLD and report the states (L * S), the iterations and the median "
+            "solve time."
+        ),
+    )
+    p.add_argument(
+        "--world", default="deterministic", metavar="WORLD",
+        help=f"base world: {', '.join(LAB_WORLDS)} or a model file (default: deterministic)",
+    )
+    p.add_argument("--max-goals", type=int, default=10, metavar="K",
+                   help="longest task length (default: 10)")
+    p.add_argument("--repeats", type=int, default=5, metavar="R",
+                   help="random goal sequences per length (default: 5)")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="seed of the goal sequences (default: 0)")
+    p.add_argument("--method", choices=("vi", "pi"), default="vi",
+                   help="planner to time: value iteration (default) or policy iteration")
+    p.add_argument("--plot", metavar="FILE.png", help="draw solve time and states against length")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (goals as 0-based state indices)")
+    p.set_defaults(run=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    plot_path = check_plot_path(args.plot)
+    world = load_world(args.world)
+    K, R = args.max_goals, args.repeats
+    with progress(R * K * (K + 1) / 2, "scaling study") as advance:
+        result = scaling_study(
+            world, max_goals=K, repeats=R, rng=args.seed, method=args.method,
+            callback=lambda length, rep, sol: advance(length),
+        )
+    if plot_path is not None:
+        from mdpkit import plot
+
+        plot.save(plot.scaling_curve(result), plot_path)
+    if args.json:
+        emit_json(_as_json(result, args))
+    else:
+        print(_as_text(result, args))
+        if plot_path is not None:
+            print(f"plot written to {plot_path}")
+    return 0
+
+
+def _as_json(result: ScalingResult, args: argparse.Namespace) -> dict[str, Any]:
+    return {
+        "world": args.world,
+        "method": result.method,
+        "repeats": result.repeats,
+        "seed": args.seed,
+        "base_states": result.base_states,
+        "seconds": float(sum(sum(row.seconds) for row in result.rows)),
+        "rows": [
+            {
+                "length": row.length,
+                "n_states": row.n_states,
+                "nnz": row.nnz,
+                "iterations": row.median_iterations,
+                "seconds": row.median_seconds,
+                "build_seconds": row.median_build_seconds,
+                "all_iterations": list(row.iterations),
+                "all_seconds": list(row.seconds),
+                "goals": [list(g) for g in row.goals],
+            }
+            for row in result.rows
+        ],
+        "plot": args.plot,
+    }
+
+
+def _as_text(result: ScalingResult, args: argparse.Namespace) -> str:
+    name = result.method.replace("_", " ")
+    lines = [
+        f"Sequential tasks on {args.world!r} ({result.base_states} states per stage): "
+        f"{name}, median of {result.repeats} random goal sequences per length (seed {args.seed})",
+        f"{'length':>6}  {'states':>8}  {'iterations':>10}  {'solve s':>10}  {'build s':>10}",
+    ]
+    for row in result.rows:
+        lines.append(
+            f"{row.length:>6}  {row.n_states:>8}  {row.median_iterations:>10g}  "
+            f"{row.median_seconds:>10.4f}  {row.median_build_seconds:>10.4f}"
+        )
+    return "\n".join(lines)

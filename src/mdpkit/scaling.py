@@ -1,0 +1,208 @@
+"""The scaling study of assignment 1.3 (f): solve time of sequential tasks against their length.
+
+For each length ``L = 1, ..., K`` the study draws ``R`` random goal sequences, builds each
+task with :func:`mdpkit.worlds.sequential` (``L * S`` states) and solves it, recording the
+states, the iterations and the solve time; :class:`ScalingRow` reports the median over the
+``R`` sequences.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mdpkit._typing import FloatArray, IntArray
+from mdpkit._util import as_generator
+from mdpkit.errors import ValidationError
+from mdpkit.model import MDP
+from mdpkit.planning import Solution, policy_iteration, value_iteration
+from mdpkit.worlds.sequential import sequential
+
+__all__ = ["ScalingResult", "ScalingRow", "scaling_study", "METHODS"]
+
+#: Planners the study can time, by short and long name.
+METHODS: dict[str, Callable[..., Solution]] = {
+    "vi": value_iteration,
+    "value_iteration": value_iteration,
+    "pi": policy_iteration,
+    "policy_iteration": policy_iteration,
+}
+
+
+@dataclass(frozen=True)
+class ScalingRow:
+    """Measurements for one task length.
+
+    Attributes
+    ----------
+    length : int
+        Number of goals ``L`` in each task.
+    n_states : int
+        States of each task, ``L * S``.
+    nnz : int
+        Stored transition probabilities of each task, ``L * nnz(P)`` of the base world.
+    goals : tuple of tuple of int
+        The ``R`` random goal sequences (state indices of the base world).
+    iterations : tuple of int
+        Iterations of the planner on each task.
+    seconds : tuple of float
+        Solve time of each task (:attr:`mdpkit.Solution.seconds`; the build is excluded).
+    build_seconds : tuple of float
+        Time of each :func:`~mdpkit.worlds.sequential` call.
+    """
+
+    length: int
+    n_states: int
+    nnz: int
+    goals: tuple[tuple[int, ...], ...]
+    iterations: tuple[int, ...]
+    seconds: tuple[float, ...]
+    build_seconds: tuple[float, ...]
+
+    @property
+    def median_iterations(self) -> float:
+        """Median of :attr:`iterations` over the repeats."""
+        return float(np.median(self.iterations))
+
+    @property
+    def median_seconds(self) -> float:
+        """Median of :attr:`seconds` over the repeats."""
+        return float(np.median(self.seconds))
+
+    @property
+    def median_build_seconds(self) -> float:
+        """Median of :attr:`build_seconds` over the repeats."""
+        return float(np.median(self.build_seconds))
+
+
+@dataclass(frozen=True)
+class ScalingResult:
+    """The outcome of :func:`scaling_study`: one :class:`ScalingRow` per length ``1 .. K``.
+
+    Attributes
+    ----------
+    rows : tuple of ScalingRow
+        In order of increasing length.
+    method : str
+        ``"value_iteration"`` or ``"policy_iteration"``.
+    repeats : int
+        Random goal sequences per length, ``R``.
+    base_states : int
+        States ``S`` of the base world.
+    """
+
+    rows: tuple[ScalingRow, ...]
+    method: str
+    repeats: int
+    base_states: int
+
+    @property
+    def lengths(self) -> IntArray:
+        """Task lengths ``(K,)``."""
+        return np.array([row.length for row in self.rows], dtype=np.int64)
+
+    @property
+    def n_states(self) -> IntArray:
+        """States per task ``(K,)``."""
+        return np.array([row.n_states for row in self.rows], dtype=np.int64)
+
+    @property
+    def median_seconds(self) -> FloatArray:
+        """Median solve time per length ``(K,)``."""
+        return np.array([row.median_seconds for row in self.rows], dtype=np.float64)
+
+    @property
+    def median_iterations(self) -> FloatArray:
+        """Median iterations per length ``(K,)``."""
+        return np.array([row.median_iterations for row in self.rows], dtype=np.float64)
+
+
+def scaling_study(
+    world: MDP,
+    *,
+    max_goals: int = 10,
+    repeats: int = 5,
+    rng: np.random.Generator | int = 0,
+    method: str = "vi",
+    tol: float = 1e-8,
+    callback: Callable[[int, int, Solution], None] | None = None,
+) -> ScalingResult:
+    """Time the solution of sequential tasks of length ``1 .. max_goals`` on ``world``.
+
+    For each length ``L`` draws ``repeats`` goal sequences of ``L`` states, each goal uniform
+    over the ``S`` states of ``world`` and independent (so a sequence may repeat a goal),
+    builds each task with :func:`mdpkit.worlds.sequential` and solves it with ``method``.
+    Value iteration (the default, the handout's planner) costs ``O(L * (nnz(P) + S*A))`` per
+    sweep, so the whole study costs about ``repeats * K^2 / 2`` sweeps of the base world
+    times the iterations.
+
+    Parameters
+    ----------
+    world : MDP
+        The base world, e.g. ``mdpkit.worlds.lab("deterministic")``.
+    max_goals : int
+        Longest task length ``K >= 1``.
+    repeats : int
+        Random goal sequences per length ``R >= 1``; the report is the median.
+    rng : numpy.random.Generator or int
+        Source of the goal sequences (default seed 0).
+    method : {'vi', 'pi'}
+        Value iteration or policy iteration (also by their long names).
+    tol : float
+        Tolerance passed to the planner.
+    callback : callable, optional
+        Called as ``callback(length, repeat, solution)`` after each solve (e.g. for progress).
+
+    Returns
+    -------
+    ScalingResult
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> result = scaling_study(worlds.lab("deterministic"), max_goals=3, repeats=2)
+    >>> result.lengths.tolist(), result.n_states.tolist()
+    ([1, 2, 3], [16, 32, 48])
+    """
+    if not isinstance(world, MDP):
+        raise ValidationError(f"world must be an mdpkit.MDP, got {type(world).__name__}")
+    K = _positive_int(max_goals, "max_goals")
+    R = _positive_int(repeats, "repeats")
+    if method not in METHODS:
+        raise ValidationError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
+    planner = METHODS[method]
+    gen = as_generator(rng)
+    S = world.n_states
+    rows = []
+    name = ""
+    for length in range(1, K + 1):
+        goals, iterations, seconds, builds = [], [], [], []
+        for rep in range(R):
+            g = tuple(int(x) for x in gen.integers(0, S, size=length))
+            start = time.perf_counter()
+            task = sequential(world, g)
+            builds.append(time.perf_counter() - start)
+            sol = planner(task, tol=tol)
+            name = sol.method
+            goals.append(g)
+            iterations.append(sol.iterations)
+            seconds.append(sol.seconds)
+            if callback is not None:
+                callback(length, rep, sol)
+        rows.append(ScalingRow(
+            length=length, n_states=task.n_states, nnz=task.nnz, goals=tuple(goals),
+            iterations=tuple(iterations), seconds=tuple(seconds), build_seconds=tuple(builds),
+        ))
+    return ScalingResult(rows=tuple(rows), method=name, repeats=R, base_states=S)
+
+
+def _positive_int(value: Any, name: str) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValidationError(f"{name} must be an integer >= 1, got {value!r}")
+    if value < 1:
+        raise ValidationError(f"{name} = {value} is not a valid count, expected >= 1")
+    return int(value)
