@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mdpkit import worlds
+from mdpkit import io, worlds
 from mdpkit.errors import ConvergenceWarning, MDPKitError, ParseError, SolverError, ValidationError
 from mdpkit.model import MDP, POMDP, Grid
 from mdpkit.planning import (
@@ -31,5 +31,6 @@ __all__ = [
     "q_from_v",
     "solve",
     "value_iteration",
+    "io",
     "worlds",
 ]

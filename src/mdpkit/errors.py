@@ -18,7 +18,11 @@ class ValidationError(MDPKitError):
 
 
 class ParseError(MDPKitError):
-    """A model file could not be read; the message starts with ``path:line:column:``."""
+    """A model file could not be read.
+
+    The message starts with ``path:line:column:`` for a bad token, ``path:line:`` for an entry
+    found wrong at the end of the file, and ``path:`` for a file-level problem.
+    """
 
 
 class SolverError(MDPKitError):

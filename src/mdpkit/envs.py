@@ -1,0 +1,93 @@
+"""A Gymnasium environment that samples an mdpkit model (optional dependency ``gymnasium``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mdpkit.errors import ValidationError
+from mdpkit.model import MDP
+
+__all__ = ["MDPEnv"]
+
+try:
+    import gymnasium
+    from gymnasium import spaces
+except ImportError:  # pragma: no cover - exercised only without gymnasium
+    gymnasium = None
+
+
+def _require_gymnasium() -> None:
+    if gymnasium is None:
+        raise ValidationError(
+            "mdpkit.envs.MDPEnv needs gymnasium: install it with `pip install gymnasium`"
+        )
+
+
+_Base: Any = gymnasium.Env if gymnasium is not None else object
+
+
+class MDPEnv(_Base):
+    """Gymnasium view of an :class:`~mdpkit.MDP`: Discrete(S) observations, Discrete(A) actions.
+
+    ``reset`` draws the start state from ``start`` (default uniform over all states);
+    ``step(a)`` samples ``y ~ P[x, a, :]`` with :meth:`MDP.step` and returns
+    ``(y, r[x, a], terminated, truncated, info)``. An episode terminates when it enters one of
+    ``terminal_states`` (none by default: MDPs here are continuing) and is truncated after
+    ``horizon`` steps. Randomness comes only from the seed given to ``reset``.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        mdp: MDP,
+        *,
+        start: Any = None,
+        horizon: int | None = None,
+        terminal_states: Any = (),
+    ) -> None:
+        _require_gymnasium()
+        if not isinstance(mdp, MDP):
+            raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
+        S = mdp.n_states
+        if start is None:
+            p0 = np.full(S, 1.0 / S)
+        else:
+            p0 = np.asarray(start, dtype=np.float64)
+            if p0.shape != (S,) or np.any(p0 < 0) or abs(p0.sum() - 1) > 1e-9:
+                raise ValidationError(f"start must be a distribution over the {S} states")
+        if horizon is not None and horizon < 1:
+            raise ValidationError(f"horizon must be >= 1, got {horizon}")
+        term = np.zeros(S, dtype=bool)
+        idx = np.asarray(list(terminal_states), dtype=np.int64)
+        if idx.size and (idx.min() < 0 or idx.max() >= S):
+            raise ValidationError(f"terminal_states must lie in 0..{S - 1}, got {idx.tolist()}")
+        term[idx] = True
+        self.mdp = mdp
+        self.observation_space = spaces.Discrete(S)
+        self.action_space = spaces.Discrete(mdp.n_actions)
+        self._start = p0
+        self._terminal = term
+        self._horizon = horizon
+        self._state = 0
+        self._t = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._state = int(self.np_random.choice(self.mdp.n_states, p=self._start))
+        self._t = 0
+        return self._state, {}
+
+    def step(self, action: Any):
+        if not self.action_space.contains(action):
+            raise ValidationError(
+                f"action {action!r} out of range 0..{self.mdp.n_actions - 1}"
+            )
+        y, reward = self.mdp.step(self._state, int(action), self.np_random)
+        self._state = y
+        self._t += 1
+        terminated = bool(self._terminal[y])
+        truncated = self._horizon is not None and self._t >= self._horizon and not terminated
+        return y, reward, terminated, truncated, {}
