@@ -46,10 +46,12 @@ def peak_mb() -> float:
 def solve_only(args: argparse.Namespace) -> None:
     m = random_mdp(args.states, args.actions, args.successors, 0, gamma=0.95)
     sol = mdpkit.value_iteration(m)
-    print(f"full solve: {sol.iterations} sweeps in {sol.seconds:.1f} s "
-          f"({sol.seconds_per_iteration * 1e3:.1f} ms/sweep), residual {sol.residual:.2e}, "
-          f"converged={sol.converged}; peak RSS of build + solve {peak_mb():.0f} MB "
-          f"(target < 1536 MB)")
+    print(
+        f"full solve: {sol.iterations} sweeps in {sol.seconds:.1f} s "
+        f"({sol.seconds_per_iteration * 1e3:.1f} ms/sweep), residual {sol.residual:.2e}, "
+        f"converged={sol.converged}; peak RSS of build + solve {peak_mb():.0f} MB "
+        f"(target < 1536 MB)"
+    )
 
 
 def peer_rows(m, V, args) -> list[tuple[str, float]]:
@@ -78,9 +80,11 @@ def peer_rows(m, V, args) -> list[tuple[str, float]]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # both stop at max_iter on purpose: per-sweep timing
         ours = mdpkit.value_iteration(small, max_iter=200, tol=1e-12)
-    print(f"S=2,000: pymdptoolbox ValueIteration {peer_per * 1e6:.0f} us/sweep, "
-          f"mdpkit value_iteration {ours.seconds_per_iteration * 1e6:.0f} us/sweep "
-          f"(mdpkit {peer_per / ours.seconds_per_iteration:.2f}x faster)")
+    print(
+        f"S=2,000: pymdptoolbox ValueIteration {peer_per * 1e6:.0f} us/sweep, "
+        f"mdpkit value_iteration {ours.seconds_per_iteration * 1e6:.0f} us/sweep "
+        f"(mdpkit {peer_per / ours.seconds_per_iteration:.2f}x faster)"
+    )
     return rows
 
 
@@ -99,8 +103,10 @@ def main() -> None:
 
     t = time.perf_counter()
     m = random_mdp(args.states, args.actions, args.successors, 0, gamma=0.95)
-    print(f"model: S={m.n_states:,} A={m.n_actions} nnz(P)={m.nnz:,} "
-          f"built in {time.perf_counter() - t:.2f} s")
+    print(
+        f"model: S={m.n_states:,} A={m.n_actions} nnz(P)={m.nnz:,} "
+        f"built in {time.perf_counter() - t:.2f} s"
+    )
     P = m.P
     V = np.random.default_rng(1).random(m.n_states)
     kernel = median_time(lambda: P @ V, args.repeats)
@@ -117,11 +123,22 @@ def main() -> None:
     for name, sec in rows:
         print(f"{name:58s} {sec:9.4f} {sec / kernel:9.2f}")
     ratio = sweep / kernel
-    print(f"\nmdpkit sweep / kernel = {ratio:.2f} (target <= 2.00): {'OK' if ratio <= 2 else 'FAIL'}")
+    print(
+        f"\nmdpkit sweep / kernel = {ratio:.2f} (target <= 2.00): {'OK' if ratio <= 2 else 'FAIL'}"
+    )
     if args.full:
         del m, P, V, data, indices, indptr
-        cmd = [sys.executable, __file__, "--solve-only", "--states", str(args.states),
-               "--actions", str(args.actions), "--successors", str(args.successors)]
+        cmd = [
+            sys.executable,
+            __file__,
+            "--solve-only",
+            "--states",
+            str(args.states),
+            "--actions",
+            str(args.actions),
+            "--successors",
+            str(args.successors),
+        ]
         print(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.strip())
 
 

@@ -33,7 +33,9 @@ def test_dense_and_sparse_inputs_give_the_same_model():
 
 
 def test_sparse_duplicates_are_summed_and_zeros_dropped():
-    P = sp.coo_array(([0.25, 0.25, 0.5, 0.0, 1.0], ([0, 0, 0, 0, 1], [1, 1, 0, 0, 1])), shape=(2, 2))
+    P = sp.coo_array(
+        ([0.25, 0.25, 0.5, 0.0, 1.0], ([0, 0, 0, 0, 1], [1, 1, 0, 0, 1])), shape=(2, 2)
+    )
     m = MDP(P, np.zeros((2, 1)), 0.5)
     np.testing.assert_array_equal(m.dense_P()[0, 0], [0.5, 0.5])
     assert m.nnz == 3
@@ -78,7 +80,10 @@ def test_labels_default_and_custom():
         (lambda P, r: (_set(P, (1, 0, 1), -0.1), r), r"P\[1, 0, 1\] is -0.1, expected >= 0"),
         (lambda P, r: (_set(P, (0, 1, 0), np.nan), r), r"P\[0, 1, 0\] is nan, expected a finite"),
         (lambda P, r: (_set(P, (0, 1, 0), np.inf), r), r"P\[0, 1, 0\] is inf"),
-        (lambda P, r: (_set(P, (1, 1, 0), 0.15), r), r"P\[1, 1, :\] sums to 1.15, expected 1 \(tolerance 1e-09\)"),
+        (
+            lambda P, r: (_set(P, (1, 1, 0), 0.15), r),
+            r"P\[1, 1, :\] sums to 1.15, expected 1 \(tolerance 1e-09\)",
+        ),
         (lambda P, r: (P, _set(r, (1, 0), np.nan)), r"r\[1, 0\] is nan"),
         (lambda P, r: (P, r.astype(str)), r"r must be a real numeric array"),
         (lambda P, r: (P.astype(str), r), r"P must be a numeric array"),

@@ -13,7 +13,9 @@ import numpy as np
 from mdpkit.errors import ValidationError
 
 
-def as_generator(rng: np.random.Generator | int | None, *, name: str = "rng") -> np.random.Generator:
+def as_generator(
+    rng: np.random.Generator | int | None, *, name: str = "rng"
+) -> np.random.Generator:
     """Return a ``numpy.random.Generator`` from a Generator or an integer seed (SPEC 7).
 
     ``None`` is refused: mdpkit never draws from hidden global state, so every
@@ -38,7 +40,9 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], None
     target = Path(path)
     directory = target.parent if str(target.parent) else Path(".")
     if not directory.is_dir():
-        raise ValidationError(f"cannot write {str(target)!r}: folder {str(directory)!r} does not exist")
+        raise ValidationError(
+            f"cannot write {str(target)!r}: folder {str(directory)!r} does not exist"
+        )
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
     try:
         with os.fdopen(fd, "wb") as fh:

@@ -1,4 +1,4 @@
-"""The ``mdpkit`` command line: parsing and wiring only; each subcommand lives in ``mdpkit.commands``."""
+"""The ``mdpkit`` command line: parsing and wiring only; subcommands live in ``mdpkit.commands``."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ COMMANDS: tuple[str, ...] = ("solve", "scaling")
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mdpkit",
-        description="Finite Markov decision problems: solve, learn, POMDPs, inverse RL, the lab report.",
+        description="Finite MDPs: solve, learn, POMDPs, inverse RL, and the lab report.",
     )
     parser.add_argument("--version", action="version", version=f"mdpkit {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -45,8 +45,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.close()
         return 141
     except OSError as exc:
-        print(f"mdpkit {args.command}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "),
-              file=sys.stderr)
+        print(
+            f"mdpkit {args.command}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(
+                ": "
+            ),
+            file=sys.stderr,
+        )
         return 2
     except KeyboardInterrupt:
         print(f"mdpkit {args.command}: interrupted", file=sys.stderr)

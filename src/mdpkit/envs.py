@@ -82,9 +82,7 @@ class MDPEnv(_Base):
 
     def step(self, action: Any):
         if not self.action_space.contains(action):
-            raise ValidationError(
-                f"action {action!r} out of range 0..{self.mdp.n_actions - 1}"
-            )
+            raise ValidationError(f"action {action!r} out of range 0..{self.mdp.n_actions - 1}")
         y, reward = self.mdp.step(self._state, int(action), self.np_random)
         self._state = y
         self._t += 1

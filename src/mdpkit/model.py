@@ -56,7 +56,7 @@ def _check_finite_nonneg(values: np.ndarray, name: str, locate) -> None:
 
 
 def _canonical_P(P: Any) -> tuple[sp.csr_array, int, int]:
-    """Return ``(P as CSR (S*A, S), S, A)`` from a dense ``(S, A, S)`` or sparse ``(S*A, S)`` input."""
+    """``(P as CSR (S*A, S), S, A)`` from a dense ``(S, A, S)`` or sparse ``(S*A, S)`` input."""
     if sp.issparse(P):
         if P.ndim != 2:
             raise ValidationError(f"sparse P must be 2-D (S*A, S), got shape {P.shape}")
@@ -73,9 +73,11 @@ def _canonical_P(P: Any) -> tuple[sp.csr_array, int, int]:
         csr = sp.csr_array(P, dtype=np.float64, copy=True)
         csr.sum_duplicates()
         csr.sort_indices()
+
         def locate(k: int) -> str:
             row = int(np.searchsorted(csr.indptr, k, side="right") - 1)
             return f"[{row // A}, {row % A}, {int(csr.indices[k])}]"
+
         _check_finite_nonneg(csr.data, "P", locate)
         csr.eliminate_zeros()
         return csr, S, A
@@ -269,8 +271,12 @@ class MDP:
     def with_geometry(self, geometry: Grid | None) -> MDP:
         """A copy carrying other plot geometry."""
         return MDP(
-            self.P, self.r, self.gamma, state_labels=self.state_labels,
-            action_labels=self.action_labels, geometry=geometry,
+            self.P,
+            self.r,
+            self.gamma,
+            state_labels=self.state_labels,
+            action_labels=self.action_labels,
+            geometry=geometry,
         )
 
     def _replace(self, **changes: Any) -> MDP:
@@ -326,7 +332,9 @@ class MDP:
                     f"{name} must hold integers in 0..{n - 1}, got {bad[:1].tolist() or v.dtype}"
                 )
         rows = xs.astype(np.int64) * self.n_actions + acts.astype(np.int64)
-        y = _sample_rows(self.P.indptr, self.P.indices, self._search_key, rows, gen.random(rows.size))
+        y = _sample_rows(
+            self.P.indptr, self.P.indices, self._search_key, rows, gen.random(rows.size)
+        )
         rew = self.r[xs, acts]
         if scalar:
             return int(y[0]), float(rew[0])
@@ -377,7 +385,7 @@ def require_discounted(mdp: MDP, method: str) -> None:
 
 @dataclass(frozen=True, init=False, eq=False)
 class POMDP:
-    """A finite POMDP: an :class:`MDP` plus observations ``O[y, a, z] = P(Z(t+1)=z | X(t+1)=y, A(t)=a)``.
+    """A finite POMDP: an :class:`MDP` plus ``O[y, a, z] = P(Z(t+1)=z | X(t+1)=y, A(t)=a)``.
 
     Parameters
     ----------
@@ -395,7 +403,9 @@ class POMDP:
     start: FloatArray
     observation_labels: tuple[str, ...]
 
-    def __init__(self, mdp: MDP, O: Any, *, start: Any = None, observation_labels: Any = None) -> None:
+    def __init__(
+        self, mdp: MDP, O: Any, *, start: Any = None, observation_labels: Any = None
+    ) -> None:
         if not isinstance(mdp, MDP):
             raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
         S, A = mdp.n_states, mdp.n_actions
@@ -429,7 +439,8 @@ class POMDP:
         object.__setattr__(self, "O", _readonly(arr))
         object.__setattr__(self, "start", _readonly(b0))
         object.__setattr__(
-            self, "observation_labels",
+            self,
+            "observation_labels",
             _labels(observation_labels, arr.shape[2], "observation_labels", "o"),
         )
 

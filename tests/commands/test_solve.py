@@ -17,8 +17,12 @@ from mdpkit.cli import main
 def test_text_output_has_the_handout_summary_and_the_policy(capsys):
     assert main(["solve", "stochastic"]) == 0
     out = capsys.readouterr().out
-    for line in ("Running value iteration... Done.", "Total running time:", "Total iterations:",
-                 "Average iteration time:"):
+    for line in (
+        "Running value iteration... Done.",
+        "Total running time:",
+        "Total iterations:",
+        "Average iteration time:",
+    ):
         assert line in out
     grid = out.split("NoOp):\n")[1].splitlines()[:4]
     assert grid[3].split()[3] == "○"
@@ -67,12 +71,20 @@ def test_bad_goals_argument(capsys):
 
 
 def test_real_subprocess_json_and_error():
-    ok = subprocess.run([sys.executable, "-m", "mdpkit.cli", "solve", "deterministic", "--json"],
-                        capture_output=True, text=True, check=False)
+    ok = subprocess.run(
+        [sys.executable, "-m", "mdpkit.cli", "solve", "deterministic", "--json"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert ok.returncode == 0, ok.stderr
     assert json.loads(ok.stdout)["policy"][15] == 4
-    bad = subprocess.run([sys.executable, "-m", "mdpkit.cli", "solve", "nowhere"],
-                         capture_output=True, text=True, check=False)
+    bad = subprocess.run(
+        [sys.executable, "-m", "mdpkit.cli", "solve", "nowhere"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert bad.returncode == 2 and "Traceback" not in bad.stderr and bad.stdout == ""
 
 

@@ -133,12 +133,16 @@ def test_solution_summary_and_timings():
     text = sol.summary()
     assert "Running value iteration... Done." in text
     assert f"Total iterations: {sol.iterations}." in text
-    assert sol.seconds > 0 and sol.seconds_per_iteration == pytest.approx(sol.seconds / sol.iterations)
+    assert sol.seconds > 0 and sol.seconds_per_iteration == pytest.approx(
+        sol.seconds / sol.iterations
+    )
 
 
 def test_callback_sees_every_sweep():
     seen = []
-    sol = mdpkit.value_iteration(worlds.lab("deterministic"), callback=lambda k, V, d: seen.append(d))
+    sol = mdpkit.value_iteration(
+        worlds.lab("deterministic"), callback=lambda k, V, d: seen.append(d)
+    )
     assert len(seen) == sol.iterations and seen[-1] * 19 < 1e-8
     steps = []
     pi = mdpkit.policy_iteration(worlds.lab("stochastic"), callback=lambda k, p, V: steps.append(k))

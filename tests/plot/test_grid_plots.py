@@ -83,7 +83,7 @@ def _stack(base):
     P = base.P.toarray()
     big = np.zeros((2 * S * A, 2 * S))
     for i in range(2):
-        big[i * S * A:(i + 1) * S * A, i * S:(i + 1) * S] = P
+        big[i * S * A : (i + 1) * S * A, i * S : (i + 1) * S] = P
     return sp.csr_array(big)
 
 

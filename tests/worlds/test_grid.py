@@ -133,8 +133,11 @@ def test_grid_errors(kwargs, message):
 
 
 def test_unknown_lab_world_lists_the_valid_ones():
-    with pytest.raises(MDPKitError, match="unknown world 'maze'; valid worlds: deterministic, "
-                                          "stochastic, hard_obstacle, soft_obstacle"):
+    with pytest.raises(
+        MDPKitError,
+        match="unknown world 'maze'; valid worlds: deterministic, "
+        "stochastic, hard_obstacle, soft_obstacle",
+    ):
         worlds.lab("maze")
 
 

@@ -18,12 +18,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Solve an MDP, print the handout-style summary and the policy on the grid.",
     )
     add_world_argument(p)
-    p.add_argument("--method", choices=("vi", "pi"), default="vi",
-                   help="value iteration (default) or policy iteration")
-    p.add_argument("--goals", metavar="G1,G2,...",
-                   help="visit these cells (lab labels, 1-based) in order, then stop (assignment 1.3)")
-    p.add_argument("--tol", type=float, default=1e-8,
-                   help="bound on max |V - V*| (default 1e-8)")
+    p.add_argument(
+        "--method",
+        choices=("vi", "pi"),
+        default="vi",
+        help="value iteration (default) or policy iteration",
+    )
+    p.add_argument(
+        "--goals",
+        metavar="G1,G2,...",
+        help="visit these cells (lab labels, 1-based) in order, then stop (assignment 1.3)",
+    )
+    p.add_argument("--tol", type=float, default=1e-8, help="bound on max |V - V*| (default 1e-8)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--plot", metavar="FILE.png", help="write the policy drawn on the grid")
     p.set_defaults(run=_run)
@@ -67,27 +73,32 @@ def _run(args: argparse.Namespace) -> int:
         title = f"{args.world}: optimal policy ({args.method.upper()})"
         plot.save(plot.policy(mdp, sol.policy, title=title), plot_path)
     if args.json:
-        emit_json({
-            "world": args.world,
-            "goals": None if args.goals is None else parse_goals(args.goals),
-            "method": sol.method,
-            "n_states": mdp.n_states,
-            "n_actions": mdp.n_actions,
-            "gamma": mdp.gamma,
-            "V": sol.V,
-            "Q": sol.Q,
-            "policy": sol.policy,
-            "iterations": sol.iterations,
-            "seconds": sol.seconds,
-            "seconds_per_iteration": sol.seconds_per_iteration,
-            "residual": sol.residual,
-            "converged": sol.converged,
-            "plot": None if plot_path is None else str(plot_path),
-        })
+        emit_json(
+            {
+                "world": args.world,
+                "goals": None if args.goals is None else parse_goals(args.goals),
+                "method": sol.method,
+                "n_states": mdp.n_states,
+                "n_actions": mdp.n_actions,
+                "gamma": mdp.gamma,
+                "V": sol.V,
+                "Q": sol.Q,
+                "policy": sol.policy,
+                "iterations": sol.iterations,
+                "seconds": sol.seconds,
+                "seconds_per_iteration": sol.seconds_per_iteration,
+                "residual": sol.residual,
+                "converged": sol.converged,
+                "plot": None if plot_path is None else str(plot_path),
+            }
+        )
         return 0
-    print(f"World: {args.world}" + (f", goals {args.goals}" if args.goals else "")
-          + f" ({mdp.n_states} states, {mdp.n_actions} actions, nnz(P) = {mdp.nnz}, "
-          f"gamma = {mdp.gamma:g})")
+    print(
+        f"World: {args.world}"
+        + (f", goals {args.goals}" if args.goals else "")
+        + f" ({mdp.n_states} states, {mdp.n_actions} actions, nnz(P) = {mdp.nnz}, "
+        f"gamma = {mdp.gamma:g})"
+    )
     print(sol.summary())
     print(f"Bellman residual: {sol.residual:.3g} (tolerance: max |V - V*| <= {args.tol:g})")
     print()

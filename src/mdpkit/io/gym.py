@@ -19,9 +19,7 @@ TERMINAL_LABEL = "terminal"
 def _space_size(space: Any, name: str) -> int:
     n = getattr(space, "n", None)
     if not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValidationError(
-            f"env.{name} must be a Discrete space, got {type(space).__name__}"
-        )
+        raise ValidationError(f"env.{name} must be a Discrete space, got {type(space).__name__}")
     return int(n)
 
 

@@ -53,7 +53,7 @@ def row_max(Q: FloatArray) -> FloatArray:
 
 
 def greedy(Q: FloatArray, tol: float = 0.0) -> IntArray:
-    """Greedy actions of ``Q`` ``(S, A)``: the lowest action index within ``tol`` of the row maximum.
+    """Greedy actions of ``Q`` ``(S, A)``: the lowest action within ``tol`` of the row maximum.
 
     ``tol`` absorbs round-off so that actions tied in exact arithmetic break toward the
     lowest index deterministically.

@@ -88,6 +88,12 @@ def policy_iteration(
         )
     residual = float(np.max(np.abs(Q.max(axis=1) - V)))
     return Solution(
-        V=V, Q=Q, policy=greedy(Q, 2 * tol), iterations=k, seconds=seconds,
-        residual=residual, converged=converged, method="policy_iteration",
+        V=V,
+        Q=Q,
+        policy=greedy(Q, 2 * tol),
+        iterations=k,
+        seconds=seconds,
+        residual=residual,
+        converged=converged,
+        method="policy_iteration",
     )

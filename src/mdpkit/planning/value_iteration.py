@@ -94,6 +94,12 @@ def value_iteration(
         )
     residual = float(np.max(np.abs(row_max(Q) - V)))
     return Solution(
-        V=V, Q=Q, policy=greedy(Q, 2 * tol), iterations=k, seconds=seconds,
-        residual=residual, converged=converged, method="value_iteration",
+        V=V,
+        Q=Q,
+        policy=greedy(Q, 2 * tol),
+        iterations=k,
+        seconds=seconds,
+        residual=residual,
+        converged=converged,
+        method="value_iteration",
     )

@@ -41,7 +41,9 @@ def _geometry(mdp: MDP) -> Grid:
     return mdp.geometry
 
 
-def grid_axes(n_panels: int, ax: Any = None, *, panel_size: float = 3.6) -> tuple[Figure, list[Axes]]:
+def grid_axes(
+    n_panels: int, ax: Any = None, *, panel_size: float = 3.6
+) -> tuple[Figure, list[Axes]]:
     """A figure with ``n_panels`` axes side by side, or the caller's axes (one per panel)."""
     if ax is None:
         fig = Figure(figsize=(panel_size * n_panels + 0.4, panel_size + 0.5), layout="constrained")
@@ -71,14 +73,26 @@ def _draw_cells(ax: Axes, geo: Grid, stage: int, fill: dict[tuple[int, int], Any
             ax.add_patch(Rectangle((j, i), 1, 1, facecolor=color, edgecolor="#555555", lw=1.0))
     if fill is not None:
         for i, j in goals:
-            ax.add_patch(Rectangle((j + 0.04, i + 0.04), 0.92, 0.92, fill=False,
-                                   edgecolor="#2a8a2a", lw=2.5))
+            ax.add_patch(
+                Rectangle((j + 0.04, i + 0.04), 0.92, 0.92, fill=False, edgecolor="#2a8a2a", lw=2.5)
+            )
         for i, j in geo.cells_of("~"):
-            ax.add_patch(Rectangle((j + 0.04, i + 0.04), 0.92, 0.92, fill=False,
-                                   edgecolor=PUDDLE, lw=2.5, ls="--"))
+            ax.add_patch(
+                Rectangle(
+                    (j + 0.04, i + 0.04), 0.92, 0.92, fill=False, edgecolor=PUDDLE, lw=2.5, ls="--"
+                )
+            )
     for x, (i, j) in enumerate(geo.cells):
-        ax.text(j + 0.06, i + 0.08, str(x + 1), fontsize=7, ha="left", va="top", color="#333333",
-                bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.8})
+        ax.text(
+            j + 0.06,
+            i + 0.08,
+            str(x + 1),
+            fontsize=7,
+            ha="left",
+            va="top",
+            color="#333333",
+            bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.8},
+        )
     ax.set_xlim(0, geo.n_cols)
     ax.set_ylim(geo.n_rows, 0)
     ax.set_aspect("equal")
@@ -115,14 +129,23 @@ def policy(mdp: MDP, policy: Any, ax: Any = None, *, title: str | None = None) -
                 if a < mdp.n_actions and p[a] > 1e-9:
                     length = 0.36 * p[a]
                     back = 0.5 * length if p[a] > 1 - 1e-9 else 0.0
-                    a_x.add_patch(FancyArrow(
-                        cx - dx * back, cy - dy * back, dx * length, dy * length, width=0.05, head_width=0.17,
-                        head_length=min(0.13, length * 0.9), length_includes_head=True,
-                        color=color,
-                    ))
+                    a_x.add_patch(
+                        FancyArrow(
+                            cx - dx * back,
+                            cy - dy * back,
+                            dx * length,
+                            dy * length,
+                            width=0.05,
+                            head_width=0.17,
+                            head_length=min(0.13, length * 0.9),
+                            length_includes_head=True,
+                            color=color,
+                        )
+                    )
             if mdp.n_actions > 4 and p[4] > 1e-9:
-                a_x.add_patch(Circle((cx, cy), 0.07 + 0.09 * p[4], fill=False, lw=2.2,
-                                     edgecolor=color))
+                a_x.add_patch(
+                    Circle((cx, cy), 0.07 + 0.09 * p[4], fill=False, lw=2.2, edgecolor=color)
+                )
         t = _stage_title(geo, stage, title)
         if t:
             a_x.set_title(t, fontsize=10)
@@ -162,14 +185,21 @@ def values(
     cm = colormaps[cmap]
     S = geo.n_cells
     for stage, a_x in enumerate(axes):
-        vals = arr[stage * S:(stage + 1) * S]
+        vals = arr[stage * S : (stage + 1) * S]
         fill = {(int(i), int(j)): cm(norm(v)) for (i, j), v in zip(geo.cells, vals, strict=True)}
         _draw_cells(a_x, geo, stage, fill)
         if annotate:
             for (i, j), v in zip(geo.cells, vals, strict=True):
                 shade = norm(v)
-                a_x.text(j + 0.5, i + 0.55, fmt.format(v), ha="center", va="center", fontsize=8,
-                         color="white" if shade < 0.55 else "black")
+                a_x.text(
+                    j + 0.5,
+                    i + 0.55,
+                    fmt.format(v),
+                    ha="center",
+                    va="center",
+                    fontsize=8,
+                    color="white" if shade < 0.55 else "black",
+                )
         t = _stage_title(geo, stage, title)
         if t:
             a_x.set_title(t, fontsize=10)

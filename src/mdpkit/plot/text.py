@@ -18,7 +18,9 @@ SYMBOLS = ("↑", "↓", "→", "←", "○")
 def _panels(mdp: MDP, cell_text: list[str], width: int) -> str:
     geo = mdp.geometry
     if geo is None:
-        return "\n".join(f"{lab:>6}  {t}" for lab, t in zip(mdp.state_labels, cell_text, strict=True))
+        return "\n".join(
+            f"{lab:>6}  {t}" for lab, t in zip(mdp.state_labels, cell_text, strict=True)
+        )
     S = geo.n_cells
     blocks: list[list[str]] = []
     for stage in range(geo.n_stages):
@@ -33,7 +35,9 @@ def _panels(mdp: MDP, cell_text: list[str], width: int) -> str:
                     cells.append(cell_text[stage * S + x].center(width))
             lines.append(" ".join(cells))
         if geo.n_stages > 1:
-            head = geo.stage_titles[stage] if stage < len(geo.stage_titles) else f"stage {stage + 1}"
+            head = (
+                geo.stage_titles[stage] if stage < len(geo.stage_titles) else f"stage {stage + 1}"
+            )
             lines.insert(0, head)
         w = max(len(line) for line in lines)
         blocks.append([line.ljust(w) for line in lines])

@@ -81,9 +81,7 @@ def grid(
             raise ValidationError(f"{name} is {v!r}, expected a probability >= 0")
     total = success + fail + slip
     if abs(total - 1.0) > 1e-9:
-        raise ValidationError(
-            f"success + fail + slip = {total:.10g}, expected 1 (tolerance 1e-09)"
-        )
+        raise ValidationError(f"success + fail + slip = {total:.10g}, expected 1 (tolerance 1e-09)")
     n_rows, n_cols = len(rows), len(rows[0])
     cells = np.array(
         [(i, j) for j in range(n_cols) for i in range(n_rows) if rows[i][j] != "#"], dtype=np.int64
@@ -131,7 +129,9 @@ def grid(
     geometry = Grid(layout=rows, cells=cells)
     cells.flags.writeable = False
     return MDP(
-        P, r, gamma,
+        P,
+        r,
+        gamma,
         state_labels=[str(x + 1) for x in range(S)],
         action_labels=ACTIONS,
         geometry=geometry,

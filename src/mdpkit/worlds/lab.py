@@ -18,7 +18,7 @@ LAB_WORLDS: tuple[str, ...] = tuple(LAYOUTS)
 
 
 def lab(name: str) -> MDP:
-    """One of the lab's worlds: ``'deterministic' | 'stochastic' | 'hard_obstacle' | 'soft_obstacle'``.
+    """A lab world: ``'deterministic' | 'stochastic' | 'hard_obstacle' | 'soft_obstacle'``.
 
     All use ``gamma = 0.95`` and the goal reward ``r[goal, NoOp] = 1``; every world but
     ``deterministic`` uses the noise model 0.65 / 0.15 / 0.20.
