@@ -4,6 +4,16 @@ from __future__ import annotations
 
 from mdpkit import io, worlds
 from mdpkit.errors import ConvergenceWarning, MDPKitError, ParseError, SolverError, ValidationError
+from mdpkit.irl import (
+    LPIRLResult,
+    MaxEntIRLResult,
+    lp_irl,
+    lp_irl_result,
+    maxent_irl,
+    maxent_irl_result,
+    ml_irl,
+    sample_demonstrations,
+)
 from mdpkit.model import MDP, POMDP, Grid
 from mdpkit.planning import (
     Solution,
@@ -21,14 +31,22 @@ __all__ = [
     "POMDP",
     "ConvergenceWarning",
     "Grid",
+    "LPIRLResult",
+    "MaxEntIRLResult",
     "MDPKitError",
     "ParseError",
     "Solution",
     "SolverError",
     "ValidationError",
     "evaluate_policy",
+    "lp_irl",
+    "lp_irl_result",
+    "maxent_irl",
+    "maxent_irl_result",
+    "ml_irl",
     "policy_iteration",
     "q_from_v",
+    "sample_demonstrations",
     "solve",
     "value_iteration",
     "io",

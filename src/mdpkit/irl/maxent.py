@@ -1,0 +1,352 @@
+r"""Maximum-entropy IRL from state/action demonstrations (Ziebart et al. 2008, 2010).
+
+The model. A reward linear in features, :math:`r_\theta(x, a) = \phi(x, a)^\top \theta`, and the
+discounted *soft* Bellman equation with inverse temperature :math:`\eta`,
+
+.. math::
+    Q_\theta(x, a) = r_\theta(x, a) + \gamma \sum_y P(x, a, y) V_\theta(y), \qquad
+    V_\theta(x) = \frac1\eta \log \sum_a e^{\eta Q_\theta(x, a)},
+
+whose solution defines the maximum-causal-entropy policy
+:math:`\pi_\theta(a \mid x) = e^{\eta (Q_\theta(x, a) - V_\theta(x))}` (Ziebart, Bagnell &
+Dey 2010, discounted infinite-horizon form). For state/action pairs
+:math:`\mathcal D = \{(x_i, a_i)\}` (rather than whole trajectories) the estimate maximises the
+average log-likelihood of the pairs under that policy, with a Gaussian prior,
+
+.. math::
+    L(\theta) = \frac1n \sum_i \eta\,\bigl(Q_\theta(x_i, a_i) - V_\theta(x_i)\bigr)
+    - \frac{\ell_2}2 \|\theta\|^2 .
+
+The gradient. Differentiating the fixed point (:math:`dV = \Pi\,dQ`, :math:`dQ = \Phi\,d\theta
++ \gamma P\,dV`, with :math:`\Pi` the soft policy) gives
+
+.. math::
+    \nabla L = \frac\eta n \Bigl[\Phi^\top N + \Phi_\pi^\top (I - \gamma P_\pi)^{-\top}
+    (\gamma P^\top N - N_X)\Bigr] - \ell_2 \theta ,
+
+with :math:`N` the pair counts, :math:`N_X` the state counts and :math:`\Phi_\pi = \Pi\Phi`.
+This is MaxEnt IRL's "empirical minus expected feature counts": the discounted feature
+visitation of (one demonstrated step, then the soft policy) minus that of the soft policy from
+the demonstrated states. One sparse LU of :math:`(I - \gamma P_\pi)` per gradient.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.optimize import minimize
+
+from mdpkit._typing import FloatArray
+from mdpkit.errors import ConvergenceWarning, ValidationError
+from mdpkit.irl.demonstrations import check_eta, demo_counts
+from mdpkit.model import MDP, require_discounted
+
+__all__ = ["MaxEntIRLResult", "maxent_irl", "maxent_irl_result", "soft_bellman"]
+
+#: Tolerance and step limit of the inner soft Bellman solves.
+_SOFT_TOL = 1e-11
+_SOFT_MAX_ITER = 100
+
+
+@dataclass(frozen=True)
+class MaxEntIRLResult:
+    r"""The maximum-entropy IRL estimate and its fit.
+
+    Attributes
+    ----------
+    r : (S, A) float array
+        The recovered reward :math:`r_\theta(x, a) = \phi(x, a)^\top \theta` (constant over
+        actions for state features).
+    theta : (K,) float array
+        The feature weights.
+    policy : (S, A) float array
+        The soft-optimal policy :math:`\pi_\theta` under the recovered reward.
+    V : (S,) float array
+        The soft values :math:`V_\theta`.
+    log_likelihood : float
+        The average log-likelihood :math:`\frac1n \sum_i \log \pi_\theta(a_i \mid x_i)`
+        (without the prior term).
+    iterations : int
+        L-BFGS iterations.
+    evaluations : int
+        Objective and gradient evaluations (one soft Bellman solve each).
+    converged : bool
+        Whether L-BFGS met its tolerance.
+    message : str
+        The optimiser's message.
+    seconds : float
+        Wall-clock time.
+    """
+
+    r: FloatArray
+    theta: FloatArray
+    policy: FloatArray
+    V: FloatArray
+    log_likelihood: float
+    iterations: int
+    evaluations: int
+    converged: bool
+    message: str
+    seconds: float
+
+
+def _soft_backup(
+    mdp: MDP, R: FloatArray, V: FloatArray, eta: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """One soft Bellman backup: ``(Q, V_new, log_pi)``."""
+    Q = R + mdp.gamma * (mdp.P @ V).reshape(mdp.n_states, mdp.n_actions)
+    m = Q.max(axis=1)
+    V_new = m + np.log(np.exp(eta * (Q - m[:, None])).sum(axis=1)) / eta
+    return Q, V_new, eta * (Q - V_new[:, None])
+
+
+def _chain(mdp: MDP, pi: FloatArray) -> sp.csc_array:
+    """``I - gamma P_pi`` (CSC) for a valid ``(S, A)`` policy, without re-validating it."""
+    S, A = mdp.n_states, mdp.n_actions
+    Pi = sp.csr_array(
+        (pi.reshape(-1), np.arange(S * A), np.arange(0, S * A + 1, A)), shape=(S, S * A)
+    )
+    return sp.csc_array(sp.identity(S, format="csc") - mdp.gamma * (Pi @ mdp.P))
+
+
+def _solve_soft(
+    mdp: MDP, R: FloatArray, eta: float, V0: FloatArray | None, tol: float, max_iter: int
+) -> tuple[FloatArray, FloatArray, FloatArray, bool]:
+    """Soft policy iteration; ``(V, Q, log_pi, converged)`` with ``log_pi = eta (Q - V)``."""
+    S = mdp.n_states
+    V = np.zeros(S) if V0 is None else np.array(V0, dtype=np.float64)
+    converged = False
+    for _ in range(max_iter):
+        Q, V_new, log_pi = _soft_backup(mdp, R, V, eta)
+        if np.max(np.abs(V_new - V)) < tol:
+            converged = True
+            break
+        pi = np.exp(log_pi)
+        reward = np.sum(pi * (R - log_pi / eta), axis=1)
+        V = spla.splu(_chain(mdp, pi)).solve(reward)
+    Q, V, log_pi = _soft_backup(mdp, R, V_new, eta)
+    return V, Q, log_pi, converged
+
+
+def soft_bellman(
+    mdp: MDP,
+    r: Any,
+    eta: float,
+    *,
+    V0: FloatArray | None = None,
+    tol: float = 1e-10,
+    max_iter: int = 200,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    r"""Solve the soft Bellman equation for a reward ``(S, A)``; return ``(V, Q, policy)``.
+
+    :math:`V(x) = \frac1\eta \log \sum_a \exp(\eta Q(x, a))`, :math:`Q = r + \gamma P V`,
+    by soft policy iteration: evaluate the current soft policy :math:`\pi` exactly,
+    :math:`(I - \gamma P_\pi) V = \sum_a \pi (r - \frac1\eta \log \pi)` (sparse LU), then
+    set :math:`\pi \propto e^{\eta Q}`. This is Newton's method on the smooth Bellman
+    equation: a handful of steps, each one factorisation plus ``O(nnz(P) + S A)``. Stops when
+    the sup-norm soft Bellman residual is below ``tol``; otherwise warns
+    (:class:`~mdpkit.errors.ConvergenceWarning`). ``policy`` is :math:`e^{\eta (Q - V)}`.
+    """
+    if not isinstance(mdp, MDP):
+        raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
+    require_discounted(mdp, "soft_bellman")
+    e = check_eta(eta, allow_zero=False)
+    R = np.asarray(r)
+    S, A = mdp.n_states, mdp.n_actions
+    if not np.issubdtype(R.dtype, np.number) or np.issubdtype(R.dtype, np.complexfloating):
+        raise ValidationError(f"r must be a real numeric array, got dtype {R.dtype}")
+    R = R.astype(np.float64)
+    if R.shape == (S,):
+        R = np.repeat(R[:, None], A, axis=1)
+    if R.shape != (S, A) or not np.all(np.isfinite(R)):
+        raise ValidationError(f"r must be a finite array of shape (S, A) = ({S}, {A}) or (S,)")
+    V, Q, log_pi, converged = _solve_soft(mdp, R, e, V0, tol, max_iter)
+    if not converged:
+        warnings.warn(f"soft_bellman stopped at max_iter={max_iter}", ConvergenceWarning,
+                      stacklevel=2)
+    pi = np.exp(log_pi)
+    return V, Q, pi / pi.sum(axis=1, keepdims=True)
+
+
+def _features(mdp: MDP, features: Any) -> FloatArray:
+    """Features as ``(S*A, K)``: state features ``(S, K)`` are repeated over the actions."""
+    S, A = mdp.n_states, mdp.n_actions
+    if features is None:
+        return np.repeat(np.eye(S), A, axis=0)
+    phi = np.asarray(features)
+    if not np.issubdtype(phi.dtype, np.number) or np.issubdtype(phi.dtype, np.complexfloating):
+        raise ValidationError(f"features must be a real numeric array, got dtype {phi.dtype}")
+    phi = phi.astype(np.float64)
+    if phi.ndim == 2 and phi.shape[0] == S and phi.shape[1] > 0:
+        out = np.repeat(phi, A, axis=0)
+    elif phi.ndim == 3 and phi.shape[:2] == (S, A) and phi.shape[2] > 0:
+        out = phi.reshape(S * A, -1)
+    else:
+        raise ValidationError(
+            f"features must have shape (S, K) = ({S}, K) or (S, A, K) = ({S}, {A}, K) with "
+            f"K >= 1, got {phi.shape}"
+        )
+    if not np.all(np.isfinite(out)):
+        raise ValidationError("features hold a non-finite entry")
+    return out
+
+
+def _number(value: Any, name: str, *, positive: bool) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValidationError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(v) or v < 0 or (positive and v == 0):
+        raise ValidationError(
+            f"{name} is {value!r}, expected a finite number {'> 0' if positive else '>= 0'}"
+        )
+    return v
+
+
+def _objective(
+    mdp: MDP, Phi: FloatArray, N: FloatArray, eta: float, l2: float, theta: FloatArray,
+    V0: FloatArray | None,
+) -> tuple[float, FloatArray, FloatArray]:
+    """``(-L(theta), -grad L(theta), V_theta)`` for features ``Phi`` (S*A, K), counts ``N`` (S, A).
+
+    The gradient is the adjoint formula of the module docstring: one transposed sparse solve.
+    """
+    S, A = mdp.n_states, mdp.n_actions
+    n = float(N.sum())
+    R = (Phi @ theta).reshape(S, A)
+    V, _, log_pi, _ = _solve_soft(mdp, R, eta, V0, _SOFT_TOL, _SOFT_MAX_ITER)
+    pi = np.exp(log_pi)
+    N_flat = N.reshape(-1)
+    ll = float(N_flat @ log_pi.reshape(-1)) / n
+    back = mdp.gamma * (mdp.P.T @ N_flat)
+    w = spla.splu(_chain(mdp, pi)).solve(back - N.sum(axis=1), trans="T")
+    Phi_pi = (pi.reshape(S, A, 1) * Phi.reshape(S, A, -1)).sum(axis=1)
+    grad = eta / n * (Phi.T @ N_flat + Phi_pi.T @ w) - l2 * theta
+    return -(ll - 0.5 * l2 * float(theta @ theta)), -grad, V
+
+
+def maxent_irl_result(
+    mdp: MDP,
+    demos: Any,
+    eta: float,
+    *,
+    features: Any = None,
+    l2: float = 1e-3,
+    tol: float = 1e-6,
+    max_iter: int = 500,
+) -> MaxEntIRLResult:
+    r"""Maximum-entropy IRL: the reward whose soft-optimal policy best explains ``demos``.
+
+    Maximises :math:`L(\theta)` of :mod:`mdpkit.irl.maxent` (the likelihood of the demonstrated
+    pairs under the maximum-causal-entropy policy, plus a Gaussian prior) with L-BFGS-B
+    (:func:`scipy.optimize.minimize`), using the exact gradient obtained by differentiating the
+    soft Bellman fixed point. Cost per evaluation: one :func:`soft_bellman` solve (a few sparse
+    LUs of :math:`I - \gamma P_\pi`) plus one transposed solve and ``O(nnz(P) K + S A K)``.
+
+    Parameters
+    ----------
+    mdp : MDP
+        Gives ``P`` and ``gamma``; its reward is not used.
+    demos : (states, actions)
+        Equal-length integer arrays, e.g. from :func:`sample_demonstrations`; at least one pair.
+    eta : float
+        Inverse temperature :math:`\eta > 0` of the soft Bellman equation (the demonstrator's
+        confidence, as in :func:`ml_irl`).
+    features : (S, K) or (S, A, K) array, keyword-only
+        State (or state-action) features; one-hot state features ``eye(S)`` by default, so that
+        ``theta`` is the state reward itself.
+    l2 : float, keyword-only
+        Weight of the Gaussian prior; it also fixes the constant that a state reward is only
+        determined up to.
+    tol : float, keyword-only
+        L-BFGS-B's gradient tolerance.
+    max_iter : int, keyword-only
+        At most this many L-BFGS iterations; if reached, ``converged=False`` and a
+        :class:`~mdpkit.errors.ConvergenceWarning` is issued.
+
+    Returns
+    -------
+    MaxEntIRLResult
+
+    References
+    ----------
+    B. Ziebart, A. Maas, J. A. Bagnell, A. Dey, "Maximum entropy inverse reinforcement
+    learning", AAAI 2008. B. Ziebart, J. A. Bagnell, A. Dey, "Modeling interaction via the
+    principle of maximum causal entropy", ICML 2010.
+    """
+    start = time.perf_counter()
+    if not isinstance(mdp, MDP):
+        raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
+    require_discounted(mdp, "maxent_irl")
+    e = check_eta(eta, allow_zero=False)
+    weight = _number(l2, "l2", positive=False)
+    gtol = _number(tol, "tol", positive=True)
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise ValidationError(f"max_iter is {max_iter!r}, expected an integer >= 1")
+    N = demo_counts(mdp, demos)
+    if N.sum() == 0:
+        raise ValidationError("demos is empty: maxent_irl needs at least one state/action pair")
+    Phi = _features(mdp, features)
+    cache: dict[str, Any] = {"V": None, "evals": 0}
+
+    def fun(theta: FloatArray) -> tuple[float, FloatArray]:
+        value, grad, cache["V"] = _objective(mdp, Phi, N, e, weight, theta, cache["V"])
+        cache["evals"] += 1
+        return value, grad
+
+    opt = minimize(
+        fun, np.zeros(Phi.shape[1]), jac=True, method="L-BFGS-B",
+        options={"gtol": gtol, "maxiter": int(max_iter)},
+    )
+    theta = np.asarray(opt.x, dtype=np.float64)
+    R = (Phi @ theta).reshape(mdp.n_states, mdp.n_actions)
+    V, _, log_pi, _ = _solve_soft(mdp, R, e, cache["V"], _SOFT_TOL, _SOFT_MAX_ITER)
+    pi = np.exp(log_pi)
+    pi /= pi.sum(axis=1, keepdims=True)
+    converged = bool(opt.success)
+    if not converged:
+        warnings.warn(f"maxent_irl: L-BFGS-B stopped: {opt.message}", ConvergenceWarning,
+                      stacklevel=2)
+    return MaxEntIRLResult(
+        r=R,
+        theta=theta,
+        policy=pi,
+        V=V,
+        log_likelihood=float(np.sum(N * log_pi)) / float(N.sum()),
+        iterations=int(opt.nit),
+        evaluations=int(cache["evals"]),
+        converged=converged,
+        message=str(opt.message),
+        seconds=time.perf_counter() - start,
+    )
+
+
+def maxent_irl(
+    mdp: MDP,
+    demos: Any,
+    eta: float,
+    *,
+    features: Any = None,
+    l2: float = 1e-3,
+    tol: float = 1e-6,
+    max_iter: int = 500,
+) -> FloatArray:
+    r"""The maximum-entropy IRL reward ``(S, A)`` (see :func:`maxent_irl_result`).
+
+    Examples
+    --------
+    >>> from mdpkit import worlds, sample_demonstrations, policy_iteration
+    >>> m = worlds.lab("deterministic")
+    >>> r = maxent_irl(m, sample_demonstrations(m, 800, 10.0, rng=0), 10.0)
+    >>> r.shape, int(r[:, 0].argmax())
+    ((16, 5), 15)
+    """
+    return maxent_irl_result(
+        mdp, demos, eta, features=features, l2=l2, tol=tol, max_iter=max_iter
+    ).r

@@ -1,0 +1,132 @@
+"""The inverse-RL figure: true and recovered rewards on the grid, and the induced policy."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, FancyArrow, Rectangle
+
+from mdpkit._typing import FloatArray
+from mdpkit.errors import ValidationError
+from mdpkit.model import MDP
+from mdpkit.planning.solve import solve
+from mdpkit.plot.grid import grid_axes, policy, values
+
+__all__ = ["irl_comparison", "optimal_action_sets"]
+
+#: Colour of the tied alternatives drawn beside the chosen action.
+TIED = "#7f9fd4"
+#: Arrow direction ``(dx, dy)`` of N, S, E, W on the grid (y grows downward).
+_DIRECTIONS = ((0.0, -1.0), (0.0, 1.0), (1.0, 0.0), (-1.0, 0.0))
+
+#: Frame colour of the states whose induced action is not optimal for the true reward.
+MISMATCH = "#f08c00"
+
+
+def optimal_action_sets(Q: FloatArray, tol: float = 1e-9) -> FloatArray:
+    """``(S, A)`` policy spreading each state's probability evenly over its tied best actions.
+
+    An action is "tied best" when its ``Q`` is within ``tol`` of the row maximum.
+    """
+    best = Q >= Q.max(axis=1, keepdims=True) - tol
+    return best / best.sum(axis=1, keepdims=True)
+
+
+def _tied_glyph(ax: Any, a: int, cx: float, cy: float) -> None:
+    """A light arrow from the cell centre (a move) or a dashed ring (NoOp, or any other action)."""
+    if a < len(_DIRECTIONS):
+        dx, dy = _DIRECTIONS[a]
+        ax.add_patch(FancyArrow(cx + 0.12 * dx, cy + 0.12 * dy, 0.26 * dx, 0.26 * dy, width=0.04,
+                                head_width=0.14, head_length=0.1, length_includes_head=True,
+                                color=TIED))
+    else:
+        ax.add_patch(Circle((cx, cy), 0.25, fill=False, lw=1.8, ls="--", edgecolor=TIED))
+
+
+def _state_map(mdp: MDP, r: Any, name: str) -> tuple[FloatArray, bool]:
+    """A reward as one number per state, ``max_a r(x, a)``; also whether it varied over actions."""
+    arr = np.asarray(r, dtype=np.float64)
+    if arr.shape == (mdp.n_states,):
+        return arr, False
+    if arr.shape != (mdp.n_states, mdp.n_actions):
+        raise ValidationError(
+            f"{name} must have shape (S,) = ({mdp.n_states},) or (S, A) = "
+            f"({mdp.n_states}, {mdp.n_actions}), got {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ValidationError(f"{name} holds a non-finite entry")
+    varies = bool(np.any(arr.max(axis=1) - arr.min(axis=1) > 1e-12))
+    return arr.max(axis=1), varies
+
+
+def irl_comparison(
+    mdp: MDP,
+    r: Any,
+    ax: Any = None,
+    *,
+    title: str | None = None,
+    tol: float = 1e-9,
+) -> Figure:
+    """Three grid panels: the true reward, the recovered reward, and the policy it induces.
+
+    The first two are heat maps of ``max_a r(x, a)`` (a state reward is drawn as is), each with
+    its own colour scale. The third draws the optimal policy under the recovered reward (dark,
+    ties toward the lowest index) and, in light blue, every other action tied with it (``Q``
+    within ``tol`` of the best): the ties that a state-only reward leaves, e.g. NoOp against
+    the wall-bumping moves at the goal, or stepping into the puddle beside it, show. States
+    where the recovered reward's policy (ties toward the lowest index) takes an action that is
+    not optimal for the true reward get an orange frame.
+
+    Parameters
+    ----------
+    mdp : MDP
+        The model with its true reward; needs grid geometry (one stage).
+    r : (S,) or (S, A) array
+        The recovered reward.
+    ax : sequence of three Axes, optional
+        Draw into these instead of a new figure.
+    title : str, optional
+        Figure title.
+    tol : float
+        Tie tolerance on ``Q``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    geo = mdp.geometry
+    if geo is None or geo.n_stages != 1:
+        raise ValidationError("irl_comparison draws single-stage grid worlds (mdpkit.worlds.grid)")
+    true_map, true_varies = _state_map(mdp, mdp.r, "the true reward")
+    rec_map, rec_varies = _state_map(mdp, r, "r")
+    recovered = mdp.with_reward(r)
+    sol = solve(recovered)
+    Q_true = solve(mdp).Q
+    fig, axes = grid_axes(3, ax)
+    values(mdp, true_map, ax=axes[0],
+           title="true reward" + (" (max over actions)" if true_varies else ""))
+    values(mdp, rec_map, ax=axes[1],
+           title="recovered reward" + (" (max over actions)" if rec_varies else ""))
+    sets = optimal_action_sets(sol.Q, tol)
+    policy(mdp, sol.policy, ax=axes[2], title="policy under recovered reward")
+    for x, (i, j) in enumerate(geo.cells):
+        for a in np.flatnonzero(sets[x] > 0):
+            if a != sol.policy[x]:
+                _tied_glyph(axes[2], int(a), float(j) + 0.5, float(i) + 0.5)
+    taken = Q_true[np.arange(mdp.n_states), sol.policy]
+    differ = np.flatnonzero(taken < Q_true.max(axis=1) - tol)
+    for state in differ:
+        row, col = (int(v) for v in geo.cells[state])
+        axes[2].add_patch(Rectangle((col + 0.05, row + 0.05), 0.9, 0.9, fill=False,
+                                    edgecolor=MISMATCH, lw=3.0))
+    n_ties = int(np.count_nonzero((sets > 0).sum(axis=1) > 1))
+    axes[2].set_xlabel(
+        f"light: tied actions ({n_ties} states)\n"
+        f"orange: not optimal for the true reward ({differ.size} states)",
+        fontsize=8,
+    )
+    if title:
+        fig.suptitle(title)
+    return fig
