@@ -172,9 +172,17 @@ def test_step_scalar_form_and_reproducibility():
     assert np.all(m.dense_P()[xs, acts, y1] > 0)
 
 
+def test_step_accepts_column_vectors_and_empty_batches():
+    m = worlds.lab("stochastic")
+    y, rew = m.step(np.zeros((4, 1), int), np.ones((4, 1), int), 0)
+    assert y.shape == (4, 1) and rew.shape == (4, 1)
+    y, rew = m.step([], [], 0)
+    assert y.shape == (0,) and rew.shape == (0,)
+
+
 def test_step_errors():
     m = worlds.lab("deterministic")
-    with pytest.raises(MDPKitError, match="equal-length"):
+    with pytest.raises(MDPKitError, match="arrays of equal shape"):
         m.step(np.array([0, 1]), np.array([0]), 0)
     with pytest.raises(MDPKitError, match=r"x must hold integers in 0..15"):
         m.step(16, 0, 0)

@@ -14,6 +14,7 @@ from mdpkit.irl import (
     ml_irl,
     sample_demonstrations,
 )
+from mdpkit.learning import EpsilonGreedy, Estimate, q_learning, rtdp, td0, td_lambda
 from mdpkit.model import MDP, POMDP, Grid
 from mdpkit.planning import (
     Solution,
@@ -30,6 +31,8 @@ __all__ = [
     "MDP",
     "POMDP",
     "ConvergenceWarning",
+    "EpsilonGreedy",
+    "Estimate",
     "Grid",
     "LPIRLResult",
     "MaxEntIRLResult",
@@ -46,8 +49,12 @@ __all__ = [
     "ml_irl",
     "policy_iteration",
     "q_from_v",
+    "q_learning",
+    "rtdp",
     "sample_demonstrations",
     "solve",
+    "td0",
+    "td_lambda",
     "value_iteration",
     "io",
     "worlds",

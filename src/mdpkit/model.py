@@ -310,35 +310,43 @@ class MDP:
         return _readonly(key)
 
     def step(self, x: Any, a: Any, rng: Any) -> tuple[Any, Any]:
-        """Sample ``(y, reward)`` for one pair or for equal-length arrays of states and actions.
+        """Sample ``(y, reward)`` for one pair or for arrays of states and actions [``MDPStep``].
 
-        ``y ~ P[x, a, :]`` by inverse-CDF search inside CSR row ``x*A + a``, vectorised over the
-        batch; ``reward = r[x, a]`` (rewards are deterministic in mdpkit). Cost ``O(n log k)``
-        for ``n`` pairs with at most ``k`` successors each.
+        ``x`` and ``a`` are scalars or integer arrays of one shape (e.g. the handout's column
+        vectors ``(n, 1)``); the results have that shape. ``y ~ P[x, a, :]`` by inverse-CDF
+        search in CSR row ``x*A + a``, vectorised over the batch (one ``searchsorted`` over
+        ``nnz(P)`` keys: ``O(n log nnz)``); ``reward = r[x, a]`` (rewards are deterministic).
+        Row sums are formed in float64, so probabilities are resolved to about
+        ``1e-16 * nnz(P)`` — far below sampling noise.
         """
         gen = as_generator(rng)
         scalar = np.ndim(x) == 0 and np.ndim(a) == 0
-        xs = np.atleast_1d(np.asarray(x))
-        acts = np.atleast_1d(np.asarray(a))
-        if xs.shape != acts.shape or xs.ndim != 1:
+        x_arr, a_arr = np.asarray(x), np.asarray(a)
+        if x_arr.shape != a_arr.shape:
             raise ValidationError(
-                f"x and a must be scalars or equal-length 1-D arrays, got shapes "
-                f"{np.shape(x)} and {np.shape(a)}"
+                f"x and a must be scalars or arrays of equal shape, got shapes "
+                f"{x_arr.shape} and {a_arr.shape}"
             )
+        shape = x_arr.shape
+        xs, acts = x_arr.reshape(-1), a_arr.reshape(-1)
         for name, v, n in (("x", xs, self.n_states), ("a", acts, self.n_actions)):
-            if v.size and (not np.issubdtype(v.dtype, np.integer) or v.min() < 0 or v.max() >= n):
-                bad = v[(v < 0) | (v >= n)] if np.issubdtype(v.dtype, np.number) else v
+            if v.dtype == bool or not np.issubdtype(v.dtype, np.integer):
+                if v.size or v.dtype != np.float64:
+                    raise ValidationError(f"{name} must hold integers in 0..{n - 1}, got {v.dtype}")
+                v = v.astype(np.int64)
+            elif v.size and (v.min() < 0 or v.max() >= n):
+                bad = v[(v < 0) | (v >= n)]
                 raise ValidationError(
-                    f"{name} must hold integers in 0..{n - 1}, got {bad[:1].tolist() or v.dtype}"
+                    f"{name} must hold integers in 0..{n - 1}, got {bad[:1].tolist()}"
                 )
         rows = xs.astype(np.int64) * self.n_actions + acts.astype(np.int64)
         y = _sample_rows(
             self.P.indptr, self.P.indices, self._search_key, rows, gen.random(rows.size)
         )
-        rew = self.r[xs, acts]
+        rew = self.r[xs.astype(np.int64), acts.astype(np.int64)]
         if scalar:
             return int(y[0]), float(rew[0])
-        return y, rew
+        return y.reshape(shape), rew.reshape(shape)
 
 
 def _sample_rows(indptr, indices, key, rows, u) -> IntArray:

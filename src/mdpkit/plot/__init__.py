@@ -12,3 +12,4 @@ from mdpkit.plot.text import policy_text, values_text
 __all__ = ["policy", "policy_text", "save", "values", "values_text"]
 from mdpkit.plot.scaling import scaling_curve as scaling_curve
 from mdpkit.plot.irl import irl_comparison as irl_comparison
+from mdpkit.plot.learning import learning_curve as learning_curve

@@ -1,0 +1,174 @@
+"""``mdpkit learn WORLD --algo td0|td-lambda|q-learning|rtdp [--steps N] [--seed S] ...``."""
+
+from __future__ import annotations
+
+import argparse
+import re
+
+import numpy as np
+
+from mdpkit._progress import progress
+from mdpkit.commands._common import add_world_argument, check_plot_path, emit_json, load_world
+from mdpkit.errors import ValidationError
+from mdpkit.learning import EpsilonGreedy, q_learning, rtdp, td0, td_lambda
+from mdpkit.planning import evaluate_policy, greedy, policy_iteration, q_from_v
+from mdpkit.plot.text import policy_text, values_text
+
+ALGOS = ("td0", "td-lambda", "q-learning", "rtdp")
+TITLES = {"td0": "TD(0)", "td-lambda": "TD(λ)", "q-learning": "Q-learning", "rtdp": "RTDP"}
+DEFAULT_STEPS = 2_000_000
+DEFAULT_LAMBDA = 0.9
+#: An action agrees with the optimum when ``Q*(x, a) >= V*(x) - AGREE_TOL`` (ties count).
+AGREE_TOL = 1e-6
+#: Runs at least this long draw a progress bar (on a terminal only).
+PROGRESS_MIN_STEPS = 1_000_000
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "learn",
+        help="learn values or a policy from samples (TD(0), TD(λ), Q-learning, RTDP)",
+        description="Learn from simulated samples and compare with the exact answer: max error "
+                    "and policy agreement (judged by values, so tied actions agree).",
+    )
+    add_world_argument(p)
+    p.add_argument("--algo", required=True, choices=ALGOS, help="the learner")
+    p.add_argument("--steps", default=str(DEFAULT_STEPS), metavar="N",
+                   help=f"samples, one update each (default {DEFAULT_STEPS:_}; 2e6 and 2_000_000 "
+                        "are accepted)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--lambda", dest="lam", type=float, metavar="L",
+                   help=f"trace decay for td-lambda, 0 <= L <= 1 (default {DEFAULT_LAMBDA})")
+    p.add_argument("--epsilon", type=float, metavar="E",
+                   help="epsilon-greedy behaviour for q-learning and rtdp (default: uniformly "
+                        "random actions)")
+    p.add_argument("--episode-length", type=int, metavar="T",
+                   help="restart from a uniformly random state every T samples (default 10)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    p.add_argument("--plot", metavar="FILE.png", help="write the learning curve (error vs samples)")
+    p.set_defaults(run=_run)
+
+
+def parse_steps(text: str) -> int:
+    """``"2000000"``, ``"2_000_000"`` or ``"2e6"`` -> 2000000."""
+    t = text.strip().replace("_", "")
+    if re.fullmatch(r"\d+", t):
+        n = int(t)
+    elif re.fullmatch(r"\d+(\.\d+)?[eE]\d+", t) and float(t).is_integer():
+        n = int(float(t))
+    else:
+        raise ValidationError(f"--steps {text!r}: expected a whole number of samples like 2000000")
+    if n < 1:
+        raise ValidationError(f"--steps is {n}, expected at least 1")
+    return n
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    if args.lam is not None and args.algo != "td-lambda":
+        raise ValidationError(f"--lambda applies to --algo td-lambda only, not {args.algo}")
+    if args.epsilon is not None and args.algo not in ("q-learning", "rtdp"):
+        raise ValidationError(f"--epsilon applies to q-learning and rtdp only, not {args.algo}")
+
+
+def _side_by_side(left: str, right: str, titles: tuple[str, str]) -> str:
+    a, b = left.splitlines(), right.splitlines()
+    width = max(len(titles[0]), *(len(s) for s in a)) + 4
+    rows = [titles[0].ljust(width) + titles[1]]
+    rows += [(a[k] if k < len(a) else "").ljust(width) + (b[k] if k < len(b) else "")
+             for k in range(max(len(a), len(b)))]
+    return "\n".join(r.rstrip() for r in rows)
+
+
+def _run(args: argparse.Namespace) -> int:
+    plot_path = check_plot_path(args.plot)
+    n_steps = parse_steps(args.steps)
+    _check_options(args)
+    mdp = load_world(args.world)
+    exact = policy_iteration(mdp)
+    is_td = args.algo in ("td0", "td-lambda")
+    lam_value = DEFAULT_LAMBDA if args.lam is None else float(args.lam)
+    lam = lam_value if args.algo == "td-lambda" else None
+    options = {"n_steps": n_steps, "rng": args.seed}
+    if args.episode_length is not None:
+        options["episode_length"] = args.episode_length
+    if args.epsilon is not None:
+        options["behavior"] = EpsilonGreedy(args.epsilon)
+    V_exact = evaluate_policy(mdp, exact.policy) if is_td else exact.V
+    options["reference"] = V_exact if is_td else exact.Q
+
+    title = TITLES[args.algo] if lam is None else f"TD(λ={lam:g})"
+    with progress(n_steps, f"{title} on {args.world}",
+                  enabled=None if n_steps >= PROGRESS_MIN_STEPS else False) as advance:
+        done = [0]
+
+        def callback(n: int) -> None:
+            advance(n - done[0])
+            done[0] = n
+
+        options["callback"] = callback
+        if args.algo == "td0":
+            est = td0(mdp, exact.policy, **options)
+        elif args.algo == "td-lambda":
+            est = td_lambda(mdp, exact.policy, lam=lam_value, **options)
+        elif args.algo == "q-learning":
+            est = q_learning(mdp, **options)
+        else:
+            est = rtdp(mdp, **options)
+
+    Q_learned = q_from_v(mdp, est.V) if est.Q is None else est.Q
+    policy = greedy(Q_learned)
+    S = mdp.n_states
+    agrees = exact.Q[np.arange(S), policy] >= exact.V - AGREE_TOL
+    err_V = float(np.max(np.abs(est.V - V_exact)))
+    err_Q = None if est.Q is None else float(np.max(np.abs(est.Q - exact.Q)))
+
+    if plot_path is not None:
+        from mdpkit import plot
+
+        fig = plot.learning_curve(est, title=f"{args.world}: {title}, seed {args.seed}")
+        plot.save(fig, plot_path)
+    if args.json:
+        emit_json({
+            "world": args.world,
+            "algo": args.algo,
+            "steps": n_steps,
+            "iterations": n_steps,
+            "seed": args.seed,
+            "lambda": lam,
+            "seconds": est.seconds,
+            "updates_per_second": est.updates_per_second,
+            "V": est.V,
+            "V_exact": V_exact,
+            "Q": None if is_td else est.Q,
+            "Q_exact": exact.Q,
+            "policy": policy,
+            "policy_exact": exact.policy,
+            "max_error_V": err_V,
+            "max_error_Q": err_Q,
+            "policy_agreement": float(agrees.mean()),
+            "agrees": agrees,
+            "history": {"steps": est.history.steps, "error": est.history.error},
+            "plot": None if plot_path is None else str(plot_path),
+        })
+        return 0
+
+    target = "V^π of the optimal policy" if is_td else "Q*"
+    print(f"World: {args.world} ({S} states, {mdp.n_actions} actions, gamma = {mdp.gamma:g})")
+    print(f"{title} estimating {target}: {n_steps:,} samples in {est.seconds:.3f} s "
+          f"({est.updates_per_second / 1e6:.1f} M updates/s), seed {args.seed}")
+    print("Compared with the exact answer (policy iteration, exact evaluation):")
+    if err_Q is not None:
+        print(f"  max |Q - Q*| = {err_Q:.4g}")
+    print(f"  max |V - V{'^π' if is_td else '*'}| = {err_V:.4g}")
+    how = "greedy in Q from the learned V (eq. 4)" if is_td else "greedy in the learned Q"
+    print(f"  policy agreement: {int(agrees.sum())}/{S} states ({how}; an action agrees when "
+          f"Q*(x, a) >= V*(x) - {AGREE_TOL:g}, so tied optimal actions count)")
+    print()
+    print(_side_by_side(policy_text(mdp, policy), policy_text(mdp, exact.policy),
+                        ("Learned policy:", "Optimal policy:")))
+    print()
+    print(_side_by_side(values_text(mdp, est.V), values_text(mdp, V_exact),
+                        ("Learned values:", "Exact values:")))
+    if plot_path is not None:
+        print(f"\nLearning curve written to {plot_path}")
+    return 0

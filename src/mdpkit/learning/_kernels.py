@@ -1,0 +1,296 @@
+"""Numba kernels: the per-sample loops of every learner, compiled once and cached on disk.
+
+Each kernel advances one walker over a block of pre-drawn uniforms ``u`` of shape ``(n, 3)``
+(column 0: restart state, 1: action, 2: next state), drawn by the caller from a
+``numpy.random.Generator``; the kernels themselves hold no random state. The walker state
+``cur = [x, steps_left_in_episode]`` is carried between blocks, so how a run is cut into
+blocks never changes its result.
+
+Action rules (``mode``): 0 is epsilon-greedy in the current ``Q`` with lowest-index ties
+(``eps = 1`` is uniform random, drawn as ``floor(u * A)``); 1 draws from a fixed policy given
+as row-wise cumulative probabilities ``pol_cdf`` of shape ``(S, A)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "q_block",
+    "row_cdf",
+    "rtdp_block",
+    "sample_block",
+    "td0_block",
+    "td_lambda_block",
+]
+
+_LINEAR_SCAN = 8
+
+
+@njit(cache=True, inline="always")
+def _search(cdf, lo, hi, u):
+    """First position ``p`` in ``[lo, hi)`` with ``u < cdf[p]`` (``hi - 1`` if none)."""
+    if hi - lo <= _LINEAR_SCAN:
+        for p in range(lo, hi - 1):
+            if u < cdf[p]:
+                return p
+        return hi - 1
+    left = lo
+    right = hi - 1
+    while left < right:
+        mid = (left + right) >> 1
+        if u < cdf[mid]:
+            right = mid
+        else:
+            left = mid + 1
+    return left
+
+
+@njit(cache=True, inline="always")
+def _alpha(n, scale, omega, offset):
+    if omega == 0.0:
+        return scale
+    if omega == 1.0:
+        return scale * (1.0 + offset) / (n + offset)
+    return scale * ((1.0 + offset) / (n + offset)) ** omega
+
+
+@njit(cache=True, inline="always")
+def _start(u, n_states, start_cdf):
+    if start_cdf.shape[0] == 0:
+        x = int(u * n_states)
+        return x if x < n_states else n_states - 1
+    return _search(start_cdf, 0, n_states, u)
+
+
+@njit(cache=True, inline="always")
+def _argmax_row(Q, x):
+    best = 0
+    m = Q[x, 0]
+    for b in range(1, Q.shape[1]):
+        if Q[x, b] > m:
+            m = Q[x, b]
+            best = b
+    return best
+
+
+@njit(cache=True, inline="always")
+def _act(x, u, mode, eps, pol_cdf, Q):
+    n_actions = Q.shape[1]
+    if mode == 1:
+        return _search(pol_cdf[x], 0, n_actions, u)
+    if u < eps:
+        a = int(u / eps * n_actions)
+        return a if a < n_actions else n_actions - 1
+    return _argmax_row(Q, x)
+
+
+@njit(cache=True, inline="always")
+def _row_max(Q, y):
+    m = Q[y, 0]
+    for b in range(1, Q.shape[1]):
+        if Q[y, b] > m:
+            m = Q[y, b]
+    return m
+
+
+@njit(cache=True)
+def sample_block(indptr, indices, cdf, r, u, cur, episode, start_cdf, mode, pol_cdf, dummy_q,
+                 xs, acts, rews, ys, restarts):
+    """Fill ``xs, acts, rews, ys, restarts`` with ``len(u)`` transitions of the walker."""
+    n_states, n_actions = r.shape
+    x = cur[0]
+    left = cur[1]
+    for i in range(u.shape[0]):
+        fresh = left == 0
+        if fresh:
+            x = _start(u[i, 0], n_states, start_cdf)
+            left = episode
+        a = _act(x, u[i, 1], mode, 1.0, pol_cdf, dummy_q)
+        k = x * n_actions + a
+        y = indices[_search(cdf, indptr[k], indptr[k + 1], u[i, 2])]
+        xs[i] = x
+        acts[i] = a
+        rews[i] = r[x, a]
+        ys[i] = y
+        restarts[i] = fresh
+        left -= 1
+        x = y
+    cur[0] = x
+    cur[1] = left
+
+
+@njit(cache=True)
+def td0_block(indptr, indices, cdf, r, gamma, V, state_visits, pair_visits, u, t0, cur,
+              episode, start_cdf, pol_cdf, dummy_q, by, scale, omega, offset):
+    """TD(0), eq. 7, over one block; ``by`` 0 = global count, 1 = per state."""
+    n_states, n_actions = r.shape
+    x = cur[0]
+    left = cur[1]
+    for i in range(u.shape[0]):
+        if left == 0:
+            x = _start(u[i, 0], n_states, start_cdf)
+            left = episode
+        a = _act(x, u[i, 1], 1, 1.0, pol_cdf, dummy_q)
+        k = x * n_actions + a
+        y = indices[_search(cdf, indptr[k], indptr[k + 1], u[i, 2])]
+        state_visits[x] += 1
+        pair_visits[k] += 1
+        if by == 0:
+            alpha = _alpha(t0 + i + 1.0, scale, omega, offset)
+        else:
+            alpha = _alpha(float(state_visits[x]), scale, omega, offset)
+        V[x] += alpha * (r[x, a] + gamma * V[y] - V[x])
+        left -= 1
+        x = y
+    cur[0] = x
+    cur[1] = left
+
+
+@njit(cache=True)
+def td_lambda_block(indptr, indices, cdf, r, gamma, lam, trace_tol, V, Z, active, in_active,
+                    n_active, state_visits, pair_visits, alpha_state, u, t0, cur, episode,
+                    start_cdf, pol_cdf, dummy_q, by, scale, omega, offset):
+    """TD(lambda) with accumulating traces, eq. 10, over one block.
+
+    Only states whose trace exceeds ``trace_tol`` are kept in ``active[:n_active[0]]``;
+    traces are cleared at every restart (a new episode).
+    """
+    n_states, n_actions = r.shape
+    decay = gamma * lam
+    x = cur[0]
+    left = cur[1]
+    n = n_active[0]
+    for i in range(u.shape[0]):
+        if left == 0:
+            x = _start(u[i, 0], n_states, start_cdf)
+            left = episode
+            for j in range(n):
+                s = active[j]
+                Z[s] = 0.0
+                in_active[s] = False
+            n = 0
+        a = _act(x, u[i, 1], 1, 1.0, pol_cdf, dummy_q)
+        k = x * n_actions + a
+        y = indices[_search(cdf, indptr[k], indptr[k + 1], u[i, 2])]
+        state_visits[x] += 1
+        pair_visits[k] += 1
+        if by == 0:
+            alpha_g = _alpha(t0 + i + 1.0, scale, omega, offset)
+        else:
+            alpha_g = 0.0
+            alpha_state[x] = _alpha(float(state_visits[x]), scale, omega, offset)
+        delta = r[x, a] + gamma * V[y] - V[x]
+        kept = 0
+        for j in range(n):
+            s = active[j]
+            z = Z[s] * decay
+            if z > trace_tol:
+                Z[s] = z
+                active[kept] = s
+                kept += 1
+            else:
+                Z[s] = 0.0
+                in_active[s] = False
+        n = kept
+        if not in_active[x]:
+            in_active[x] = True
+            active[n] = x
+            n += 1
+        Z[x] += 1.0
+        for j in range(n):
+            s = active[j]
+            if by == 0:
+                V[s] += alpha_g * (Z[s] * delta)
+            else:
+                V[s] += alpha_state[s] * (Z[s] * delta)
+        left -= 1
+        x = y
+    cur[0] = x
+    cur[1] = left
+    n_active[0] = n
+
+
+@njit(cache=True)
+def q_block(indptr, indices, cdf, r, gamma, Q, state_visits, pair_visits, u, t0, cur, episode,
+            start_cdf, mode, eps, pol_cdf, by, scale, omega, offset):
+    """Q-learning, eq. 8, over one block; ``by`` 0 = global, 1 = per state, 2 = per pair."""
+    n_states, n_actions = r.shape
+    x = cur[0]
+    left = cur[1]
+    for i in range(u.shape[0]):
+        if left == 0:
+            x = _start(u[i, 0], n_states, start_cdf)
+            left = episode
+        a = _act(x, u[i, 1], mode, eps, pol_cdf, Q)
+        k = x * n_actions + a
+        y = indices[_search(cdf, indptr[k], indptr[k + 1], u[i, 2])]
+        state_visits[x] += 1
+        pair_visits[k] += 1
+        if by == 2:
+            n = float(pair_visits[k])
+        elif by == 1:
+            n = float(state_visits[x])
+        else:
+            n = t0 + i + 1.0
+        alpha = _alpha(n, scale, omega, offset)
+        Q[x, a] += alpha * (r[x, a] + gamma * _row_max(Q, y) - Q[x, a])
+        left -= 1
+        x = y
+    cur[0] = x
+    cur[1] = left
+
+
+@njit(cache=True)
+def rtdp_block(indptr, indices, cdf, r, gamma, Q, V, counts, r_hat, state_visits, pair_visits,
+               u, cur, episode, start_cdf, mode, eps, pol_cdf):
+    """Model-based RTDP, eqs. 11-12, over one block.
+
+    ``counts[p]`` counts observed transitions to ``indices[p]`` in the CSR row of the pair,
+    so the estimate is ``P_hat[x, a, y] = counts / N(x, a)`` (eq. 11 unrolled); ``V`` holds
+    ``max_b Q[y, b]``.
+    """
+    n_states, n_actions = r.shape
+    x = cur[0]
+    left = cur[1]
+    for i in range(u.shape[0]):
+        if left == 0:
+            x = _start(u[i, 0], n_states, start_cdf)
+            left = episode
+        a = _act(x, u[i, 1], mode, eps, pol_cdf, Q)
+        k = x * n_actions + a
+        lo = indptr[k]
+        hi = indptr[k + 1]
+        p = _search(cdf, lo, hi, u[i, 2])
+        y = indices[p]
+        state_visits[x] += 1
+        pair_visits[k] += 1
+        counts[p] += 1.0
+        r_hat[x, a] = r[x, a]
+        inv = 1.0 / pair_visits[k]
+        acc = 0.0
+        for q in range(lo, hi):
+            c = counts[q]
+            if c > 0.0:
+                acc += (c * inv) * V[indices[q]]
+        Q[x, a] = r_hat[x, a] + gamma * acc
+        V[x] = _row_max(Q, x)
+        left -= 1
+        x = y
+    cur[0] = x
+    cur[1] = left
+
+
+@njit(cache=True)
+def row_cdf(indptr, data):
+    """Cumulative probabilities within each CSR row, the last entry of a row set to 1."""
+    out = np.empty(data.shape[0], dtype=np.float64)
+    for k in range(indptr.shape[0] - 1):
+        acc = 0.0
+        for p in range(indptr[k], indptr[k + 1]):
+            acc += data[p]
+            out[p] = acc
+        if indptr[k + 1] > indptr[k]:
+            out[indptr[k + 1] - 1] = 1.0
+    return out

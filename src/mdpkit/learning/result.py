@@ -1,0 +1,108 @@
+"""Result types of the learners: :class:`Estimate` and its :class:`History`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import scipy.sparse as sp
+
+from mdpkit._typing import BoolArray, FloatArray, IntArray
+
+__all__ = ["Estimate", "History", "Transitions"]
+
+
+@dataclass(frozen=True)
+class History:
+    """The learning curve: the estimate or its error at checkpoints.
+
+    Attributes
+    ----------
+    steps : (K,) int array
+        Samples processed at each checkpoint (increasing; the last is ``n_steps``).
+    error : (K,) float array or None
+        ``max |estimate - reference|`` at each checkpoint, when a ``reference`` was given.
+    estimates : (K, S) or (K, S, A) float array or None
+        Copies of ``V`` (TD) or ``Q`` (Q-learning, RTDP) at each checkpoint, when no
+        ``reference`` was given.
+    p_row_error : (K,) float array or None
+        RTDP only: ``max |sum_y P_hat[x, a, y] - 1|`` over all pairs at each checkpoint.
+    """
+
+    steps: IntArray
+    error: FloatArray | None = None
+    estimates: FloatArray | None = None
+    p_row_error: FloatArray | None = None
+
+    def __len__(self) -> int:
+        return int(self.steps.shape[0])
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """What a learner returns. Fields that do not apply to an algorithm are ``None``.
+
+    Attributes
+    ----------
+    algorithm : str
+        ``"td0"``, ``"td_lambda"``, ``"q_learning"`` or ``"rtdp"``.
+    V : (S,) float array
+        TD: the estimate of :math:`V^\\pi`. Q-learning, RTDP: :math:`\\max_a Q(x, a)`.
+    Q : (S, A) float array or None
+        Q-learning, RTDP: the estimate of :math:`Q^*`.
+    policy : (S,) int array or None
+        Q-learning, RTDP: greedy actions of ``Q``, ties toward the lowest index.
+    P : scipy.sparse.csr_array (S*A, S) or None
+        RTDP: the estimated transition model, row ``x*A + a``; every row sums to 1 (a pair
+        never visited keeps the initial self-loop ``P_hat[x, a, x] = 1``).
+    r : (S, A) float array or None
+        RTDP: the estimated reward (0 for pairs never visited).
+    visits : (S, A) int array
+        How often each state-action pair was sampled.
+    history : History
+        The learning curve.
+    n_steps : int
+        Samples (= updates) processed.
+    seconds : float
+        Wall-clock time of the run.
+    """
+
+    algorithm: str
+    V: FloatArray
+    Q: FloatArray | None
+    policy: IntArray | None
+    P: sp.csr_array | None
+    r: FloatArray | None
+    visits: IntArray
+    history: History
+    n_steps: int
+    seconds: float
+
+    @property
+    def updates_per_second(self) -> float:
+        """``n_steps / seconds``."""
+        return self.n_steps / self.seconds if self.seconds > 0 else float("inf")
+
+
+@dataclass(frozen=True)
+class Transitions:
+    """A batch of sampled transitions ``(x, a, reward, y)``, in sampling order.
+
+    Attributes
+    ----------
+    x, a, y : (n,) int arrays
+        State, action and sampled next state of each transition.
+    reward : (n,) float array
+        ``r[x, a]``.
+    restart : (n,) bool array
+        Whether ``x`` was drawn from the start distribution (first step of an episode)
+        rather than being the previous transition's ``y``.
+    """
+
+    x: IntArray
+    a: IntArray
+    reward: FloatArray
+    y: IntArray
+    restart: BoolArray
+
+    def __len__(self) -> int:
+        return int(self.x.shape[0])

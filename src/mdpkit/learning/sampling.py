@@ -1,0 +1,64 @@
+"""Trajectories with restarts: the exact sample stream the learners consume."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mdpkit._typing import FloatArray
+from mdpkit.learning import _driver as D
+from mdpkit.learning.behavior import UNIFORM
+from mdpkit.learning.result import Transitions
+from mdpkit.model import MDP
+
+__all__ = ["sample_transitions"]
+
+
+def sample_transitions(
+    mdp: MDP,
+    policy: Any = UNIFORM,
+    *,
+    n_steps: int,
+    rng: np.random.Generator | int,
+    episode_length: int | None = D.EPISODE_LENGTH,
+    start: Any = None,
+) -> Transitions:
+    """Sample ``n_steps`` transitions of one walker that restarts every ``episode_length`` steps.
+
+    The walker acts by ``policy`` (``"uniform"`` or an ``(S,)`` / ``(S, A)`` policy) and
+    restarts from ``start`` (default uniform over states). With the same ``rng``,
+    ``episode_length`` and ``start`` these are exactly the transitions that
+    :func:`~mdpkit.learning.td0` and :func:`~mdpkit.learning.td_lambda` (``policy``
+    given), or :func:`~mdpkit.learning.q_learning` and :func:`~mdpkit.learning.rtdp`
+    (``behavior=policy``), learn from. Cost ``O(log k)`` per sample, compiled; memory
+    ``O(n_steps)``.
+
+    >>> from mdpkit import worlds
+    >>> tr = sample_transitions(worlds.lab("stochastic"), n_steps=5, rng=0, episode_length=2)
+    >>> tr.restart.tolist()
+    [True, False, True, False, True]
+    """
+    n = D.check_count(n_steps, "n_steps")
+    model = D.Model(mdp)
+    K = D.kernels()
+    mode, _, pol_cdf = D.behavior(mdp, policy)
+    length = D.episode(episode_length)
+    s_cdf = D.start_cdf(mdp, start)
+    cur = np.zeros(2, dtype=np.int64)
+    dummy = np.zeros((1, model.A))
+    xs = np.empty(n, dtype=np.int64)
+    acts = np.empty(n, dtype=np.int64)
+    ys = np.empty(n, dtype=np.int64)
+    rews = np.empty(n)
+    restarts = np.empty(n, dtype=np.bool_)
+
+    def advance(u: FloatArray, t0: int) -> None:
+        e = t0 + u.shape[0]
+        K.sample_block(model.indptr, model.indices, model.cdf, model.r, u, cur, length, s_cdf,
+                       mode, pol_cdf, dummy, xs[t0:e], acts[t0:e], rews[t0:e], ys[t0:e],
+                       restarts[t0:e])
+
+    D.run_blocks(n, rng, np.zeros(0, dtype=np.int64), advance, lambda k: None, None)
+    D.readonly(xs, acts, rews, ys, restarts)
+    return Transitions(x=xs, a=acts, reward=rews, y=ys, restart=restarts)

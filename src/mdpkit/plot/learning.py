@@ -1,0 +1,93 @@
+"""Learning curves of the sample-based learners: error against samples, log-log axes."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from mdpkit.errors import ValidationError
+from mdpkit.learning.result import Estimate, History
+
+__all__ = ["learning_curve"]
+
+NAMES = {"td0": "TD(0)", "td_lambda": "TD(λ)", "q_learning": "Q-learning", "rtdp": "RTDP"}
+
+
+def _history(item: Any, label: str) -> History:
+    hist = item.history if isinstance(item, Estimate) else item
+    if not isinstance(hist, History):
+        raise ValidationError(
+            f"{label} must be an Estimate or a History from mdpkit.learning, "
+            f"got {type(item).__name__}"
+        )
+    if hist.error is None:
+        raise ValidationError(
+            f"{label} has no error curve: pass reference= (the exact V or Q) to the learner"
+        )
+    return hist
+
+
+def learning_curve(
+    results: Estimate | History | Mapping[str, Estimate | History],
+    ax: Axes | None = None,
+    *,
+    title: str | None = None,
+) -> Figure:
+    """Draw ``max |estimate - exact|`` against the number of samples, log-log.
+
+    Parameters
+    ----------
+    results : Estimate, History, or mapping of label to either
+        Learner results run with ``reference=``; a mapping draws one labelled curve each.
+    ax : matplotlib Axes, optional
+        Draw into these axes; default a new figure.
+    title : str, optional
+        Axes title; default names the algorithm.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> from mdpkit import worlds, policy_iteration, q_learning
+    >>> m = worlds.lab("stochastic")
+    >>> est = q_learning(m, n_steps=20_000, rng=0, reference=policy_iteration(m).Q)
+    >>> fig = learning_curve(est)
+    >>> fig.axes[0].get_xscale()
+    'log'
+    """
+    if isinstance(results, Mapping):
+        if not results:
+            raise ValidationError("results is an empty mapping: nothing to draw")
+        items = [(str(k), v) for k, v in results.items()]
+    else:
+        name = results.algorithm if isinstance(results, Estimate) else "estimate"
+        items = [(NAMES.get(name, name), results)]
+    curves = [(lab, _history(v, f"results[{lab!r}]")) for lab, v in items]
+    if ax is None:
+        fig = Figure(figsize=(6.4, 4.2), layout="constrained")
+        ax = fig.add_subplot()
+    else:
+        parent = ax.figure
+        fig = parent if isinstance(parent, Figure) else parent.figure
+    positive = True
+    for lab, hist in curves:
+        err = np.asarray(hist.error, dtype=np.float64)
+        positive &= bool(np.all(err > 0))
+        ax.plot(hist.steps, err, "-", lw=1.8, label=lab)
+    ax.set_xscale("log")
+    ax.set_yscale("log" if positive else "symlog", **({} if positive else {"linthresh": 1e-6}))
+    ax.set_xlabel("samples")
+    ax.set_ylabel("max-norm error")
+    ax.grid(True, which="both", alpha=0.3)
+    if len(curves) > 1:
+        ax.legend(fontsize=9)
+    if title is None:
+        title = f"Learning curve: {curves[0][0]}" if len(curves) == 1 else "Learning curves"
+    ax.set_title(title, fontsize=10)
+    return fig
