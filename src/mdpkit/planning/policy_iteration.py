@@ -86,14 +86,6 @@ def policy_iteration(
         warnings.warn(
             f"policy_iteration stopped at max_iter={max_iter}", ConvergenceWarning, stacklevel=2
         )
-    residual = float(np.max(np.abs(Q.max(axis=1) - V)))
-    return Solution(
-        V=V,
-        Q=Q,
-        policy=greedy(Q, 2 * tol),
-        iterations=k,
-        seconds=seconds,
-        residual=residual,
-        converged=converged,
-        method="policy_iteration",
+    return Solution.from_values(
+        V, Q, tol=tol, iterations=k, seconds=seconds, converged=converged, method="policy_iteration"
     )

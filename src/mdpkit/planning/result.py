@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from mdpkit._typing import FloatArray, IntArray
+from mdpkit.planning.kernels import greedy, row_max
 
 
 @dataclass(frozen=True)
@@ -39,6 +42,31 @@ class Solution:
     residual: float
     converged: bool
     method: str
+
+    @classmethod
+    def from_values(
+        cls,
+        V: FloatArray,
+        Q: FloatArray,
+        *,
+        tol: float,
+        iterations: int,
+        seconds: float,
+        converged: bool,
+        method: str,
+    ) -> Solution:
+        """Build a result from final ``V`` and ``Q = r + gamma P V``: the residual is measured and
+        the policy is greedy in ``Q`` with ties within ``2 * tol`` going to the lowest action."""
+        return cls(
+            V=V,
+            Q=Q,
+            policy=greedy(Q, 2 * tol),
+            iterations=iterations,
+            seconds=seconds,
+            residual=float(np.max(np.abs(row_max(Q) - V))),
+            converged=converged,
+            method=method,
+        )
 
     @property
     def seconds_per_iteration(self) -> float:

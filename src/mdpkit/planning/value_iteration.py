@@ -11,7 +11,7 @@ import numpy as np
 from mdpkit._typing import FloatArray
 from mdpkit.errors import ConvergenceWarning, ValidationError
 from mdpkit.model import MDP, require_discounted
-from mdpkit.planning.kernels import greedy, q_values, row_max
+from mdpkit.planning.kernels import q_values, row_max
 from mdpkit.planning.result import Solution
 
 __all__ = ["value_iteration"]
@@ -92,14 +92,6 @@ def value_iteration(
             ConvergenceWarning,
             stacklevel=2,
         )
-    residual = float(np.max(np.abs(row_max(Q) - V)))
-    return Solution(
-        V=V,
-        Q=Q,
-        policy=greedy(Q, 2 * tol),
-        iterations=k,
-        seconds=seconds,
-        residual=residual,
-        converged=converged,
-        method="value_iteration",
+    return Solution.from_values(
+        V, Q, tol=tol, iterations=k, seconds=seconds, converged=converged, method="value_iteration"
     )
