@@ -120,3 +120,16 @@ def test_text_renderings():
     assert vt.splitlines()[1].split() == ["1.0", "5.0", "####", "12.0"]
     no_geo = random_mdp(3, 2, 2, 1)
     assert len(policy_text(no_geo, [0, 1, 0]).splitlines()) == 3
+
+
+def test_saved_files_get_the_usual_permissions(tmp_path):
+    import os
+
+    mask = os.umask(0o022)
+    try:
+        out = plot.save(
+            plot.policy(worlds.lab("deterministic"), np.zeros(16, int)), tmp_path / "p.png"
+        )
+    finally:
+        os.umask(mask)
+    assert out.stat().st_mode & 0o777 == 0o644

@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from mdpkit._util import to_jsonable
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 from mdpkit.worlds import LAB_WORLDS, lab
@@ -50,24 +48,6 @@ def load_world(name: str) -> MDP:
         f"unknown world {name!r}; valid worlds: {', '.join(LAB_WORLDS)} "
         "(or a path to a .npz, .MDP or .POMDP model file)"
     )
-
-
-def to_jsonable(obj: Any) -> Any:
-    """Convert numpy arrays and scalars (recursively) to plain JSON types; NaN/inf become null."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating, float)):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
 
 
 def emit_json(obj: Any) -> None:
