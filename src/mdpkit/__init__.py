@@ -24,6 +24,18 @@ from mdpkit.planning import (
     solve,
     value_iteration,
 )
+from mdpkit.pomdp import (
+    AlphaVectorPolicy,
+    ExactSolution,
+    PomdpEvaluation,
+    PomdpSolution,
+    belief_update,
+    evaluate_pomdp_policy,
+    mls_policy,
+    qmdp_policy,
+    solve_pomdp,
+    solve_pomdp_exact,
+)
 
 __version__ = "0.1.0"
 
@@ -56,6 +68,16 @@ __all__ = [
     "td0",
     "td_lambda",
     "value_iteration",
+    "AlphaVectorPolicy",
+    "ExactSolution",
+    "PomdpEvaluation",
+    "PomdpSolution",
+    "belief_update",
+    "evaluate_pomdp_policy",
+    "mls_policy",
+    "qmdp_policy",
+    "solve_pomdp",
+    "solve_pomdp_exact",
     "io",
     "worlds",
 ]

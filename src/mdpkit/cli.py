@@ -13,7 +13,7 @@ from mdpkit.errors import MDPKitError
 __all__ = ["main", "build_parser"]
 
 #: Subcommand modules under ``mdpkit.commands``, in the order ``mdpkit --help`` lists them.
-COMMANDS: tuple[str, ...] = ("solve", "scaling", "irl", "learn")
+COMMANDS: tuple[str, ...] = ("solve", "scaling", "irl", "learn", "lab", "pomdp")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -13,3 +13,4 @@ __all__ = ["policy", "policy_text", "save", "values", "values_text"]
 from mdpkit.plot.scaling import scaling_curve as scaling_curve
 from mdpkit.plot.irl import irl_comparison as irl_comparison
 from mdpkit.plot.learning import learning_curve as learning_curve
+from mdpkit.plot.belief import belief_episode as belief_episode

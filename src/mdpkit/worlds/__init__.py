@@ -4,6 +4,16 @@ from __future__ import annotations
 
 from mdpkit.worlds.grid import ACTIONS, grid
 from mdpkit.worlds.lab import LAB_WORLDS, LAYOUTS, lab
+from mdpkit.worlds.lab_pomdp import goal_sensor_pomdp, lab_pomdp
 from mdpkit.worlds.sequential import sequential
 
-__all__ = ["ACTIONS", "LAB_WORLDS", "LAYOUTS", "grid", "lab", "sequential"]
+__all__ = [
+    "ACTIONS",
+    "LAB_WORLDS",
+    "LAYOUTS",
+    "goal_sensor_pomdp",
+    "grid",
+    "lab",
+    "lab_pomdp",
+    "sequential",
+]

@@ -1,0 +1,195 @@
+"""``mdpkit pomdp [lab | WORLD | FILE.POMDP] [--rule mls|qmdp|pbvi] [--episodes N] ...``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from mdpkit.commands._common import check_plot_path, emit_json
+from mdpkit.errors import ValidationError
+from mdpkit.model import POMDP
+from mdpkit.pomdp import (
+    BeliefRule,
+    evaluate_pomdp_policy,
+    mls_policy,
+    qmdp_policy,
+    simulate_episode,
+    solve_pomdp,
+)
+from mdpkit.worlds import LAB_WORLDS
+from mdpkit.worlds.lab_pomdp import lab_pomdp
+
+RULES = ("mls", "qmdp", "pbvi")
+TITLES = {"mls": "MLS", "qmdp": "QMDP", "pbvi": "PBVI"}
+DEFAULT_EPISODES = 1000
+DEFAULT_HORIZON = 50
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "pomdp",
+        help="evaluate a belief rule (MLS, QMDP, point-based) on a POMDP",
+        description="Simulate a belief rule on the hidden state and compare it with the fully "
+        "observed optimal MDP policy (assignment 1.4). 'lab' is the goal-sensor "
+        "POMDP on the stochastic world; a lab world name puts the goal sensor on "
+        "that world; a .POMDP file is read in Cassandra's format.",
+    )
+    p.add_argument(
+        "model",
+        metavar="MODEL",
+        nargs="?",
+        default="lab",
+        help=f"lab (default), a lab world ({', '.join(LAB_WORLDS)}) or a .POMDP file",
+    )
+    p.add_argument(
+        "--rule",
+        choices=RULES,
+        default="mls",
+        help="mls: most likely state; qmdp; pbvi: the point-based solver's alpha "
+        "vectors (prints its bounds at the start belief). Default mls",
+    )
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=DEFAULT_EPISODES,
+        metavar="N",
+        help=f"episodes simulated (default {DEFAULT_EPISODES})",
+    )
+    p.add_argument(
+        "--horizon",
+        type=int,
+        default=DEFAULT_HORIZON,
+        metavar="H",
+        help=f"steps per episode (default {DEFAULT_HORIZON})",
+    )
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    p.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        help="grid models only: belief heat maps along one episode of the rule",
+    )
+    p.set_defaults(run=_run)
+
+
+def _load(name: str) -> tuple[POMDP, str]:
+    if name == "lab":
+        return lab_pomdp(), "goal-sensor POMDP on the stochastic world"
+    if name in LAB_WORLDS:
+        return lab_pomdp(name), f"goal-sensor POMDP on the {name} world"
+    path = Path(name)
+    if path.suffix.lower() == ".pomdp":
+        if not path.is_file():
+            raise ValidationError(f"model file {name!r} does not exist")
+        from mdpkit import io
+
+        return io.read_pomdp(path), "POMDP file (Cassandra format)"
+    raise ValidationError(
+        f"unknown POMDP {name!r}; give lab, a lab world ({', '.join(LAB_WORLDS)}) "
+        "or a path to a .POMDP file"
+    )
+
+
+def _stats(s: Any) -> dict[str, Any]:
+    return {"mean": s.mean, "std": s.std, "success_rate": s.success_rate}
+
+
+def _row(name: str, s: Any, width: int) -> str:
+    ok = "n/a" if s.success_rate is None else f"{100 * s.success_rate:.1f} %"
+    return f"{name:<{width}}  {s.mean:>10.3f} ± {s.std:<8.3f}  {ok:>8}"
+
+
+def _run(args: argparse.Namespace) -> int:
+    plot_path = check_plot_path(args.plot)
+    for flag, n in (("--episodes", args.episodes), ("--horizon", args.horizon)):
+        if n < 1:
+            raise ValidationError(f"{flag} is {n}, expected at least 1")
+    if args.seed < 0:
+        raise ValidationError(f"--seed is {args.seed}, expected >= 0")
+    pomdp, description = _load(args.model)
+    if plot_path is not None and pomdp.mdp.geometry is None:
+        raise ValidationError(
+            f"--plot needs a grid model (lab or a lab world); {args.model!r} has no grid to draw on"
+        )
+    solution = None
+    rule: BeliefRule
+    if args.rule == "mls":
+        rule = mls_policy(pomdp)
+    elif args.rule == "qmdp":
+        rule = qmdp_policy(pomdp)
+    else:
+        solution = solve_pomdp(pomdp, rng=args.seed)
+        rule = solution.policy
+    ev = evaluate_pomdp_policy(
+        pomdp, rule, n_episodes=args.episodes, horizon=args.horizon, rng=args.seed
+    )
+    if plot_path is not None:
+        from mdpkit.plot import save
+        from mdpkit.plot.belief import belief_episode
+
+        trace = simulate_episode(pomdp, rule, horizon=min(args.horizon, 30), rng=args.seed)
+        save(
+            belief_episode(
+                pomdp,
+                trace,
+                title=f"{TITLES[args.rule]} on {args.model}: "
+                f"beliefs along one episode (ring: true state)",
+            ),
+            plot_path,
+        )
+
+    if args.json:
+        out: dict[str, Any] = {
+            "model": args.model,
+            "rule": args.rule,
+            "episodes": ev.n_episodes,
+            "horizon": ev.horizon,
+            "seed": args.seed,
+            "gamma": pomdp.gamma,
+            "n_states": pomdp.n_states,
+            "n_actions": pomdp.n_actions,
+            "n_observations": pomdp.n_observations,
+            **_stats(ev.rule),
+            "mdp": _stats(ev.mdp),
+            "goal_states": list(ev.goal_states),
+            "seconds": ev.seconds,
+        }
+        if solution is not None:
+            out["solver"] = {
+                "method": solution.method,
+                "value": solution.value,
+                "upper": solution.upper,
+                "gap": solution.gap,
+                "fib": solution.fib,
+                "qmdp": solution.qmdp,
+                "n_vectors": int(solution.alphas.shape[0]),
+                "n_beliefs": int(solution.beliefs.shape[0]),
+                "converged": solution.converged,
+                "seconds": solution.seconds,
+            }
+        if plot_path is not None:
+            out["plot"] = str(plot_path)
+        emit_json(out)
+        return 0
+
+    print(
+        f"{args.model}: {description}; {pomdp.n_states} states, {pomdp.n_actions} actions, "
+        f"{pomdp.n_observations} observations, gamma {pomdp.gamma:g}"
+    )
+    if solution is not None:
+        print(solution.summary())
+    print(
+        f"Evaluation: {ev.n_episodes} episodes of {ev.horizon} steps, seed {args.seed}; "
+        "start state drawn from the start belief"
+    )
+    names = (f"POMDP {TITLES[args.rule]}", "MDP optimal (full observation)")
+    width = max(len(n) for n in names)
+    print(f"{'':<{width}}  {'discounted return':>21}  {'success':>8}")
+    print(_row(names[0], ev.rule, width))
+    print(_row(names[1], ev.mdp, width))
+    if not ev.goal_states:
+        print("success: n/a (the model has no goal states)")
+    if plot_path is not None:
+        print(f"wrote {plot_path}")
+    return 0

@@ -1,0 +1,278 @@
+"""Building blocks of the lab report: content blocks, sections, settings and the run context.
+
+A section's content is a tuple of blocks (:class:`Text`, :class:`Bullets`, :class:`Table`,
+:class:`Pre`, :class:`Image`); :mod:`mdpkit.lab.render` turns the same blocks into Markdown
+and HTML, so the two formats always agree.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mdpkit import worlds
+from mdpkit.errors import ValidationError
+from mdpkit.model import MDP
+from mdpkit.planning import Solution, policy_iteration
+
+__all__ = [
+    "Bullets",
+    "Context",
+    "Image",
+    "LabSettings",
+    "Pre",
+    "Section",
+    "SectionSpec",
+    "Table",
+    "Text",
+    "fmt",
+    "labels",
+]
+
+#: Widest an image is drawn in the HTML page, in CSS pixels.
+MAX_IMAGE_WIDTH = 880
+
+
+@dataclass(frozen=True)
+class Text:
+    """A paragraph. Inline ``code`` in backticks and ``**bold**`` are the only markup."""
+
+    text: str
+
+
+@dataclass(frozen=True)
+class Bullets:
+    """A bulleted list of short paragraphs (same inline markup as :class:`Text`)."""
+
+    items: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Table:
+    """A table of already formatted cells; ``align`` holds ``"l"`` or ``"r"`` per column."""
+
+    header: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+    caption: str = ""
+    align: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Pre:
+    """Preformatted text (policies and values drawn with characters), with an optional title."""
+
+    text: str
+    title: str = ""
+
+
+@dataclass(frozen=True)
+class Image:
+    """A PNG written into the report folder: file name, alternative text, caption, pixel size."""
+
+    file: str
+    alt: str
+    caption: str
+    width: int
+    height: int
+
+    @property
+    def display_size(self) -> tuple[int, int]:
+        """``(width, height)`` in CSS pixels: the PNG's size, shrunk to fit the page."""
+        scale = min(1.0, MAX_IMAGE_WIDTH / self.width)
+        return max(1, round(self.width * scale)), max(1, round(self.height * scale))
+
+
+Block = Text | Bullets | Table | Pre | Image
+
+
+@dataclass(frozen=True)
+class Section:
+    """One assignment of the handout, as the report shows it.
+
+    Attributes
+    ----------
+    id : str
+        The handout's number, e.g. ``"1.1"``.
+    title : str
+    blocks : tuple of blocks
+        The content, in order.
+    figures : tuple of str
+        File names of the PNG figures (relative to the report folder).
+    numbers : dict
+        Every number the section shows, for ``results.json``; timings sit under keys ending
+        in ``seconds``, everything else is determined by the seed.
+    seconds : float
+        Wall-clock time spent on the section.
+    """
+
+    id: str
+    title: str
+    blocks: tuple[Block, ...]
+    figures: tuple[str, ...]
+    numbers: dict[str, Any]
+    seconds: float
+
+    @property
+    def anchor(self) -> str:
+        """The HTML anchor of the section, e.g. ``"s1-1"``."""
+        return "s" + self.id.replace(".", "-")
+
+
+@dataclass(frozen=True)
+class LabSettings:
+    """Sizes of the experiments; :meth:`default` and :meth:`quick` are the two presets.
+
+    Attributes
+    ----------
+    learn_steps : int
+        Samples per learning run (assignments 3.1, 3.2, 3.4).
+    lambda_steps : int
+        Samples per TD(λ) run (assignment 3.3, one run per λ, world and policy).
+    lambdas : tuple of float
+        The trace decays of TD(λ) (assignment 3.3).
+    scaling_goals : int
+        Longest task of the scaling study (assignment 1.3 f).
+    scaling_repeats : int
+        Random goal sequences per task length.
+    pomdp_episodes : int
+        Episodes per POMDP rule (assignment 1.4).
+    pomdp_horizon : int
+        Steps per POMDP episode.
+    pomdp_rtol : float
+        Target relative gap of the point-based POMDP solver.
+    pomdp_beliefs : int
+        Initial belief set of the point-based solver.
+    demos_per_state : int
+        Demonstrated pairs per state for ML IRL (assignment 4.2).
+    eta : float
+        Confidence of the softmax demonstrator.
+    timing_repeats : int
+        Planner runs per world; the report shows the median time.
+    """
+
+    learn_steps: int
+    lambda_steps: int
+    lambdas: tuple[float, ...]
+    scaling_goals: int
+    scaling_repeats: int
+    pomdp_episodes: int
+    pomdp_horizon: int
+    pomdp_rtol: float
+    pomdp_beliefs: int
+    demos_per_state: int
+    eta: float
+    timing_repeats: int
+
+    @classmethod
+    def default(cls) -> LabSettings:
+        return cls(learn_steps=8_000_000, lambda_steps=3_000_000,
+                   lambdas=(0.0, 0.5, 0.8, 0.9, 1.0), scaling_goals=60, scaling_repeats=3,
+                   pomdp_episodes=1000, pomdp_horizon=50, pomdp_rtol=3e-3, pomdp_beliefs=200,
+                   demos_per_state=200, eta=10.0, timing_repeats=5)
+
+    @classmethod
+    def quick(cls) -> LabSettings:
+        return cls(learn_steps=400_000, lambda_steps=400_000, lambdas=(0.0, 0.5, 0.9, 1.0),
+                   scaling_goals=8, scaling_repeats=2, pomdp_episodes=300, pomdp_horizon=50,
+                   pomdp_rtol=2e-2, pomdp_beliefs=100, demos_per_state=200, eta=10.0,
+                   timing_repeats=1)
+
+
+def png_size(data: bytes) -> tuple[int, int]:
+    """``(width, height)`` from a PNG's IHDR chunk."""
+    if data[:8] != b"\x89PNG\r\n\x1a\n" or data[12:16] != b"IHDR":
+        raise ValueError("not a PNG file")
+    width, height = struct.unpack(">II", data[16:24])
+    return int(width), int(height)
+
+
+@dataclass
+class Context:
+    """What a section builder gets: the output folder, the settings, seeds, shared solutions.
+
+    Attributes
+    ----------
+    out_dir : Path
+        The report folder; figures are written there.
+    settings : LabSettings
+    seed : int
+        The run's seed; :meth:`rng` derives every generator from it.
+    advance : callable
+        ``advance(n)`` moves the section's progress bar by ``n`` units.
+    """
+
+    out_dir: Path
+    settings: LabSettings
+    seed: int
+    advance: Callable[[float], None] = field(default=lambda n: None)
+    _worlds: dict[str, MDP] = field(default_factory=dict)
+    _optimal: dict[str, Solution] = field(default_factory=dict)
+
+    def rng(self, *key: Any) -> np.random.Generator:
+        """A generator for ``key`` (e.g. ``("3.2", "stochastic", 1)``), derived from the seed."""
+        words = [zlib.crc32(str(k).encode("utf-8")) for k in key]
+        return np.random.default_rng(np.random.SeedSequence([self.seed, *words]))
+
+    def world(self, name: str) -> MDP:
+        """The lab world ``name`` (built once per run)."""
+        if name not in self._worlds:
+            self._worlds[name] = worlds.lab(name)
+        return self._worlds[name]
+
+    def optimal(self, name: str) -> Solution:
+        """Policy iteration on the lab world ``name`` (solved once per run), the exact answer."""
+        if name not in self._optimal:
+            self._optimal[name] = policy_iteration(self.world(name))
+        return self._optimal[name]
+
+    def save(self, fig: Any, file: str, alt: str, caption: str) -> Image:
+        """Write ``fig`` as ``out_dir/file`` (PNG, atomically) and return its :class:`Image`."""
+        from mdpkit import plot
+
+        path = plot.save(fig, self.out_dir / file)
+        width, height = png_size(path.read_bytes()[:24])
+        return Image(file=file, alt=alt, caption=caption, width=width, height=height)
+
+
+def _one_unit(settings: LabSettings) -> int:
+    return 1
+
+
+@dataclass(frozen=True)
+class SectionSpec:
+    """How to build one section: its id and title, the builder, and its progress units."""
+
+    id: str
+    title: str
+    build: Callable[[Context], tuple[Sequence[Block], dict[str, Any]]]
+    units: Callable[[LabSettings], int] = _one_unit
+
+
+def fmt(x: float, digits: int = 4) -> str:
+    """A number for a table cell: ``digits`` significant digits, plain notation when short."""
+    v = float(x)
+    if v == 0:
+        return "0"
+    return f"{v:.{digits}g}"
+
+
+def labels(mdp: MDP, states: Iterable[Any]) -> str:
+    """Lab labels (1-based) of ``states`` (0-based indices), comma separated, or ``none``."""
+    out = [mdp.state_labels[int(x)] for x in states]
+    return ", ".join(out) if out else "none"
+
+
+def cell_state(mdp: MDP, char: str) -> int:
+    """The state index of the first grid cell holding ``char`` (``"G"`` goal, ``"~"`` puddle)."""
+    geo = mdp.geometry
+    cells = geo.cells_of(char) if geo is not None else []
+    found = geo.state_at(*cells[0]) if geo is not None and cells else None
+    if found is None:
+        raise ValidationError(f"the model has no grid cell {char!r}")
+    return found

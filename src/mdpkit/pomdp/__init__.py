@@ -1,0 +1,53 @@
+"""POMDPs: belief tracking (eq. 1), belief rules, Monte-Carlo evaluation and solvers.
+
+* :func:`belief_update` — the Bayes filter of the handout's equation (1), batched;
+* rules — :func:`mls_policy` (most likely state), :func:`qmdp_policy`, and the greedy
+  :class:`AlphaVectorPolicy` of any set of alpha vectors;
+* :func:`evaluate_pomdp_policy` — a rule against the fully observed MDP policy;
+* :func:`solve_pomdp` — point-based value iteration with a certified upper bound;
+* :func:`solve_pomdp_exact` — exact finite-horizon value iteration with LP pruning;
+* bounds — :func:`qmdp_upper_bound`, :func:`fib_upper_bound`, :func:`blind_lower_bound`.
+"""
+
+from __future__ import annotations
+
+from mdpkit.pomdp.belief import belief_update, observation_probabilities
+from mdpkit.pomdp.bounds import blind_lower_bound, fib_upper_bound, qmdp_upper_bound
+from mdpkit.pomdp.evaluate import (
+    EpisodeStats,
+    EpisodeTrace,
+    PomdpEvaluation,
+    default_goal_states,
+    evaluate_pomdp_policy,
+    simulate_episode,
+)
+from mdpkit.pomdp.exact import ExactSolution, exact_backup, prune, solve_pomdp_exact
+from mdpkit.pomdp.pointbased import PomdpSolution, collect_beliefs, point_backup, solve_pomdp
+from mdpkit.pomdp.rules import AlphaVectorPolicy, BeliefRule, MLSPolicy, mls_policy, qmdp_policy
+
+__all__ = [
+    "AlphaVectorPolicy",
+    "BeliefRule",
+    "EpisodeStats",
+    "EpisodeTrace",
+    "ExactSolution",
+    "MLSPolicy",
+    "PomdpEvaluation",
+    "PomdpSolution",
+    "belief_update",
+    "blind_lower_bound",
+    "collect_beliefs",
+    "default_goal_states",
+    "evaluate_pomdp_policy",
+    "exact_backup",
+    "fib_upper_bound",
+    "mls_policy",
+    "observation_probabilities",
+    "point_backup",
+    "prune",
+    "qmdp_policy",
+    "qmdp_upper_bound",
+    "simulate_episode",
+    "solve_pomdp",
+    "solve_pomdp_exact",
+]

@@ -1,0 +1,115 @@
+"""``mdpkit pomdp``: the evaluation table, --json, the solver's bounds, --plot, errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mdpkit.cli import main
+
+DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "pomdp"
+
+
+def data_file(name: str) -> str:
+    path = DATA / name
+    if not path.is_file():
+        pytest.skip(f"shared POMDP data file not found: {path}")
+    return str(path)
+
+
+def test_default_is_mls_on_the_lab_pomdp_with_the_side_by_side_table(capsys):
+    assert main(["pomdp", "--episodes", "300"]) == 0
+    out = capsys.readouterr().out
+    assert "goal-sensor POMDP on the stochastic world" in out
+    assert "300 episodes of 50 steps, seed 0" in out
+    rule = next(line for line in out.splitlines() if line.startswith("POMDP MLS"))
+    mdp = next(line for line in out.splitlines() if line.startswith("MDP optimal"))
+    mean_rule, mean_mdp = float(rule.split()[2]), float(mdp.split()[4])
+    assert mean_rule < mean_mdp
+    assert rule.endswith("%") and mdp.endswith("%")
+
+
+def test_json_for_qmdp(capsys):
+    assert (
+        main(
+            [
+                "pomdp",
+                "lab",
+                "--rule",
+                "qmdp",
+                "--episodes",
+                "200",
+                "--horizon",
+                "30",
+                "--seed",
+                "4",
+                "--json",
+            ]
+        )
+        == 0
+    )
+    data = json.loads(capsys.readouterr().out)
+    assert data["rule"] == "qmdp" and data["episodes"] == 200 and data["horizon"] == 30
+    assert data["mean"] < data["mdp"]["mean"] and 0 <= data["success_rate"] <= 1
+    assert data["goal_states"] == [15] and "solver" not in data
+
+
+def test_the_solver_prints_its_bounds_on_a_file(capsys):
+    path = data_file("tiger.95.POMDP")
+    assert main(["pomdp", path, "--rule", "pbvi", "--episodes", "200"]) == 0
+    out = capsys.readouterr().out
+    assert "PBVI: value at start in [19.3" in out and "FIB 87.1" in out
+    assert "n/a" in out and "no goal states" in out
+    assert main(["pomdp", path, "--rule", "pbvi", "--episodes", "100", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    solver = data["solver"]
+    assert solver["value"] <= 19.3714 <= solver["upper"] and solver["converged"] is True
+    assert data["success_rate"] is None and data["mdp"]["success_rate"] is None
+
+
+def test_plot_draws_the_beliefs_of_one_episode(tmp_path, capsys):
+    target = tmp_path / "beliefs.png"
+    assert main(["pomdp", "--episodes", "50", "--plot", str(target)]) == 0
+    assert target.read_bytes()[:4] == b"\x89PNG"
+    assert str(target) in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["pomdp", "maze"], "unknown POMDP 'maze'"),
+        (["pomdp", "missing.POMDP"], "model file 'missing.POMDP' does not exist"),
+        (["pomdp", "--episodes", "0"], "--episodes is 0, expected at least 1"),
+        (["pomdp", "--horizon", "-3"], "--horizon is -3, expected at least 1"),
+        (["pomdp", "--plot", "beliefs.jpg"], "--plot file must end in .png"),
+    ],
+)
+def test_errors_are_one_line_and_exit_2(capsys, argv, message):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+
+
+def test_plot_needs_a_grid_and_undiscounted_files_are_refused(tmp_path, capsys):
+    tiger = data_file("tiger.95.POMDP")
+    assert main(["pomdp", tiger, "--plot", str(tmp_path / "b.png")]) == 2
+    assert "--plot needs a grid model" in capsys.readouterr().err
+    assert main(["pomdp", data_file("concert.POMDP"), "--rule", "pbvi"]) == 2
+    assert "gamma = 1 is not supported by solve_pomdp" in capsys.readouterr().err
+
+
+def test_as_a_real_subprocess():
+    done = subprocess.run(
+        [sys.executable, "-m", "mdpkit.cli", "pomdp", "lab", "--episodes", "100", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    data = json.loads(done.stdout)
+    assert data["model"] == "lab" and data["mean"] < data["mdp"]["mean"]
