@@ -39,6 +39,17 @@ from mdpkit.pomdp import (
 
 __version__ = "0.1.0"
 
+#: Submodules imported on first use (they pull in matplotlib or gymnasium).
+_LAZY = ("envs", "lab", "plot", "scaling", "testing")
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return importlib.import_module(f"mdpkit.{name}")
+    raise AttributeError(f"module 'mdpkit' has no attribute {name!r}")
+
 __all__ = [
     "MDP",
     "POMDP",

@@ -6,11 +6,21 @@ Every function draws with matplotlib's object API (no pyplot state), takes an op
 
 from __future__ import annotations
 
+from mdpkit.plot.belief import belief_episode
 from mdpkit.plot.grid import policy, save, values
+from mdpkit.plot.irl import irl_comparison
+from mdpkit.plot.learning import learning_curve
+from mdpkit.plot.scaling import scaling_curve
 from mdpkit.plot.text import policy_text, values_text
 
-__all__ = ["policy", "policy_text", "save", "values", "values_text"]
-from mdpkit.plot.scaling import scaling_curve as scaling_curve
-from mdpkit.plot.irl import irl_comparison as irl_comparison
-from mdpkit.plot.learning import learning_curve as learning_curve
-from mdpkit.plot.belief import belief_episode as belief_episode
+__all__ = [
+    "belief_episode",
+    "irl_comparison",
+    "learning_curve",
+    "policy",
+    "policy_text",
+    "save",
+    "scaling_curve",
+    "values",
+    "values_text",
+]
