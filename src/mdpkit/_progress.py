@@ -20,7 +20,10 @@ def progress(
 ) -> Iterator[Callable[[float], None]]:
     """Context manager yielding ``advance(n)``; draws a rich bar on stderr only on a terminal."""
     if not (is_terminal() if enabled is None else enabled):
-        yield lambda n=1: None
+        def skip(n: float = 1) -> None:
+            return None
+
+        yield skip
         return
     from rich.console import Console
     from rich.progress import (
@@ -42,4 +45,8 @@ def progress(
     )
     with bar:
         task = bar.add_task(description, total=total)
-        yield lambda n=1: bar.advance(task, n)
+
+        def advance(n: float = 1) -> None:
+            bar.advance(task, n)
+
+        yield advance

@@ -33,7 +33,7 @@ def as_generator(
     )
 
 
-def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], None]) -> Path:
+def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], object]) -> Path:
     """Write a file through ``write(fh)`` into a temporary sibling, then rename it into place.
 
     Either the whole new file appears at ``path`` or nothing changes there.

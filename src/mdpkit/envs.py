@@ -11,6 +11,7 @@ from mdpkit.model import MDP
 
 __all__ = ["MDPEnv"]
 
+gymnasium: Any
 try:
     import gymnasium
     from gymnasium import spaces
@@ -38,7 +39,7 @@ class MDPEnv(_Base):
     ``horizon`` steps. Randomness comes only from the seed given to ``reset``.
     """
 
-    metadata = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": []}
 
     def __init__(
         self,

@@ -10,7 +10,7 @@ from typing import Any
 
 from mdpkit._util import to_jsonable
 from mdpkit.errors import ValidationError
-from mdpkit.model import MDP
+from mdpkit.model import MDP, POMDP
 from mdpkit.worlds import LAB_WORLDS, lab
 
 __all__ = ["add_world_argument", "load_world", "emit_json", "to_jsonable", "check_plot_path"]
@@ -40,7 +40,8 @@ def load_world(name: str) -> MDP:
 
         suffix = path.suffix.lower()
         if suffix == ".npz":
-            return io.load(path)
+            model = io.load(path)
+            return model.mdp if isinstance(model, POMDP) else model
         if suffix == ".mdp":
             return io.read_mdp(path)
         return io.read_pomdp(path).mdp

@@ -62,9 +62,10 @@ def policy_iteration(
     if policy0 is None:
         pol = greedy(np.asarray(mdp.r), 0.0)
     else:
-        pol = as_policy(mdp, policy0, "policy0")
-        if pol.ndim != 1:
+        given = as_policy(mdp, policy0, "policy0")
+        if given.ndim != 1:
             raise ValidationError("policy0 must be deterministic, shape (S,)")
+        pol = given.astype(np.int64)
     start = time.perf_counter()
     converged = False
     k = 0

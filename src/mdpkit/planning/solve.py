@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from mdpkit.errors import ValidationError
@@ -12,7 +13,7 @@ from mdpkit.planning.value_iteration import value_iteration
 
 __all__ = ["solve", "METHODS"]
 
-METHODS = {"vi": value_iteration, "pi": policy_iteration}
+METHODS: dict[str, Callable[..., Solution]] = {"vi": value_iteration, "pi": policy_iteration}
 _ALIASES = {"value_iteration": "vi", "policy_iteration": "pi"}
 
 

@@ -32,6 +32,7 @@ def _panels(mdp: MDP, cell_text: list[str], width: int) -> str:
                     cells.append("#" * width)
                 else:
                     x = geo.state_at(i, j)
+                    assert x is not None  # a non-'#' cell is a state
                     cells.append(cell_text[stage * S + x].center(width))
             lines.append(" ".join(cells))
         if geo.n_stages > 1:
