@@ -115,3 +115,12 @@ def test_goals_solve_the_sequential_task_stage_by_stage(capsys, tmp_path):
 def test_goal_label_out_of_range_is_reported_as_a_label(capsys):
     assert main(["solve", "hard_obstacle", "--goals", "10,16"]) == 2
     assert "16 is not a state label of hard_obstacle (valid 1..15)" in capsys.readouterr().err
+
+
+def test_a_model_file_without_a_grid_lists_actions_by_label(capsys, pomdp_data):
+    assert main(["solve", str(pomdp_data / "tiger.95.POMDP"), "--method", "pi"]) == 0
+    out = capsys.readouterr().out
+    assert "Policy:\n" in out and "↑" not in out
+    policy_lines = out.split("Policy:\n")[1].splitlines()[:2]
+    assert [line.split()[0] for line in policy_lines] == ["tiger-left", "tiger-right"]
+    assert all(line.split()[1] in ("listen", "open-left", "open-right") for line in policy_lines)

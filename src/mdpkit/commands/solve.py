@@ -102,7 +102,7 @@ def _run(args: argparse.Namespace) -> int:
     print(sol.summary())
     print(f"Bellman residual: {sol.residual:.3g} (tolerance: max |V - V*| <= {args.tol:g})")
     print()
-    print("Policy (↑ N  ↓ S  → E  ← W  ○ NoOp):")
+    print("Policy (↑ N  ↓ S  → E  ← W  ○ NoOp):" if mdp.geometry is not None else "Policy:")
     print(policy_text(mdp, sol.policy))
     print()
     print("Values:")

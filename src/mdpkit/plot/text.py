@@ -18,8 +18,9 @@ SYMBOLS = ("↑", "↓", "→", "←", "○")
 def _panels(mdp: MDP, cell_text: list[str], width: int) -> str:
     geo = mdp.geometry
     if geo is None:
+        w = max(len(lab) for lab in mdp.state_labels)
         return "\n".join(
-            f"{lab:>6}  {t}" for lab, t in zip(mdp.state_labels, cell_text, strict=True)
+            f"{lab:>{w}}  {t}" for lab, t in zip(mdp.state_labels, cell_text, strict=True)
         )
     S = geo.n_cells
     blocks: list[list[str]] = []
@@ -52,7 +53,8 @@ def _panels(mdp: MDP, cell_text: list[str], width: int) -> str:
 def policy_text(mdp: MDP, policy: Any) -> str:
     """The policy as arrows on the grid (``○`` = NoOp, ``#`` = obstacle); stages side by side.
 
-    A stochastic policy shows its most probable action.
+    A stochastic policy shows its most probable action. A model without grid geometry is
+    listed state by state with the action labels.
 
     >>> from mdpkit import worlds, value_iteration
     >>> m = worlds.lab("deterministic")
@@ -64,6 +66,8 @@ def policy_text(mdp: MDP, policy: Any) -> str:
     """
     pol = as_policy(mdp, policy)
     acts = pol if pol.ndim == 1 else np.argmax(pol, axis=1)
+    if mdp.geometry is None:
+        return _panels(mdp, [mdp.action_labels[a] for a in acts], 1)
     symbols = [SYMBOLS[a] if a < len(SYMBOLS) else str(a) for a in acts]
     return _panels(mdp, symbols, 1)
 
