@@ -95,6 +95,24 @@ def _row_max(Q, y):
     return m
 
 
+@njit(cache=True, inline="always")
+def _walk(u, i, x, left, episode, n_states, n_actions, start_cdf, mode, eps, pol_cdf, Q,
+          indptr, cdf):
+    """One walker step on uniforms ``u[i]``: restart when the episode is over, choose the
+    action, and find the CSR position ``p`` of the sampled successor.
+
+    Returns ``(x, a, k, p, left, fresh)`` with ``k = x*A + a`` and ``left`` already counted down.
+    """
+    fresh = left == 0
+    if fresh:
+        x = _start(u[i, 0], n_states, start_cdf)
+        left = episode
+    a = _act(x, u[i, 1], mode, eps, pol_cdf, Q)
+    k = x * n_actions + a
+    p = _search(cdf, indptr[k], indptr[k + 1], u[i, 2])
+    return x, a, k, p, left - 1, fresh
+
+
 @njit(cache=True)
 def sample_block(indptr, indices, cdf, r, u, cur, episode, start_cdf, mode, pol_cdf, dummy_q,
                  xs, acts, rews, ys, restarts):
@@ -103,19 +121,14 @@ def sample_block(indptr, indices, cdf, r, u, cur, episode, start_cdf, mode, pol_
     x = cur[0]
     left = cur[1]
     for i in range(u.shape[0]):
-        fresh = left == 0
-        if fresh:
-            x = _start(u[i, 0], n_states, start_cdf)
-            left = episode
-        a = _act(x, u[i, 1], mode, 1.0, pol_cdf, dummy_q)
-        k = x * n_actions + a
-        y = indices[_search(cdf, indptr[k], indptr[k + 1], u[i, 2])]
+        x, a, k, p, left, fresh = _walk(u, i, x, left, episode, n_states, n_actions, start_cdf,
+                                        mode, 1.0, pol_cdf, dummy_q, indptr, cdf)
+        y = indices[p]
         xs[i] = x
         acts[i] = a
         rews[i] = r[x, a]
         ys[i] = y
         restarts[i] = fresh
-        left -= 1
         x = y
     cur[0] = x
     cur[1] = left
@@ -129,12 +142,9 @@ def td0_block(indptr, indices, cdf, r, gamma, V, state_visits, pair_visits, u, t
     x = cur[0]
     left = cur[1]
     for i in range(u.shape[0]):
-        if left == 0:
-            x = _start(u[i, 0], n_states, start_cdf)
-            left = episode
-        a = _act(x, u[i, 1], 1, 1.0, pol_cdf, dummy_q)
-        k = x * n_actions + a
-        y = indices[_search(cdf, indptr[k], indptr[k + 1], u[i, 2])]
+        x, a, k, p, left, _ = _walk(u, i, x, left, episode, n_states, n_actions, start_cdf, 1,
+                                    1.0, pol_cdf, dummy_q, indptr, cdf)
+        y = indices[p]
         state_visits[x] += 1
         pair_visits[k] += 1
         if by == 0:
@@ -142,7 +152,6 @@ def td0_block(indptr, indices, cdf, r, gamma, V, state_visits, pair_visits, u, t
         else:
             alpha = _alpha(float(state_visits[x]), scale, omega, offset)
         V[x] += alpha * (r[x, a] + gamma * V[y] - V[x])
-        left -= 1
         x = y
     cur[0] = x
     cur[1] = left
@@ -163,17 +172,15 @@ def td_lambda_block(indptr, indices, cdf, r, gamma, lam, trace_tol, V, Z, active
     left = cur[1]
     n = n_active[0]
     for i in range(u.shape[0]):
-        if left == 0:
-            x = _start(u[i, 0], n_states, start_cdf)
-            left = episode
+        x, a, k, p, left, fresh = _walk(u, i, x, left, episode, n_states, n_actions, start_cdf,
+                                        1, 1.0, pol_cdf, dummy_q, indptr, cdf)
+        if fresh:
             for j in range(n):
                 s = active[j]
                 Z[s] = 0.0
                 in_active[s] = False
             n = 0
-        a = _act(x, u[i, 1], 1, 1.0, pol_cdf, dummy_q)
-        k = x * n_actions + a
-        y = indices[_search(cdf, indptr[k], indptr[k + 1], u[i, 2])]
+        y = indices[p]
         state_visits[x] += 1
         pair_visits[k] += 1
         if by == 0:
@@ -205,7 +212,6 @@ def td_lambda_block(indptr, indices, cdf, r, gamma, lam, trace_tol, V, Z, active
                 V[s] += alpha_g * (Z[s] * delta)
             else:
                 V[s] += alpha_state[s] * (Z[s] * delta)
-        left -= 1
         x = y
     cur[0] = x
     cur[1] = left
@@ -220,12 +226,9 @@ def q_block(indptr, indices, cdf, r, gamma, Q, state_visits, pair_visits, u, t0,
     x = cur[0]
     left = cur[1]
     for i in range(u.shape[0]):
-        if left == 0:
-            x = _start(u[i, 0], n_states, start_cdf)
-            left = episode
-        a = _act(x, u[i, 1], mode, eps, pol_cdf, Q)
-        k = x * n_actions + a
-        y = indices[_search(cdf, indptr[k], indptr[k + 1], u[i, 2])]
+        x, a, k, p, left, _ = _walk(u, i, x, left, episode, n_states, n_actions, start_cdf,
+                                    mode, eps, pol_cdf, Q, indptr, cdf)
+        y = indices[p]
         state_visits[x] += 1
         pair_visits[k] += 1
         if by == 2:
@@ -236,7 +239,6 @@ def q_block(indptr, indices, cdf, r, gamma, Q, state_visits, pair_visits, u, t0,
             n = t0 + i + 1.0
         alpha = _alpha(n, scale, omega, offset)
         Q[x, a] += alpha * (r[x, a] + gamma * _row_max(Q, y) - Q[x, a])
-        left -= 1
         x = y
     cur[0] = x
     cur[1] = left
@@ -255,14 +257,10 @@ def rtdp_block(indptr, indices, cdf, r, gamma, Q, V, counts, r_hat, state_visits
     x = cur[0]
     left = cur[1]
     for i in range(u.shape[0]):
-        if left == 0:
-            x = _start(u[i, 0], n_states, start_cdf)
-            left = episode
-        a = _act(x, u[i, 1], mode, eps, pol_cdf, Q)
-        k = x * n_actions + a
+        x, a, k, p, left, _ = _walk(u, i, x, left, episode, n_states, n_actions, start_cdf,
+                                    mode, eps, pol_cdf, Q, indptr, cdf)
         lo = indptr[k]
         hi = indptr[k + 1]
-        p = _search(cdf, lo, hi, u[i, 2])
         y = indices[p]
         state_visits[x] += 1
         pair_visits[k] += 1
@@ -276,7 +274,6 @@ def rtdp_block(indptr, indices, cdf, r, gamma, Q, V, counts, r_hat, state_visits
                 acc += (c * inv) * V[indices[q]]
         Q[x, a] = r_hat[x, a] + gamma * acc
         V[x] = _row_max(Q, x)
-        left -= 1
         x = y
     cur[0] = x
     cur[1] = left
