@@ -24,3 +24,16 @@ def test_doctests_in_the_package():
 def test_every_public_name_has_a_docstring():
     missing = [n for n in mdpkit.__all__ if not (getattr(mdpkit, n).__doc__ or "").strip()]
     assert missing == []
+
+
+def test_the_readme_example_runs(tmp_path, monkeypatch, pomdp_data):
+    import shutil
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    start = readme.index("```python") + len("```python")
+    code = readme[start : readme.index("```", start)]
+    shutil.copy(pomdp_data / "tiger.95.POMDP", tmp_path)
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "README.md", "exec"), {"__name__": "readme"})
+    assert (tmp_path / "policy.png").stat().st_size > 0
