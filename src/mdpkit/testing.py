@@ -40,25 +40,35 @@ def random_mdp(
     return MDP(P, r, gamma)
 
 
+def _require(ok: Any, what: Any) -> None:
+    """Like ``assert``, but never stripped by ``python -O``."""
+    if not ok:
+        raise AssertionError(what)
+
+
 def check_mdp(mdp: MDP) -> None:
     """Raise ``AssertionError`` unless ``mdp`` honours every invariant of :class:`MDP`.
 
     Checks shapes, that every row of ``P`` is a distribution, that stored arrays are
     read-only, that ``dense_P`` and ``transition`` agree with the CSR form, and that labels
-    and geometry match the state count.
+    and geometry match the state count. Works under ``python -O`` too.
     """
     S, A = mdp.n_states, mdp.n_actions
-    assert mdp.P.shape == (S * A, S), mdp.P.shape
-    assert mdp.r.shape == (S, A), mdp.r.shape
-    assert 0.0 <= mdp.gamma <= 1.0
-    assert np.all(mdp.P.data >= 0) and np.all(np.isfinite(mdp.P.data))
+    _require(mdp.P.shape == (S * A, S), f"P has shape {mdp.P.shape}, expected {(S * A, S)}")
+    _require(mdp.r.shape == (S, A), f"r has shape {mdp.r.shape}, expected {(S, A)}")
+    _require(0.0 <= mdp.gamma <= 1.0, f"gamma is {mdp.gamma}")
+    data = mdp.P.data
+    _require(np.all(data >= 0) and np.all(np.isfinite(data)), "P has a negative or NaN entry")
     sums = np.asarray(mdp.P.sum(axis=1)).reshape(-1)
-    assert np.all(np.abs(sums - 1) <= ROW_SUM_TOL), sums
-    assert not mdp.r.flags.writeable and not mdp.P.data.flags.writeable
-    assert len(mdp.state_labels) == S and len(mdp.action_labels) == A
+    _require(np.all(np.abs(sums - 1) <= ROW_SUM_TOL), "a row of P does not sum to 1")
+    _require(not mdp.r.flags.writeable and not data.flags.writeable, "model arrays are writable")
+    _require(len(mdp.state_labels) == S, f"{len(mdp.state_labels)} state labels for {S} states")
+    _require(len(mdp.action_labels) == A, f"{len(mdp.action_labels)} action labels for {A}")
     if S * A * S <= 1_000_000:
         dense = mdp.dense_P()
         for a in range(A):
-            assert np.array_equal(mdp.transition(a).toarray(), dense[:, a, :])
+            same = np.array_equal(mdp.transition(a).toarray(), dense[:, a, :])
+            _require(same, f"transition({a}) disagrees with dense_P()[:, {a}, :]")
     if mdp.geometry is not None:
-        assert mdp.geometry.n_cells * mdp.geometry.n_stages == S
+        cells = mdp.geometry.n_cells * mdp.geometry.n_stages
+        _require(cells == S, f"geometry describes {cells} states, the model has {S}")
