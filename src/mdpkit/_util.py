@@ -33,6 +33,18 @@ def as_generator(
     )
 
 
+def nonnegative(value: Any, name: str, *, allow_zero: bool = True) -> float:
+    """``value`` as a float, or a ValidationError unless it is finite and ``>= 0`` (``> 0``)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValidationError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValidationError(f"{name} is {value!r}, expected a finite number {bound}")
+    return v
+
+
 def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], object]) -> Path:
     """Write a file through ``write(fh)`` into a temporary sibling, then rename it into place.
 

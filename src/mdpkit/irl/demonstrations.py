@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._util import as_generator
+from mdpkit._util import as_generator, nonnegative
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 from mdpkit.planning.solve import solve
@@ -17,14 +17,7 @@ __all__ = ["boltzmann_policy", "sample_demonstrations", "as_demonstrations", "de
 
 def check_eta(eta: Any, *, allow_zero: bool = True) -> float:
     """Validate the confidence ``eta``: a finite number ``>= 0`` (``> 0`` where it divides)."""
-    try:
-        v = float(eta)
-    except (TypeError, ValueError):
-        raise ValidationError(f"eta must be a number, got {eta!r}") from None
-    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValidationError(f"eta is {eta!r}, expected a finite number {bound}")
-    return v
+    return nonnegative(eta, "eta", allow_zero=allow_zero)
 
 
 def boltzmann_policy(Q: Any, eta: float) -> FloatArray:

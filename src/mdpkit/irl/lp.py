@@ -13,6 +13,7 @@ import scipy.sparse.linalg as spla
 from scipy.optimize import linprog
 
 from mdpkit._typing import FloatArray, IntArray
+from mdpkit._util import nonnegative
 from mdpkit.errors import SolverError, ValidationError
 from mdpkit.model import MDP, require_discounted
 from mdpkit.planning.kernels import as_policy, policy_model
@@ -93,17 +94,6 @@ class LPIRLResult:
     message: str
     iterations: int
     seconds: float
-
-
-def _positive_number(value: Any, name: str, *, allow_zero: bool) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValidationError(f"{name} must be a number, got {value!r}") from None
-    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValidationError(f"{name} is {value!r}, expected a finite number {bound}")
-    return v
 
 
 def _constraint_rows(mdp: MDP, P_pi: sp.csr_array) -> tuple[sp.csr_array, IntArray]:
@@ -188,8 +178,8 @@ def lp_irl_result(
     if not isinstance(mdp, MDP):
         raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
     require_discounted(mdp, "lp_irl")
-    lam = _positive_number(l1, "l1", allow_zero=True)
-    rmax = _positive_number(r_max, "r_max", allow_zero=False)
+    lam = nonnegative(l1, "l1", allow_zero=True)
+    rmax = nonnegative(r_max, "r_max", allow_zero=False)
     try:
         rmin = float(r_min)
     except (TypeError, ValueError):
