@@ -83,11 +83,11 @@ def test_medians():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"max_goals": 0}, r"max_goals = 0 is not a valid count, expected >= 1"),
-        ({"max_goals": -3}, r"max_goals = -3 is not a valid count"),
+        ({"max_goals": 0}, r"max_goals must be an integer >= 1, got 0"),
+        ({"max_goals": -3}, r"max_goals must be an integer >= 1, got -3"),
         ({"max_goals": 2.5}, r"max_goals must be an integer >= 1, got 2\.5"),
         ({"max_goals": True}, r"max_goals must be an integer >= 1, got True"),
-        ({"repeats": 0}, r"repeats = 0 is not a valid count"),
+        ({"repeats": 0}, r"repeats must be an integer >= 1, got 0"),
         ({"method": "auto"}, r"unknown method 'auto'; valid: vi, value_iteration, pi"),
         ({"rng": None}, r"rng must be a numpy\.random\.Generator or an int seed"),
         ({"rng": -1}, r"rng seed must be >= 0, got -1"),

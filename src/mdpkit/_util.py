@@ -45,6 +45,18 @@ def nonnegative(value: Any, name: str, *, allow_zero: bool = True) -> float:
     return v
 
 
+def integer(value: Any, name: str, *, minimum: int = 1) -> int:
+    """``value`` as an int, or a ValidationError unless it is an integer ``>= minimum``.
+
+    Booleans are refused; numpy integers are accepted.
+    """
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if not ok or value < minimum:
+        shown = value.item() if isinstance(value, np.generic) else value
+        raise ValidationError(f"{name} must be an integer >= {minimum}, got {shown!r}")
+    return int(value)
+
+
 def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], object]) -> Path:
     """Write a file through ``write(fh)`` into a temporary sibling, then rename it into place.
 

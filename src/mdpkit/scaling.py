@@ -11,12 +11,11 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._util import as_generator
+from mdpkit._util import as_generator, integer
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 from mdpkit.planning import Solution, policy_iteration, value_iteration
@@ -170,8 +169,8 @@ def scaling_study(
     """
     if not isinstance(world, MDP):
         raise ValidationError(f"world must be an mdpkit.MDP, got {type(world).__name__}")
-    K = _positive_int(max_goals, "max_goals")
-    R = _positive_int(repeats, "repeats")
+    K = integer(max_goals, "max_goals")
+    R = integer(repeats, "repeats")
     if method not in METHODS:
         raise ValidationError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
     planner = METHODS[method]
@@ -198,11 +197,3 @@ def scaling_study(
             iterations=tuple(iterations), seconds=tuple(seconds), build_seconds=tuple(builds),
         ))
     return ScalingResult(rows=tuple(rows), method=name, repeats=R, base_states=S)
-
-
-def _positive_int(value: Any, name: str) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ValidationError(f"{name} must be an integer >= 1, got {value!r}")
-    if value < 1:
-        raise ValidationError(f"{name} = {value} is not a valid count, expected >= 1")
-    return int(value)

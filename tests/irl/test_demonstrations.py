@@ -76,9 +76,9 @@ def test_explicit_and_uniform_states(solved):
     ("args", "kwargs", "match"),
     [
         ((10, 1.0, 0), {}, r"n is 10, expected n >= S = 16"),
-        ((-1, 1.0, 0), {}, r"n is -1, expected an integer"),
-        ((2.5, 1.0, 0), {}, r"n is 2.5"),
-        ((True, 1.0, 0), {}, r"n is True"),
+        ((-1, 1.0, 0), {}, r"n must be an integer >= 0, got -1"),
+        ((2.5, 1.0, 0), {}, r"n must be an integer >= 0, got 2.5"),
+        ((True, 1.0, 0), {}, r"n must be an integer >= 0, got True"),
         ((16, -1.0, 0), {}, r"eta is -1.0, expected a finite number >= 0"),
         ((16, float("inf"), 0), {}, r"eta is inf"),
         ((16, "hot", 0), {}, r"eta must be a number"),

@@ -131,7 +131,7 @@ def test_same_demonstrations_same_reward(solved):
         ({"l2": -1.0}, r"l2 is -1.0, expected a finite number >= 0"),
         ({"l2": "x"}, r"l2 must be a number"),
         ({"tol": 0.0}, r"tol is 0.0, expected a finite number > 0"),
-        ({"max_iter": 0}, r"max_iter is 0, expected an integer >= 1"),
+        ({"max_iter": 0}, r"max_iter must be an integer >= 1, got 0"),
         ({"features": np.ones((15, 2))}, r"features must have shape \(S, K\) = \(16, K\)"),
         ({"features": np.ones((16, 5, 0))}, r"features must have shape"),
         ({"features": np.full((16, 2), np.nan)}, r"features hold a non-finite entry"),

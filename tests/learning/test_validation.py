@@ -24,10 +24,10 @@ def learn(request):
 
 
 @pytest.mark.parametrize("n, msg", [
-    (0, "n_steps is 0, expected an integer >= 1"),
-    (-5, "n_steps is -5"),
-    (1.5, "n_steps must be an integer, got 1.5"),
-    (True, "n_steps is True"),
+    (0, "n_steps must be an integer >= 1, got 0"),
+    (-5, "n_steps must be an integer >= 1, got -5"),
+    (1.5, "n_steps must be an integer >= 1, got 1.5"),
+    (True, "n_steps must be an integer >= 1, got True"),
 ])
 def test_n_steps(learn, n, msg):
     with pytest.raises(ValidationError, match=msg):
@@ -45,11 +45,11 @@ def test_rng(learn, rng, msg):
 
 
 @pytest.mark.parametrize("kw, msg", [
-    ({"episode_length": 0}, "episode_length is 0, expected an integer >= 1"),
+    ({"episode_length": 0}, "episode_length must be an integer >= 1, got 0"),
     ({"start": np.ones(16)}, "start sums to 16, expected 1"),
     ({"start": -np.eye(16)[0] + 2 * np.eye(16)[1]}, r"start\[0\] is -1.0"),
     ({"start": np.ones(3) / 3}, r"start must be None or a distribution of shape \(16,\)"),
-    ({"checkpoints": 0}, "checkpoints is 0, expected an integer >= 1"),
+    ({"checkpoints": 0}, "checkpoints must be an integer >= 1, got 0"),
     ({"checkpoints": [5, 3]}, r"checkpoints\[1\] is 3, expected strictly increasing"),
     ({"checkpoints": [5, 11]}, r"checkpoints\[1\] is 11, expected 1..n_steps=10"),
     ({"checkpoints": [2.5]}, "checkpoints must be a count or a 1-D array of sample counts"),

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._util import as_generator, nonnegative
+from mdpkit._util import as_generator, integer, nonnegative
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 from mdpkit.planning.solve import solve
@@ -121,8 +121,7 @@ def sample_demonstrations(
     """
     if not isinstance(mdp, MDP):
         raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-        raise ValidationError(f"n is {n!r}, expected an integer number of pairs >= 0")
+    integer(n, "n", minimum=0)
     e = check_eta(eta)
     gen = as_generator(rng)
     S, A = mdp.n_states, mdp.n_actions

@@ -43,6 +43,7 @@ import scipy.sparse.linalg as spla
 from scipy.optimize import minimize
 
 from mdpkit._typing import FloatArray
+from mdpkit._util import integer, nonnegative
 from mdpkit.errors import ConvergenceWarning, ValidationError
 from mdpkit.irl.demonstrations import check_eta, demo_counts
 from mdpkit.model import MDP, require_discounted
@@ -197,18 +198,6 @@ def _features(mdp: MDP, features: Any) -> FloatArray:
     return out
 
 
-def _number(value: Any, name: str, *, positive: bool) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValidationError(f"{name} must be a number, got {value!r}") from None
-    if not np.isfinite(v) or v < 0 or (positive and v == 0):
-        raise ValidationError(
-            f"{name} is {value!r}, expected a finite number {'> 0' if positive else '>= 0'}"
-        )
-    return v
-
-
 def _objective(
     mdp: MDP, Phi: FloatArray, N: FloatArray, eta: float, l2: float, theta: FloatArray,
     V0: FloatArray | None,
@@ -285,10 +274,9 @@ def maxent_irl_result(
         raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
     require_discounted(mdp, "maxent_irl")
     e = check_eta(eta, allow_zero=False)
-    weight = _number(l2, "l2", positive=False)
-    gtol = _number(tol, "tol", positive=True)
-    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
-        raise ValidationError(f"max_iter is {max_iter!r}, expected an integer >= 1")
+    weight = nonnegative(l2, "l2")
+    gtol = nonnegative(tol, "tol", allow_zero=False)
+    integer(max_iter, "max_iter")
     N = demo_counts(mdp, demos)
     if N.sum() == 0:
         raise ValidationError("demos is empty: maxent_irl needs at least one state/action pair")

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from mdpkit import __version__
-from mdpkit._util import atomic_write_text, to_jsonable
+from mdpkit._util import atomic_write_text, integer, to_jsonable
 from mdpkit.errors import ValidationError
 from mdpkit.lab import irl, learning, models, planning
 from mdpkit.lab._core import Context, Image, LabSettings, Section, SectionSpec
@@ -96,8 +96,7 @@ class LabReport:
 def _check_args(
     out_dir: Any, seed: Any, only: Sequence[str] | None
 ) -> tuple[Path, int, tuple[SectionSpec, ...]]:
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValidationError(f"seed must be an integer >= 0, got {seed!r}")
+    integer(seed, "seed", minimum=0)
     try:
         out = Path(os.fspath(out_dir))
     except TypeError:

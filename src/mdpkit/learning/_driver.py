@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import operator
 import time
 from collections.abc import Callable
 from types import ModuleType
@@ -11,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._util import as_generator
+from mdpkit._util import as_generator, integer
 from mdpkit.errors import ValidationError
 from mdpkit.learning.behavior import UNIFORM, EpsilonGreedy
 from mdpkit.learning.schedules import COUNTERS, StepSize
@@ -67,13 +66,8 @@ def check_discounted(mdp: MDP, name: str) -> None:
 
 
 def check_count(value: Any, name: str, minimum: int = 1) -> int:
-    try:
-        n = operator.index(value)
-    except TypeError:
-        raise ValidationError(f"{name} must be an integer, got {show(value)}") from None
-    if isinstance(value, bool) or n < minimum:
-        raise ValidationError(f"{name} is {show(value)}, expected an integer >= {minimum}")
-    return int(n)
+    """``value`` as an int ``>= minimum`` (see :func:`mdpkit._util.integer`)."""
+    return integer(value, name, minimum=minimum)
 
 
 def check_real(value: Any, name: str, low: float, high: float) -> float:

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import BoolArray, FloatArray, IntArray
-from mdpkit._util import as_generator
+from mdpkit._util import as_generator, integer
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, POMDP
 from mdpkit.planning import as_policy, greedy, q_values, value_iteration
@@ -183,6 +183,13 @@ def _stats(returns: FloatArray, reached: BoolArray, has_goal: bool) -> EpisodeSt
     )
 
 
+def _check_rule(rule: Any) -> None:
+    if not callable(rule):
+        raise ValidationError(
+            f"rule must be callable (beliefs -> actions), got {type(rule).__name__}"
+        )
+
+
 def evaluate_pomdp_policy(
     pomdp: POMDP,
     rule: Callable[[FloatArray], Any],
@@ -238,17 +245,11 @@ def evaluate_pomdp_policy(
     >>> ev.mean < ev.mdp.mean
     True
     """
-    for name, n in (("n_episodes", n_episodes), ("horizon", horizon)):
-        if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
-            raise ValidationError(f"{name} must be an integer >= 1, got {n!r}")
-    if not callable(rule):
-        raise ValidationError(
-            f"rule must be callable (beliefs -> actions), got {type(rule).__name__}"
-        )
+    N, H = integer(n_episodes, "n_episodes"), integer(horizon, "horizon")
+    _check_rule(rule)
     gen = as_generator(rng)
     mdp = pomdp.mdp
     S, A = mdp.n_states, mdp.n_actions
-    N, H = int(n_episodes), int(horizon)
     goal = _goal_mask(pomdp, goal_states)
     has_goal = bool(goal.any())
     b0 = check_beliefs(pomdp, pomdp.start, "start")
@@ -347,15 +348,11 @@ def simulate_episode(
     The start state is drawn from ``pomdp.start`` unless ``start_state`` is given; the
     belief starts at ``pomdp.start`` either way. Cost ``O(H (S + nnz(P)/S))``.
     """
-    if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1:
-        raise ValidationError(f"horizon must be an integer >= 1, got {horizon!r}")
-    if not callable(rule):
-        raise ValidationError(
-            f"rule must be callable (beliefs -> actions), got {type(rule).__name__}"
-        )
+    H = integer(horizon, "horizon")
+    _check_rule(rule)
     gen = as_generator(rng)
     mdp = pomdp.mdp
-    S, A, H = mdp.n_states, mdp.n_actions, int(horizon)
+    S, A = mdp.n_states, mdp.n_actions
     b0 = check_beliefs(pomdp, pomdp.start, "start")
     if start_state is None:
         x = np.array([gen.choice(S, p=b0 / b0.sum())])

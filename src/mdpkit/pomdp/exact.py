@@ -14,6 +14,7 @@ import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from mdpkit._typing import FloatArray, IntArray
+from mdpkit._util import integer
 from mdpkit.errors import SolverError, ValidationError
 from mdpkit.model import POMDP, require_discounted
 from mdpkit.pomdp._arrays import model_arrays
@@ -345,8 +346,7 @@ def solve_pomdp_exact(
     >>> round(sol.value, 6), sol.n_vectors
     (-1.95, (3, 5))
     """
-    if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 0:
-        raise ValidationError(f"horizon must be an integer >= 0, got {horizon!r}")
+    integer(horizon, "horizon", minimum=0)
     if initial not in ("zero", "lower", "upper"):
         raise ValidationError(f"initial must be 'zero', 'lower' or 'upper', got {initial!r}")
     if initial != "zero":

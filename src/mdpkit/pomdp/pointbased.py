@@ -18,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._util import as_generator
+from mdpkit._util import as_generator, integer
 from mdpkit.errors import ValidationError
 from mdpkit.model import POMDP, require_discounted
 from mdpkit.pomdp._arrays import Arrays, model_arrays
@@ -525,8 +525,7 @@ def solve_pomdp(
         if not (np.isfinite(val) and val >= 0):
             raise ValidationError(f"{name} must be a finite number >= 0, got {val!r}")
     for name, n in (("n_beliefs", n_beliefs), ("max_beliefs", max_beliefs), ("max_iter", max_iter)):
-        if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
-            raise ValidationError(f"{name} must be an integer >= 1, got {n!r}")
+        integer(n, name)
     if not max_seconds > 0:
         raise ValidationError(f"max_seconds must be > 0, got {max_seconds!r}")
     if tol is not None and not (np.isfinite(tol) and tol > 0):
