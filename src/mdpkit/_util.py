@@ -1,4 +1,4 @@
-"""Small helpers shared by several modules: random generators, atomic writes."""
+"""Small helpers shared by several modules: atomic writes and JSON conversion."""
 
 from __future__ import annotations
 
@@ -12,49 +12,6 @@ from typing import IO, Any
 import numpy as np
 
 from mdpkit.errors import ValidationError
-
-
-def as_generator(
-    rng: np.random.Generator | int | None, *, name: str = "rng"
-) -> np.random.Generator:
-    """Return a ``numpy.random.Generator`` from a Generator or an integer seed (SPEC 7).
-
-    ``None`` is refused: mdpkit never draws from hidden global state, so every
-    sampling call names its randomness.
-    """
-    if isinstance(rng, np.random.Generator):
-        return rng
-    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
-        if rng < 0:
-            raise ValidationError(f"{name} seed must be >= 0, got {rng}")
-        return np.random.default_rng(int(rng))
-    raise ValidationError(
-        f"{name} must be a numpy.random.Generator or an int seed, got {type(rng).__name__}"
-    )
-
-
-def nonnegative(value: Any, name: str, *, allow_zero: bool = True) -> float:
-    """``value`` as a float, or a ValidationError unless it is finite and ``>= 0`` (``> 0``)."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValidationError(f"{name} must be a number, got {value!r}") from None
-    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValidationError(f"{name} is {value!r}, expected a finite number {bound}")
-    return v
-
-
-def integer(value: Any, name: str, *, minimum: int = 1) -> int:
-    """``value`` as an int, or a ValidationError unless it is an integer ``>= minimum``.
-
-    Booleans are refused; numpy integers are accepted.
-    """
-    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-    if not ok or value < minimum:
-        shown = value.item() if isinstance(value, np.generic) else value
-        raise ValidationError(f"{name} must be an integer >= {minimum}, got {shown!r}")
-    return int(value)
 
 
 def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], object]) -> Path:

@@ -17,7 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._util import as_generator
+from mdpkit._validate import as_generator
 from mdpkit.errors import ValidationError
 
 __all__ = ["MDP", "POMDP", "ROW_SUM_TOL", "Grid"]
@@ -183,7 +183,7 @@ class MDP:
         Expected reward ``r(x, a)``; a state reward ``(S,)`` is broadcast to every action.
     gamma : float
         Discount in ``[0, 1]``. ``gamma = 1`` is stored, but the infinite-horizon
-        methods refuse it with a clear error (see :func:`require_discounted`).
+        methods refuse it with a clear error (see :func:`mdpkit._validate.require_discounted`).
     state_labels, action_labels : sequence of str, optional
         Human labels; defaults are ``"0", "1", ...`` and ``"a0", "a1", ...``.
     geometry : Grid, optional
@@ -380,15 +380,6 @@ def _canonical_gamma(gamma: Any) -> float:
     if not np.isfinite(g) or not 0.0 <= g <= 1.0:
         raise ValidationError(f"gamma is {gamma!r}, expected 0 <= gamma < 1 (or 1 where supported)")
     return g
-
-
-def require_discounted(mdp: MDP, method: str) -> None:
-    """Raise unless ``mdp.gamma < 1``: infinite-horizon methods need a contraction."""
-    if mdp.gamma >= 1.0:
-        raise ValidationError(
-            f"gamma = 1 is not supported by {method}: the infinite-horizon value may be "
-            "unbounded; use gamma < 1 (or a finite-horizon method where one exists)"
-        )
 
 
 @dataclass(frozen=True, init=False, eq=False)

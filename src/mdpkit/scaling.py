@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._util import as_generator, integer
+from mdpkit._validate import as_generator, integer
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 from mdpkit.planning import Solution, policy_iteration, value_iteration

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from mdpkit._util import as_generator
+from mdpkit._validate import as_generator
 from mdpkit.model import MDP, ROW_SUM_TOL
 
 __all__ = ["random_mdp", "check_mdp"]

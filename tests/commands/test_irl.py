@@ -91,9 +91,9 @@ def test_plot(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["irl", "deterministic", "--l1", "-1"], "l1 is -1.0, expected a finite number >= 0"),
+        (["irl", "deterministic", "--l1", "-1"], "l1 must be a finite number >= 0, got -1.0"),
         (["irl", "deterministic", "--method", "ml", "--demos", "5"], "n is 5, expected n >= S"),
-        (["irl", "deterministic", "--method", "ml", "--eta", "-1"], "eta is -1.0"),
+        (["irl", "deterministic", "--method", "ml", "--eta", "-1"], "eta must be a finite number >= 0, got -1.0"),
         (["irl", "deterministic", "--method", "ml", "--seed", "-1"], "rng seed must be >= 0"),
         (["irl", "nowhere"], "unknown world 'nowhere'"),
         (["irl", "deterministic", "--plot", "x.pdf"], "--plot file must end in .png"),

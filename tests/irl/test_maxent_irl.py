@@ -127,10 +127,10 @@ def test_same_demonstrations_same_reward(solved):
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"eta": 0.0}, r"eta is 0.0, expected a finite number > 0"),
-        ({"l2": -1.0}, r"l2 is -1.0, expected a finite number >= 0"),
-        ({"l2": "x"}, r"l2 must be a number"),
-        ({"tol": 0.0}, r"tol is 0.0, expected a finite number > 0"),
+        ({"eta": 0.0}, r"eta must be a finite number > 0, got 0.0"),
+        ({"l2": -1.0}, r"l2 must be a finite number >= 0, got -1.0"),
+        ({"l2": "x"}, r"l2 must be a real number"),
+        ({"tol": 0.0}, r"tol must be a finite number > 0, got 0.0"),
         ({"max_iter": 0}, r"max_iter must be an integer >= 1, got 0"),
         ({"features": np.ones((15, 2))}, r"features must have shape \(S, K\) = \(16, K\)"),
         ({"features": np.ones((16, 5, 0))}, r"features must have shape"),

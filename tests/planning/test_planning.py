@@ -166,7 +166,7 @@ def test_solve_dispatcher():
         (np.zeros(15, int), r"policy must have shape \(S,\) = \(16,\)"),
         (np.full((16, 5), 0.3), r"policy\[0, :\] sums to 1.5"),
         (np.full(16, 0.5), r"policy\[0\] is 0.5, expected an integer action"),
-        (np.array(["N"] * 16), "policy must hold integer actions"),
+        (np.array(["N"] * 16), "policy must be a real numeric array"),
     ],
 )
 def test_policy_validation(policy, message):

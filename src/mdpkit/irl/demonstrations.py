@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._util import as_generator, integer, nonnegative
+from mdpkit._validate import as_generator, integer, nonnegative
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 from mdpkit.planning.solve import solve

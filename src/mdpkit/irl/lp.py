@@ -13,10 +13,12 @@ import scipy.sparse.linalg as spla
 from scipy.optimize import linprog
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._util import nonnegative
+from mdpkit._validate import nonnegative
 from mdpkit.errors import SolverError, ValidationError
-from mdpkit.model import MDP, require_discounted
-from mdpkit.planning.kernels import as_policy, policy_model
+from mdpkit.model import MDP
+from mdpkit._validate import require_discounted
+from mdpkit.planning.kernels import policy_model
+from mdpkit._validate import as_policy
 
 __all__ = [
     "DEFAULT_L1",

@@ -43,10 +43,11 @@ import scipy.sparse.linalg as spla
 from scipy.optimize import minimize
 
 from mdpkit._typing import FloatArray
-from mdpkit._util import integer, nonnegative
+from mdpkit._validate import integer, nonnegative
 from mdpkit.errors import ConvergenceWarning, ValidationError
 from mdpkit.irl.demonstrations import check_eta, demo_counts
-from mdpkit.model import MDP, require_discounted
+from mdpkit.model import MDP
+from mdpkit._validate import require_discounted
 
 __all__ = ["MaxEntIRLResult", "maxent_irl", "maxent_irl_result", "soft_bellman"]
 

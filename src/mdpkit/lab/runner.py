@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from mdpkit import __version__
-from mdpkit._util import atomic_write_text, integer, to_jsonable
+from mdpkit._util import atomic_write_text, to_jsonable
+from mdpkit._validate import integer
 from mdpkit.errors import ValidationError
 from mdpkit.lab import irl, learning, models, planning
 from mdpkit.lab._core import Context, Image, LabSettings, Section, SectionSpec

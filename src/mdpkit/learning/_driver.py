@@ -10,12 +10,13 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._util import as_generator, integer
+from mdpkit._validate import as_generator, integer
 from mdpkit.errors import ValidationError
 from mdpkit.learning.behavior import UNIFORM, EpsilonGreedy
 from mdpkit.learning.schedules import COUNTERS, StepSize
-from mdpkit.model import MDP, require_discounted
-from mdpkit.planning.kernels import as_policy
+from mdpkit.model import MDP
+from mdpkit._validate import require_discounted
+from mdpkit._validate import as_policy
 
 #: Samples whose uniforms (3 each) are drawn from the Generator at once. The blocks
 #: concatenate to one stream, so results do not depend on this size.
@@ -66,7 +67,7 @@ def check_discounted(mdp: MDP, name: str) -> None:
 
 
 def check_count(value: Any, name: str, minimum: int = 1) -> int:
-    """``value`` as an int ``>= minimum`` (see :func:`mdpkit._util.integer`)."""
+    """``value`` as an int ``>= minimum`` (see :func:`mdpkit._validate.integer`)."""
     return integer(value, name, minimum=minimum)
 
 

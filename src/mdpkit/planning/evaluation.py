@@ -11,7 +11,8 @@ import scipy.sparse.linalg as spla
 
 from mdpkit._typing import FloatArray
 from mdpkit.errors import ConvergenceWarning, ValidationError
-from mdpkit.model import MDP, require_discounted
+from mdpkit.model import MDP
+from mdpkit._validate import require_discounted
 from mdpkit.planning.kernels import policy_model, q_values
 
 __all__ = ["evaluate_policy", "q_from_v", "solve_linear"]

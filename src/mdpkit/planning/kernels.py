@@ -10,22 +10,25 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from mdpkit._typing import FloatArray, IntArray
-from mdpkit.errors import ValidationError
+from mdpkit._typing import BoolArray, FloatArray, IntArray
+from mdpkit._validate import as_policy
 from mdpkit.model import MDP
 
 __all__ = [
+    "TIE_TOL",
     "as_policy",
     "bellman_residual",
     "greedy",
+    "optimal_actions",
+    "policy_optimal",
     "policy_matrix",
     "policy_model",
     "q_values",
     "row_max",
 ]
 
-#: Tolerance on the row sums of a stochastic policy.
-POLICY_SUM_TOL = 1e-9
+#: The one tie tolerance: actions whose Q is within ``TIE_TOL`` of the row maximum are tied.
+TIE_TOL = 1e-9
 
 
 def q_values(mdp: MDP, V: FloatArray) -> FloatArray:
@@ -52,58 +55,37 @@ def row_max(Q: FloatArray) -> FloatArray:
     return out
 
 
+def optimal_actions(Q: FloatArray, tol: float = TIE_TOL) -> BoolArray:
+    r"""The tie rule: ``(S, A)`` mask of the actions with :math:`Q(x, a) \ge \max_b Q(x, b) - tol`.
+
+    Every place that decides whether actions are tied, or whether a policy is optimal, calls
+    this one function. Cost ``O(S*A)``.
+    """
+    return np.asarray(Q >= row_max(Q)[:, None] - tol)
+
+
 def greedy(Q: FloatArray, tol: float = 0.0) -> IntArray:
-    """Greedy actions of ``Q`` ``(S, A)``: the lowest action within ``tol`` of the row maximum.
+    """Greedy actions of ``Q`` ``(S, A)``: the lowest action among :func:`optimal_actions`.
 
     ``tol`` absorbs round-off so that actions tied in exact arithmetic break toward the
     lowest index deterministically.
     """
-    best = row_max(Q)[:, None]
-    return np.argmax(Q >= best - tol, axis=1).astype(np.int64)
+    return np.argmax(optimal_actions(Q, tol), axis=1).astype(np.int64)
+
+
+def policy_optimal(Q_star: FloatArray, policy: Any, tol: float = TIE_TOL) -> BoolArray:
+    """Per state, whether ``policy`` (``(S,)`` actions) takes an action optimal in ``Q_star``.
+
+    ``policy[x]`` counts as optimal when it is among ``optimal_actions(Q_star, tol)[x]``, so a
+    policy that differs from another only between tied actions is optimal everywhere.
+    """
+    pol = np.asarray(policy, dtype=np.int64)
+    return np.asarray(optimal_actions(Q_star, tol)[np.arange(pol.shape[0]), pol])
 
 
 def bellman_residual(mdp: MDP, V: FloatArray) -> float:
     """Sup-norm Bellman residual :math:`\\max_x |\\max_a Q_V(x, a) - V(x)|`."""
     return float(np.max(np.abs(row_max(q_values(mdp, V)) - V)))
-
-
-def as_policy(mdp: MDP, policy: Any, name: str = "policy") -> FloatArray | IntArray:
-    """Validate a policy: an int array ``(S,)`` of actions or a row-stochastic array ``(S, A)``."""
-    S, A = mdp.n_states, mdp.n_actions
-    arr = np.asarray(policy)
-    if arr.shape == (S,):
-        if arr.dtype == bool or not np.issubdtype(arr.dtype, np.number):
-            raise ValidationError(f"{name} must hold integer actions, got dtype {arr.dtype}")
-        if not np.issubdtype(arr.dtype, np.integer):
-            if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)):
-                x = int(np.flatnonzero(~np.isfinite(arr) | (arr != np.round(arr)))[0])
-                raise ValidationError(f"{name}[{x}] is {arr[x]}, expected an integer action")
-        out = arr.astype(np.int64)
-        bad = (out < 0) | (out >= A)
-        if bad.any():
-            x = int(np.flatnonzero(bad)[0])
-            raise ValidationError(f"{name}[{x}] is {out[x]}, expected an action in 0..{A - 1}")
-        return out
-    if arr.shape == (S, A):
-        if not np.issubdtype(arr.dtype, np.number):
-            raise ValidationError(f"{name} must be numeric, got dtype {arr.dtype}")
-        out = arr.astype(np.float64)
-        bad = ~np.isfinite(out) | (out < 0)
-        if bad.any():
-            x, a = (int(v) for v in np.argwhere(bad)[0])
-            raise ValidationError(f"{name}[{x}, {a}] is {out[x, a]}, expected a probability >= 0")
-        sums = out.sum(axis=1)
-        off = np.abs(sums - 1) > POLICY_SUM_TOL
-        if off.any():
-            x = int(np.flatnonzero(off)[0])
-            raise ValidationError(
-                f"{name}[{x}, :] sums to {sums[x]:.10g}, expected 1 (tolerance {POLICY_SUM_TOL:g})"
-            )
-        return out
-    raise ValidationError(
-        f"{name} must have shape (S,) = ({S},) for actions or (S, A) = ({S}, {A}) for "
-        f"probabilities, got {arr.shape}"
-    )
 
 
 def policy_matrix(mdp: MDP, policy: Any) -> sp.csr_array:

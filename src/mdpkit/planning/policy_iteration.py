@@ -11,9 +11,11 @@ import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
 from mdpkit.errors import ConvergenceWarning, ValidationError
-from mdpkit.model import MDP, require_discounted
+from mdpkit.model import MDP
+from mdpkit._validate import require_discounted
 from mdpkit.planning.evaluation import solve_linear
-from mdpkit.planning.kernels import as_policy, greedy, policy_model, q_values
+from mdpkit.planning.kernels import greedy, policy_model, q_values
+from mdpkit._validate import as_policy
 from mdpkit.planning.result import Solution
 
 __all__ = ["policy_iteration"]

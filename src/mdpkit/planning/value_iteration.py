@@ -10,7 +10,8 @@ import numpy as np
 
 from mdpkit._typing import FloatArray
 from mdpkit.errors import ConvergenceWarning, ValidationError
-from mdpkit.model import MDP, require_discounted
+from mdpkit.model import MDP
+from mdpkit._validate import require_discounted
 from mdpkit.planning.kernels import q_values, row_max
 from mdpkit.planning.result import Solution
 

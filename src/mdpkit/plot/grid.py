@@ -21,7 +21,7 @@ from matplotlib.patches import Circle, FancyArrow, Rectangle
 from mdpkit._util import atomic_write
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, Grid
-from mdpkit.planning.kernels import as_policy
+from mdpkit._validate import as_policy
 
 __all__ = ["policy", "values", "save", "grid_axes"]
 

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from mdpkit.model import MDP
-from mdpkit.planning.kernels import as_policy
+from mdpkit._validate import as_policy
 
 __all__ = ["policy_text", "values_text", "SYMBOLS"]
 

@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from mdpkit._typing import FloatArray
-from mdpkit.model import POMDP, require_discounted
+from mdpkit.model import POMDP
+from mdpkit._validate import require_discounted
 from mdpkit.planning import value_iteration
 from mdpkit.pomdp._arrays import model_arrays
 

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import BoolArray, FloatArray, IntArray
-from mdpkit._util import as_generator, integer
+from mdpkit._validate import as_generator, integer
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, POMDP
 from mdpkit.planning import as_policy, greedy, q_values, value_iteration

@@ -14,9 +14,10 @@ import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._util import integer
+from mdpkit._validate import integer
 from mdpkit.errors import SolverError, ValidationError
-from mdpkit.model import POMDP, require_discounted
+from mdpkit.model import POMDP
+from mdpkit._validate import require_discounted
 from mdpkit.pomdp._arrays import model_arrays
 from mdpkit.pomdp.belief import check_beliefs
 from mdpkit.pomdp.bounds import blind_lower_bound, fib_upper_bound

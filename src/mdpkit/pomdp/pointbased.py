@@ -18,9 +18,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._util import as_generator, integer
+from mdpkit._validate import as_generator, integer
 from mdpkit.errors import ValidationError
-from mdpkit.model import POMDP, require_discounted
+from mdpkit.model import POMDP
+from mdpkit._validate import require_discounted
 from mdpkit.pomdp._arrays import Arrays, model_arrays
 from mdpkit.pomdp._sim import sample_observations
 from mdpkit.pomdp.belief import check_beliefs, update

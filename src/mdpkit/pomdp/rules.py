@@ -14,7 +14,8 @@ import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
 from mdpkit.errors import ValidationError
-from mdpkit.model import POMDP, require_discounted
+from mdpkit.model import POMDP
+from mdpkit._validate import require_discounted
 from mdpkit.planning import as_policy, value_iteration
 
 __all__ = [

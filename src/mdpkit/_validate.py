@@ -1,0 +1,259 @@
+"""The one place where public arguments are checked.
+
+Every public function turns its arguments into canonical values through these helpers, in
+the manner of scikit-learn's parameter constraints: each check names the argument and quotes
+the value it got, and raises :class:`~mdpkit.errors.ValidationError` (an
+:class:`~mdpkit.errors.MDPKitError`, itself a ``ValueError``). Model invariants (``P``, ``r``,
+``O``, ``gamma``) are checked once by the model constructors in :mod:`mdpkit.model`.
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mdpkit._typing import FloatArray, IntArray
+from mdpkit.errors import ValidationError
+
+if TYPE_CHECKING:
+    from mdpkit.model import MDP, POMDP
+
+__all__ = [
+    "POLICY_SUM_TOL",
+    "PROBABILITY_SUM_TOL",
+    "as_generator",
+    "as_policy",
+    "boolean",
+    "callback",
+    "choice",
+    "finite_array",
+    "integer",
+    "nonnegative",
+    "positive",
+    "probability",
+    "probability_vector",
+    "real",
+    "require_discounted",
+    "require_mdp",
+    "require_pomdp",
+]
+
+#: Tolerance on the row sums of a stochastic policy.
+POLICY_SUM_TOL = 1e-9
+#: Tolerance on the sum of a probability vector (start distributions, beliefs).
+PROBABILITY_SUM_TOL = 1e-9
+
+
+def _shown(value: Any) -> str:
+    """``repr`` of a user value, numpy scalars shown as plain Python values, long ones cut."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def as_generator(rng: Any, *, name: str = "rng") -> np.random.Generator:
+    """Return a ``numpy.random.Generator`` from a Generator or an integer seed (SPEC 7).
+
+    ``None`` is refused: mdpkit never draws from hidden global state, so every
+    sampling call names its randomness.
+    """
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if isinstance(rng, (int, np.integer)) and not isinstance(rng, (bool, np.bool_)):
+        if rng < 0:
+            raise ValidationError(f"{name} seed must be >= 0, got {_shown(rng)}")
+        return np.random.default_rng(int(rng))
+    raise ValidationError(
+        f"{name} must be a numpy.random.Generator or an int seed, got {type(rng).__name__}"
+    )
+
+
+def integer(value: Any, name: str, *, minimum: int = 1, maximum: int | None = None) -> int:
+    """``value`` as an int, or a ValidationError unless it is an integer in ``[minimum, maximum]``.
+
+    Booleans and floats (even integral ones such as ``2.0``) are refused; numpy integers are
+    accepted.
+    """
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if not ok or value < minimum or (maximum is not None and value > maximum):
+        rng = f">= {minimum}" if maximum is None else f"in {minimum}..{maximum}"
+        raise ValidationError(f"{name} must be an integer {rng}, got {_shown(value)}")
+    return int(value)
+
+
+def real(
+    value: Any,
+    name: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> float:
+    """``value`` as a finite float within the given bounds, or a ValidationError.
+
+    Booleans, strings and complex numbers are refused (no silent coercion).
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValidationError(f"{name} must be a real number, got {_shown(value)}")
+    v = float(value)
+    bad = not np.isfinite(v)
+    bad = bad or (low is not None and (v <= low if low_open else v < low))
+    bad = bad or (high is not None and (v >= high if high_open else v > high))
+    if bad:
+        parts = []
+        if low is not None:
+            parts.append(f"{'>' if low_open else '>='} {low:g}")
+        if high is not None:
+            parts.append(f"{'<' if high_open else '<='} {high:g}")
+        bound = (" " + " and ".join(parts)) if parts else ""
+        raise ValidationError(f"{name} must be a finite number{bound}, got {_shown(value)}")
+    return v
+
+
+def positive(value: Any, name: str) -> float:
+    """``value`` as a finite float ``> 0`` (tolerances, temperatures, step sizes)."""
+    return real(value, name, low=0.0, low_open=True)
+
+
+def nonnegative(value: Any, name: str, *, allow_zero: bool = True) -> float:
+    """``value`` as a finite float ``>= 0`` (``> 0`` when ``allow_zero`` is False)."""
+    return real(value, name, low=0.0, low_open=not allow_zero)
+
+
+def probability(value: Any, name: str) -> float:
+    """``value`` as a float in ``[0, 1]``."""
+    return real(value, name, low=0.0, high=1.0)
+
+
+def boolean(value: Any, name: str) -> bool:
+    """``value`` if it is a ``bool`` (or numpy bool), else a ValidationError."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValidationError(f"{name} must be True or False, got {_shown(value)}")
+    return bool(value)
+
+
+def choice(value: Any, name: str, options: Iterable[str]) -> str:
+    """``value`` if it is one of ``options`` (strings), else an error listing the valid ones."""
+    valid = list(options)
+    if not isinstance(value, str) or value not in valid:
+        raise ValidationError(f"{name} must be one of {', '.join(valid)}; got {_shown(value)}")
+    return value
+
+
+def callback(value: Any, name: str = "callback") -> Callable[..., Any] | None:
+    """``value`` if it is ``None`` or callable (the ``callback(info)`` form)."""
+    if value is not None and not callable(value):
+        raise ValidationError(f"{name} must be callable as {name}(info) or None, got {_shown(value)}")
+    return value
+
+
+def _real_array(value: Any, name: str) -> np.ndarray:
+    """``value`` as a numpy array of a real numeric dtype (no bool, complex, object)."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(f"{name} must be a numeric array: {exc}") from None
+    if arr.dtype == bool or not (
+        np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
+    ):
+        raise ValidationError(f"{name} must be a real numeric array, got dtype {arr.dtype}")
+    return arr
+
+
+def finite_array(value: Any, name: str, shape: tuple[int, ...] | None = None) -> FloatArray:
+    """``value`` as a new float64 array of ``shape`` whose entries are all finite."""
+    arr = _real_array(value, name)
+    if shape is not None and arr.shape != shape:
+        raise ValidationError(f"{name} must have shape {shape}, got {arr.shape}")
+    out = np.array(arr, dtype=np.float64)
+    bad = ~np.isfinite(out)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        where = "[" + ", ".join(map(str, idx)) + "]" if idx else ""
+        raise ValidationError(f"{name}{where} is {out[idx]}, expected a finite number")
+    return out
+
+
+def probability_vector(
+    value: Any, name: str, n: int, *, tol: float = PROBABILITY_SUM_TOL
+) -> FloatArray:
+    """``value`` as a float64 ``(n,)`` array of non-negative entries summing to 1 (within tol)."""
+    out = finite_array(value, name, (n,))
+    neg = out < 0
+    if neg.any():
+        i = int(np.flatnonzero(neg)[0])
+        raise ValidationError(f"{name}[{i}] is {out[i]:.6g}, expected a probability >= 0")
+    total = float(out.sum())
+    if abs(total - 1.0) > tol:
+        raise ValidationError(f"{name} sums to {total:.10g}, expected 1 (tolerance {tol:g})")
+    return out
+
+
+def require_mdp(value: Any, name: str = "mdp") -> MDP:
+    """``value`` if it is an :class:`~mdpkit.MDP`, else an error naming the type it got."""
+    from mdpkit.model import MDP
+
+    if not isinstance(value, MDP):
+        raise ValidationError(f"{name} must be an mdpkit.MDP, got {type(value).__name__}")
+    return value
+
+
+def require_pomdp(value: Any, name: str = "pomdp") -> POMDP:
+    """``value`` if it is an :class:`~mdpkit.POMDP`, else an error naming the type it got."""
+    from mdpkit.model import POMDP
+
+    if not isinstance(value, POMDP):
+        raise ValidationError(f"{name} must be an mdpkit.POMDP, got {type(value).__name__}")
+    return value
+
+
+def require_discounted(mdp: MDP, method: str) -> None:
+    """Raise unless ``mdp.gamma < 1``: infinite-horizon discounted methods need a contraction."""
+    if mdp.gamma >= 1.0:
+        raise ValidationError(
+            f"gamma = 1 is not supported by {method}: the infinite-horizon value may be "
+            "unbounded; use gamma < 1, relative_value_iteration (average reward) or "
+            "finite_horizon"
+        )
+
+
+def as_policy(mdp: MDP, policy: Any, name: str = "policy") -> FloatArray | IntArray:
+    """Validate a policy: an int array ``(S,)`` of actions or a row-stochastic array ``(S, A)``."""
+    S, A = mdp.n_states, mdp.n_actions
+    arr = _real_array(policy, name)
+    if arr.shape == (S,):
+        if not np.issubdtype(arr.dtype, np.integer):
+            if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)):
+                x = int(np.flatnonzero(~np.isfinite(arr) | (arr != np.round(arr)))[0])
+                raise ValidationError(f"{name}[{x}] is {arr[x]}, expected an integer action")
+        out = arr.astype(np.int64)
+        bad = (out < 0) | (out >= A)
+        if bad.any():
+            x = int(np.flatnonzero(bad)[0])
+            raise ValidationError(f"{name}[{x}] is {out[x]}, expected an action in 0..{A - 1}")
+        return out
+    if arr.shape == (S, A):
+        out_f = arr.astype(np.float64)
+        bad = ~np.isfinite(out_f) | (out_f < 0)
+        if bad.any():
+            x, a = (int(v) for v in np.argwhere(bad)[0])
+            raise ValidationError(
+                f"{name}[{x}, {a}] is {out_f[x, a]}, expected a probability >= 0"
+            )
+        sums = out_f.sum(axis=1)
+        off = np.abs(sums - 1) > POLICY_SUM_TOL
+        if off.any():
+            x = int(np.flatnonzero(off)[0])
+            raise ValidationError(
+                f"{name}[{x}, :] sums to {sums[x]:.10g}, expected 1 (tolerance {POLICY_SUM_TOL:g})"
+            )
+        return out_f
+    raise ValidationError(
+        f"{name} must have shape (S,) = ({S},) for actions or (S, A) = ({S}, {A}) for "
+        f"probabilities, got {arr.shape}"
+    )
