@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from mdpkit import io, worlds
+from mdpkit._result import Progress, Result
 from mdpkit.errors import ConvergenceWarning, MDPKitError, ParseError, SolverError, ValidationError
 from mdpkit.irl import (
     LPIRLResult,
@@ -53,6 +54,8 @@ def __getattr__(name: str):
 __all__ = [
     "MDP",
     "POMDP",
+    "Progress",
+    "Result",
     "ConvergenceWarning",
     "EpsilonGreedy",
     "Estimate",

@@ -55,6 +55,11 @@ class Progress:
         The current certified bound on the error, or NaN where none is known.
     seconds : float
         Wall-clock time since the method started.
+    value : ndarray or None
+        The current iterate (``V`` of a planner, ``V`` or ``Q`` of a learner), read-only; copy
+        it to keep it.
+    policy : (S,) int array or None
+        The current policy where the method keeps one (policy iteration), read-only.
     """
 
     method: str
@@ -63,6 +68,8 @@ class Progress:
     residual: float = math.nan
     error_bound: float = math.nan
     seconds: float = 0.0
+    value: np.ndarray | None = None
+    policy: np.ndarray | None = None
 
 
 def notify(callback: Callable[[Progress], Any] | None, info: Progress) -> bool:

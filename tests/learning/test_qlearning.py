@@ -154,7 +154,9 @@ def test_results_do_not_depend_on_checkpoints_or_callbacks(h):
     a = q_learning(mdp, n_steps=300_000, rng=8, checkpoints=3, callback=seen.append)
     b = q_learning(mdp, n_steps=300_000, rng=8, checkpoints=np.arange(1, 300_001, 997))
     np.testing.assert_array_equal(a.Q, b.Q)
-    assert seen == sorted(seen) and seen[-1] == 300_000 and len(seen) == 5
+    done = [info.iteration for info in seen]
+    assert done == sorted(done) and done[-1] == 300_000 and len(done) == 5
+    assert {info.method for info in seen} == {"q_learning"} and seen[0].total == 300_000
     part = q_learning(mdp, n_steps=b.history.steps[100], rng=8)
     np.testing.assert_array_equal(part.Q, b.history.estimates[100])
 

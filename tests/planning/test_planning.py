@@ -141,11 +141,11 @@ def test_solution_summary_and_timings():
 def test_callback_sees_every_sweep():
     seen = []
     sol = mdpkit.value_iteration(
-        worlds.lab("deterministic"), callback=lambda k, V, d: seen.append(d)
+        worlds.lab("deterministic"), callback=lambda info: seen.append(info.residual)
     )
     assert len(seen) == sol.iterations and seen[-1] * 19 < 1e-8
     steps = []
-    pi = mdpkit.policy_iteration(worlds.lab("stochastic"), callback=lambda k, p, V: steps.append(k))
+    pi = mdpkit.policy_iteration(worlds.lab("stochastic"), callback=lambda info: steps.append(info.iteration))
     assert steps == list(range(1, pi.iterations + 1))
 
 

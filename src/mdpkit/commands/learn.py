@@ -8,6 +8,7 @@ import re
 import numpy as np
 
 from mdpkit._progress import progress
+from mdpkit._result import Progress
 from mdpkit.commands._common import add_world_argument, check_plot_path, emit_json, load_world
 from mdpkit.errors import ValidationError
 from mdpkit.learning import EpsilonGreedy, q_learning, rtdp, td0, td_lambda
@@ -101,9 +102,9 @@ def _run(args: argparse.Namespace) -> int:
                   enabled=None if n_steps >= PROGRESS_MIN_STEPS else False) as advance:
         done = [0]
 
-        def callback(n: int) -> None:
-            advance(n - done[0])
-            done[0] = n
+        def callback(info: Progress) -> None:
+            advance(info.iteration - done[0])
+            done[0] = info.iteration
 
         options["callback"] = callback
         if args.algo == "td0":

@@ -12,6 +12,7 @@ from matplotlib.figure import Figure
 from mdpkit import plot, worlds
 from mdpkit.lab._core import Block, Context, Pre, SectionSpec, Table, Text, fmt, labels
 from mdpkit.model import MDP
+from mdpkit._result import Progress
 from mdpkit.planning import (
     Solution,
     evaluate_policy,
@@ -44,10 +45,10 @@ def timed(f: Callable[..., Any], repeats: int, *args: Any, **kwargs: Any) -> tup
     return out, float(np.median(times))
 
 
-def collect(store: list[Any], position: int) -> Callable[..., None]:
-    """A solver callback appending a copy of its ``position``-th argument to ``store``."""
-    def callback(*args: Any) -> None:
-        store.append(np.array(args[position]))
+def collect(store: list[Any], field: str) -> Callable[[Progress], None]:
+    """A solver callback appending a copy of ``info.<field>`` to ``store``."""
+    def callback(info: Progress) -> None:
+        store.append(np.array(getattr(info, field)))
     return callback
 
 
@@ -155,7 +156,7 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         m = ctx.world(name)
         star = ctx.optimal(name)
         deltas: list[float] = []
-        value_iteration(m, callback=collect(deltas, 2))
+        value_iteration(m, callback=collect(deltas, "residual"))
         sol, seconds = timed(value_iteration, reps, m)
         ax.semilogy(np.arange(1, len(deltas) + 1), deltas, lw=1.6, label=name)
         out[name] = {**_vi_numbers(sol, seconds, star), "deltas_every_10": deltas[::10]}
@@ -204,7 +205,7 @@ def build_2_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     for name in WORLDS:
         m = ctx.world(name)
         steps: list[np.ndarray] = []
-        policy_iteration(m, callback=collect(steps, 1))
+        policy_iteration(m, callback=collect(steps, "policy"))
         changes = [int(np.count_nonzero(a != b)) for a, b in zip(steps, steps[1:], strict=False)]
         pi, pi_s = timed(policy_iteration, reps, m)
         vi, vi_s = timed(value_iteration, reps, m)

@@ -10,7 +10,9 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
+from mdpkit._result import Progress, notify
 from mdpkit._validate import as_generator, integer
+from mdpkit._validate import callback as check_callback
 from mdpkit.errors import ValidationError
 from mdpkit.learning.behavior import UNIFORM, EpsilonGreedy
 from mdpkit.learning.schedules import COUNTERS, StepSize
@@ -239,7 +241,9 @@ def run_blocks(
     points: IntArray,
     advance: Callable[[FloatArray, int], None],
     record: Callable[[int], None],
-    callback: Callable[[int], None] | None,
+    callback: Callable[[Progress], Any] | None,
+    *,
+    method: str = "learning",
 ) -> float:
     """Drive ``advance(u, t0)`` over ``n_steps`` samples; ``record(k)`` at checkpoint ``k``.
 
@@ -248,8 +252,7 @@ def run_blocks(
     Returns the wall-clock seconds.
     """
     gen = as_generator(rng)
-    if callback is not None and not callable(callback):
-        raise ValidationError(f"callback must be callable, got {callback!r}")
+    check_callback(callback)
     begin = time.perf_counter()
     buf = np.empty((min(BLOCK, n_steps), 3))
     done = 0
@@ -268,8 +271,8 @@ def run_blocks(
                 record(k)
                 k += 1
         done += c
-        if callback is not None:
-            callback(done)
+        if notify(callback, Progress(method, done, n_steps, seconds=time.perf_counter() - begin)):
+            break
     return time.perf_counter() - begin
 
 

@@ -111,7 +111,7 @@ def q_learning(
                   sched.scale, sched.omega, sched.offset)
 
     err, snaps, record = D.recorder(Q, ref, points.size)
-    seconds = D.run_blocks(n, rng, points, advance, record, callback)
+    seconds = D.run_blocks(n, rng, points, advance, record, callback, method="q_learning")
     return q_estimate("q_learning", Q, pair_visits, points, err, snaps, None, None, None, n,
                       seconds)
 

@@ -111,7 +111,7 @@ def rtdp(
         record_q(k)
         row_err[k] = row_sum_error(estimated_P(model, counts, pair_visits))
 
-    seconds = D.run_blocks(n, rng, points, advance, record, callback)
+    seconds = D.run_blocks(n, rng, points, advance, record, callback, method="rtdp")
     P_hat = estimated_P(model, counts, pair_visits)
     return q_estimate("rtdp", Q, pair_visits, points, err, snaps, row_err, P_hat, r_hat, n,
                       seconds)

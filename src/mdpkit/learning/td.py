@@ -184,7 +184,7 @@ def _td(mdp, policy, lam, n_steps, rng, step_size, trace_tol, episode_length, st
                               dummy, by, *args)
 
     err, snaps, record = D.recorder(V, ref, points.size)
-    seconds = D.run_blocks(n, rng, points, advance, record, callback)
+    seconds = D.run_blocks(n, rng, points, advance, record, callback, method=name)
     visits = pair_visits.reshape(S, A)
     history = History(steps=points, error=err, estimates=snaps)
     D.readonly(V, visits, points, err, snaps)

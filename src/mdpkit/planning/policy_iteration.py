@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from mdpkit._typing import FloatArray, IntArray
+from mdpkit._result import Progress, notify
 from mdpkit.errors import ConvergenceWarning, ValidationError
 from mdpkit.model import MDP
 from mdpkit._validate import require_discounted
@@ -27,7 +27,7 @@ def policy_iteration(
     policy0: Any = None,
     tol: float = 1e-8,
     max_iter: int = 10_000,
-    callback: Callable[[int, IntArray, FloatArray], None] | None = None,
+    callback: Callable[[Progress], Any] | None = None,
 ) -> Solution:
     r"""Optimal values and policy by policy iteration (Howard; Puterman 1994, §6.4).
 
@@ -76,12 +76,14 @@ def policy_iteration(
         V = solve_linear(P_pi, r_pi, mdp.gamma)
         Q = q_values(mdp, V)
         k += 1
-        if callback is not None:
-            callback(k, pol, V)
         current = Q[np.arange(S), pol]
         better = Q.max(axis=1) > current + tol
-        if not better.any():
-            converged = True
+        info = Progress(
+            "policy_iteration", k, max_iter, float(np.count_nonzero(better)), seconds=
+            time.perf_counter() - start, value=V, policy=pol
+        )
+        if notify(callback, info) or not better.any():
+            converged = not better.any()
             break
         pol = np.where(better, greedy(Q, 0.0), pol)
     seconds = time.perf_counter() - start

@@ -5,9 +5,11 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
+from mdpkit._result import Progress, notify
 from mdpkit._typing import FloatArray
 from mdpkit.errors import ConvergenceWarning, ValidationError
 from mdpkit.model import MDP
@@ -24,7 +26,7 @@ def value_iteration(
     tol: float = 1e-8,
     max_iter: int = 1_000_000,
     V0: FloatArray | None = None,
-    callback: Callable[[int, FloatArray, float], None] | None = None,
+    callback: Callable[[Progress], Any] | None = None,
 ) -> Solution:
     r"""Optimal values and policy by value iteration on Q (eq. 5).
 
@@ -46,7 +48,9 @@ def value_iteration(
     V0 : (S,) array, optional
         Starting values (default 0).
     callback : callable, optional
-        Called as ``callback(k, V, delta)`` after each sweep.
+        Called as ``callback(info)`` with a :class:`~mdpkit.Progress` after each sweep
+        (``info.value`` is ``V``, ``info.residual`` the sup-norm change); returning ``True``
+        stops the run.
 
     Returns
     -------
@@ -79,10 +83,14 @@ def value_iteration(
         delta = float(np.max(np.abs(V_new - V)))
         V = V_new
         k += 1
-        if callback is not None:
-            callback(k, V, delta)
+        info = Progress(
+            "value_iteration", k, max_iter, delta, factor * delta, time.perf_counter() - start, V
+        )
+        stop = notify(callback, info)
         if factor * delta < tol:
             converged = True
+            break
+        if stop:
             break
     Q = q_values(mdp, V)
     seconds = time.perf_counter() - start
