@@ -3,7 +3,8 @@
 ``read_pomdp`` / ``write_pomdp`` and ``read_mdp`` / ``write_mdp`` read and write the
 text format of pomdp-solve (see :mod:`mdpkit.io.cassandra` for the rules and choices);
 ``save`` / ``load`` keep a model exactly, grid geometry included (:mod:`mdpkit.io.npz`);
-``from_gymnasium`` imports a Gymnasium toy-text environment (:mod:`mdpkit.io.gym`).
+``from_gymnasium`` imports a Gymnasium toy-text environment (:mod:`mdpkit.io.gym`) and
+``from_mdptoolbox`` a pymdptoolbox model (:mod:`mdpkit.io.mdptoolbox`).
 """
 
 from __future__ import annotations
@@ -20,12 +21,14 @@ from mdpkit.io.cassandra import (
     write_pomdp,
 )
 from mdpkit.io.gym import from_gymnasium
+from mdpkit.io.mdptoolbox import from_mdptoolbox
 from mdpkit.io.npz import load, save
 
 __all__ = [
     "format_mdp",
     "format_pomdp",
     "from_gymnasium",
+    "from_mdptoolbox",
     "load",
     "parse_mdp",
     "parse_pomdp",
