@@ -80,7 +80,7 @@ class ScalingRow:
 
 @dataclass(frozen=True)
 class ScalingResult:
-    """The outcome of :func:`scaling_study`: one :class:`ScalingRow` per length ``1 .. K``.
+    """The outcome of :func:`scaling_study`: one :class:`ScalingRow` per length ``1, ..., K``.
 
     Attributes
     ----------
@@ -130,7 +130,7 @@ def scaling_study(
     tol: float = 1e-8,
     callback: Callable[[int, int, Solution], None] | None = None,
 ) -> ScalingResult:
-    """Time the solution of sequential tasks of length ``1 .. max_goals`` on ``world``.
+    """Time the solution of sequential tasks of length ``1, ..., max_goals`` on ``world``.
 
     For each length ``L`` draws ``repeats`` goal sequences of ``L`` states, each goal uniform
     over the ``S`` states of ``world`` and independent (so a sequence may repeat a goal),
