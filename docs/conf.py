@@ -60,7 +60,7 @@ sphinx_gallery_conf = {
     "remove_config_comments": True,
     "abort_on_example_error": True,
     "matplotlib_animations": False,
-    "image_scrapers": ("matplotlib",),
+    "image_scrapers": ("_gallery.figures",),
     "reset_modules": ("matplotlib",),
     "show_memory": False,
     "write_computation_times": False,
