@@ -14,8 +14,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-import mdpkit  # noqa: E402
 import _apigen  # noqa: E402
+
+import mdpkit  # noqa: E402
 
 _apigen.write(HERE / "api")
 

@@ -1,4 +1,4 @@
-"""
+r"""
 Belief tracking in the lab POMDP
 ================================
 
@@ -6,7 +6,7 @@ Belief tracking in the lab POMDP
 on the stochastic lab world but only senses whether it is at the goal. The belief ``b`` (S,)
 is updated after each action ``a`` and observation ``z`` by Bayes' rule,
 
-.. math:: b'(y) \\propto O[y, a, z] \\sum_x b(x) P[x, a, y],
+.. math:: b'(y) \propto O[y, a, z] \sum_x b(x) P[x, a, y],
 
 which :func:`mdpkit.belief_update` computes. :func:`mdpkit.pomdp.simulate_episode` runs one
 episode of a belief rule (here QMDP) and keeps every belief, and
@@ -32,4 +32,4 @@ fig = plot.belief_episode(pomdp, trace, max_panels=8, title="QMDP: beliefs along
 # Monte-Carlo evaluation of the two belief rules of the handout.
 for name, r in (("MLS", mdpkit.mls_policy(pomdp)), ("QMDP", rule)):
     ev = mdpkit.evaluate_pomdp_policy(pomdp, r, n_episodes=300, horizon=50, rng=0)
-    print(f"{name:5s} mean return {ev.mean:6.2f} (std {ev.std:.2f}), reaches goal {ev.success_rate:.0%}")
+    print(f"{name:5s} mean return {ev.mean:6.2f} (std {ev.std:.2f}), goal {ev.success_rate:.0%}")

@@ -4,8 +4,9 @@ A custom grid world from an ASCII map
 
 :func:`mdpkit.worlds.grid` turns a list of strings into an :class:`mdpkit.MDP`: ``.`` is a
 free cell, ``#`` an obstacle, ``~`` a puddle (every action taken there earns
-``puddle_reward``) and ``G`` a goal (``NoOp`` there earns ``goal_reward``). Each move succeeds with probability ``success``, stays put with
-``fail`` and slips to a neighbouring direction with ``slip``.
+``puddle_reward``) and ``G`` a goal (``NoOp`` there earns ``goal_reward``). Each move
+succeeds with probability ``success``, stays put with probability ``fail`` and slips to a
+free neighbouring cell with probability ``slip``.
 """
 
 import matplotlib.pyplot as plt

@@ -23,6 +23,7 @@ vi_error = []
 
 
 def record_vi(info):
+    """Keep the error of each value-iteration sweep."""
     vi_error.append(np.max(np.abs(info.value - exact.V)))
 
 
@@ -30,6 +31,7 @@ pi_error = []
 
 
 def record_pi(info):
+    """Keep the error of each policy-iteration step."""
     pi_error.append(np.max(np.abs(info.value - exact.V)))
 
 
