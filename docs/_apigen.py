@@ -46,7 +46,7 @@ def _kind(obj: object) -> str:
 def write(out: Path) -> list[str]:
     """Write ``out/index.rst`` and one page per namespace; return the namespaces written."""
     out.mkdir(parents=True, exist_ok=True)
-    seen: set[int] = set()
+    seen: set[object] = set()
     pages: list[str] = []
     for name, title in NAMESPACES:
         try:
@@ -58,7 +58,10 @@ def write(out: Path) -> list[str]:
             obj = getattr(module, member)
             if inspect.ismodule(obj):
                 continue
-            key = id(obj) if _kind(obj) != "data" else id((name, member))
+            # Each object is listed once however many namespaces export it; data (constants,
+            # aliases) only when also exported under the same name, as equal small values
+            # may be one object.
+            key: object = id(obj) if _kind(obj) != "data" else (id(obj), member)
             if key in seen:
                 continue
             seen.add(key)
@@ -69,7 +72,7 @@ def write(out: Path) -> list[str]:
         lines = [title, "=" * len(title), "", f".. currentmodule:: {name}", ""]
         if name == "mdpkit._typing":
             lines += [
-                "Import them from ``mdpkit._typing``; they describe what the functions accept.",
+                "What the functions accept, for type checkers; defined in ``mdpkit._typing``.",
                 "",
             ]
         for kind, heading in (("class", "Classes"), ("function", "Functions"), ("data", "Data")):

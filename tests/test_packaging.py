@@ -139,3 +139,30 @@ def test_wheel_and_sdist_install_in_a_clean_venv(tmp_path):
     for artifact in (wheel, sdist):
         folder = tmp_path / f"venv-{artifact.suffix.strip('.')}"
         _smoke(_venv_python(folder), artifact, tmp_path)
+
+
+def test_the_api_reference_lists_every_public_name(tmp_path):
+    """``docs/_apigen.py`` writes a page entry for every name in every public ``__all__``."""
+    import importlib
+    import importlib.util
+    import inspect
+
+    spec = importlib.util.spec_from_file_location("_apigen", REPO / "docs" / "_apigen.py")
+    assert spec is not None and spec.loader is not None
+    apigen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(apigen)
+    pages = apigen.write(tmp_path)
+    text = "\n".join((tmp_path / f"{p}.rst").read_text(encoding="utf-8") for p in pages)
+    documented = {line.split("::")[-1].strip().rsplit(".", 1)[-1] for line in text.splitlines()}
+    documented |= {line.strip() for line in text.splitlines()}
+    missing = []
+    for name, _ in apigen.NAMESPACES:
+        try:
+            module = importlib.import_module(name)
+        except ImportError:
+            continue
+        for member in module.__all__:
+            if not inspect.ismodule(getattr(module, member)) and member not in documented:
+                missing.append(f"{name}.{member}")
+    assert missing == []
+    assert "mdpkit-io" in pages and "from_mdptoolbox" in text

@@ -13,14 +13,8 @@ from typing import TypeAlias
 import numpy as np
 import numpy.typing as npt
 
-__all__ = [
-    "ArrayLike",
-    "BoolArray",
-    "FloatArray",
-    "IntArray",
-    "PolicyLike",
-    "RNGLike",
-]
+#: The public aliases; the array aliases below are for mdpkit's own annotations.
+__all__ = ["PolicyLike", "RNGLike"]
 
 FloatArray: TypeAlias = npt.NDArray[np.float64]
 """A float64 array: values ``(S,)``, rewards and Q-values ``(S, A)``, beliefs ``(S,)``."""
