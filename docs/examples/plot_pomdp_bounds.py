@@ -56,19 +56,21 @@ print(f"{len(res.alphas)} alpha vectors, converged: {res.converged}")
 
 # %%
 # The value function is the upper envelope of the alpha vectors; over the belief
-# ``b = (p, 1 - p)`` each vector is a line. Listening is best near the middle, opening a
-# door once the belief is confident enough.
+# ``b = (p, 1 - p)`` each vector is a line (grey). Listening is best near the middle,
+# opening a door once the belief is confident enough. At the start belief the two bounds
+# are a few hundredths apart.
 p = np.linspace(0, 1, 201)
 beliefs = np.stack([p, 1 - p], axis=1)
 alphas = np.asarray(res.alphas)
 fig, ax = plt.subplots(figsize=(6, 3.8))
+envelope = (beliefs @ alphas.T).max(axis=1)
 for alpha in alphas:
     ax.plot(p, beliefs @ alpha, color="0.8", lw=0.8)
-ax.plot(p, (beliefs @ alphas.T).max(axis=1), color="C0", lw=2, label="lower bound (envelope)")
-ax.axhline(res.upper, color="C3", ls="--", label="upper bound at b0")
-ax.plot([0.5], [res.value], "ko", label="value at b0")
+ax.plot(p, envelope, color="C0", lw=2, label="lower bound: the alpha vectors' envelope")
+ax.plot([0.5], [res.upper], "v", color="C3", label=f"upper bound at b0 ({res.upper:.2f})")
+ax.plot([0.5], [res.value], "^", color="C0", label=f"lower bound at b0 ({res.value:.2f})")
 ax.set_xlabel("P(tiger-left)")
 ax.set_ylabel("value")
-ax.set_ylim(bottom=(beliefs @ alphas.T).max(axis=1).min() - 5)
-ax.legend(loc="lower center")
+ax.set_ylim(envelope.min() - 3, envelope.max() + 3)
+ax.legend(loc="upper center", fontsize="small")
 fig.tight_layout()

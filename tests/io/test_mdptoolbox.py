@@ -19,6 +19,9 @@ from mdpkit.planning.kernels import policy_optimal
 example = pytest.importorskip("mdptoolbox.example")
 toolbox = pytest.importorskip("mdptoolbox.mdp")
 
+# pymdptoolbox's own input check compares sparse matrices with 0, which scipy warns about.
+pytestmark = pytest.mark.filterwarnings("ignore::scipy.sparse.SparseEfficiencyWarning")
+
 
 @pytest.fixture
 def seeded_numpy():
