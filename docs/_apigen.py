@@ -2,7 +2,8 @@
 
 Run from ``conf.py`` before Sphinx reads the sources, so a name added to any public
 namespace's ``__all__`` appears in the reference without editing the docs. Each object is
-listed once, under the first namespace (in :data:`NAMESPACES` order) that exports it.
+listed once, under the first namespace (in :data:`NAMESPACES` order) that exports it, and
+each page is grouped by area: the subpackage that defines the object.
 """
 
 from __future__ import annotations
@@ -32,19 +33,51 @@ NAMESPACES: tuple[tuple[str, str], ...] = (
     ("mdpkit._typing", "Type aliases"),
 )
 
+#: Section titles by defining subpackage (``mdpkit.<area>...``); others use the area's name.
+AREAS: dict[str, str] = {
+    "model": "Models",
+    "worlds": "Worlds",
+    "planning": "Planning",
+    "learning": "Learning from samples",
+    "pomdp": "POMDPs",
+    "irl": "Inverse reinforcement learning",
+    "io": "Files and other libraries",
+    "errors": "Errors and warnings",
+    "_result": "Results and progress",
+}
+
+KINDS = (("class", "class.rst"), ("function", "base.rst"), ("data", ""))
+
 
 def _kind(obj: object) -> str:
-    if isinstance(obj, types.GenericAlias) or type(obj).__module__ == "typing":
+    if isinstance(obj, types.GenericAlias):
         return "data"
     if inspect.isclass(obj):
         return "class"
-    if callable(obj):
+    if callable(obj) and type(obj).__module__ != "typing":
         return "function"
     return "data"
 
 
+def _area(obj: object, namespace: str) -> str:
+    module = getattr(obj, "__module__", None) if _kind(obj) != "data" else None
+    if not isinstance(module, str) or not module.startswith("mdpkit."):
+        module = namespace
+    parts = module.split(".")
+    key = parts[1] if len(parts) > 1 else ""
+    return AREAS.get(key, key.strip("_").replace("_", " ").capitalize() or "Other")
+
+
+def _section(name: str, kind: str, members: list[str]) -> list[str]:
+    if kind == "data":
+        return [f".. autodata:: {name}.{m}\n   :no-value:\n" for m in members]
+    template = dict(KINDS)[kind]
+    lines = [".. autosummary::", "   :toctree: generated", f"   :template: {template}", ""]
+    return [*lines, *(f"   {m}" for m in members), ""]
+
+
 def write(out: Path) -> list[str]:
-    """Write ``out/index.rst`` and one page per namespace; return the namespaces written."""
+    """Write ``out/index.rst`` and one page per namespace; return the pages written."""
     out.mkdir(parents=True, exist_ok=True)
     seen: set[object] = set()
     pages: list[str] = []
@@ -53,7 +86,7 @@ def write(out: Path) -> list[str]:
             module = importlib.import_module(name)
         except ImportError:
             continue
-        entries: dict[str, list[str]] = {"class": [], "function": [], "data": []}
+        groups: dict[str, dict[str, list[str]]] = {}
         for member in getattr(module, "__all__", []):
             obj = getattr(module, member)
             if inspect.ismodule(obj):
@@ -65,8 +98,9 @@ def write(out: Path) -> list[str]:
             if key in seen:
                 continue
             seen.add(key)
-            entries[_kind(obj)].append(member)
-        if not any(entries.values()):
+            kinds = groups.setdefault(_area(obj, name), {k: [] for k, _ in KINDS})
+            kinds[_kind(obj)].append(member)
+        if not groups:
             continue
         page = name.replace("._", ".").replace(".", "-")
         lines = [title, "=" * len(title), "", f".. currentmodule:: {name}", ""]
@@ -75,17 +109,15 @@ def write(out: Path) -> list[str]:
                 "What the functions accept, for type checkers; defined in ``mdpkit._typing``.",
                 "",
             ]
-        for kind, heading in (("class", "Classes"), ("function", "Functions"), ("data", "Data")):
-            if not entries[kind]:
-                continue
-            lines += [heading, "-" * len(heading), ""]
-            if kind == "data":
-                lines += [f".. autodata:: {name}.{m}\n   :no-value:\n" for m in entries[kind]]
-                continue
-            template = "class.rst" if kind == "class" else "base.rst"
-            lines += [".. autosummary::", "   :toctree: generated", f"   :template: {template}", ""]
-            lines += [f"   {m}" for m in entries[kind]]
-            lines.append("")
+        single = len(groups) == 1
+        order = list(AREAS.values())
+        for area in sorted(groups, key=lambda a: order.index(a) if a in order else len(order)):
+            kinds = groups[area]
+            if not single:
+                lines += [area, "-" * len(area), ""]
+            for kind, _ in KINDS:
+                if kinds[kind]:
+                    lines += _section(name, kind, kinds[kind])
         (out / f"{page}.rst").write_text("\n".join(lines), encoding="utf-8")
         pages.append(page)
     index = [
