@@ -88,7 +88,7 @@ def test_explicit_and_uniform_states(solved):
         ((3, 1.0, 0), {"states": [0, 1]}, r"states must be a 1-D array of n = 3 states"),
         ((2, 1.0, 0), {"states": [0, 16]}, r"states\[1\] is 16, expected an integer state"),
         ((2, 1.0, 0), {"states": [0.0, 1.0]}, r"states\[0\] is 0.0"),
-        ((16, 1.0, 0), {"Q": np.zeros((16, 4))}, r"Q must have shape \(S, A\) = \(16, 5\)"),
+        ((16, 1.0, 0), {"Q": np.zeros((16, 4))}, r"Q must have shape \(16, 5\), got \(16, 4\)"),
     ],
 )
 def test_bad_input(args, kwargs, match):

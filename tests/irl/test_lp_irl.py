@@ -184,8 +184,8 @@ def test_solver_failure_raises_solver_error(solved, monkeypatch):
         (np.zeros(16, dtype=int), {"r_max": 0.0}, r"r_max must be a finite number > 0, got 0.0"),
         (np.zeros(16, dtype=int), {"r_max": "big"}, r"r_max must be a real number"),
         (np.zeros(16, dtype=int), {"max_entries": 100}, r"would be dense .* max_entries = 100"),
-        (np.zeros(16, dtype=int), {"r_min": 1.0}, r"r_min is 1.0, expected a finite number < r_m"),
-        (np.zeros(16, dtype=int), {"r_min": None}, r"r_min must be a number"),
+        (np.zeros(16, dtype=int), {"r_min": 1.0}, r"r_min must be a finite number < 1, got 1.0"),
+        (np.zeros(16, dtype=int), {"r_min": None}, r"r_min must be a real number, got None"),
     ],
 )
 def test_bad_input(policy, kwargs, match):

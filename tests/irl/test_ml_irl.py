@@ -84,9 +84,9 @@ def test_missing_pairs_and_states_stay_finite(solved):
         (([[0, 1]], [[0, 1]]), 1.0, {}, r"demos states must be 1-D"),
         (([0], [0]), 0.0, {}, r"eta must be a finite number > 0, got 0.0"),
         (([0], [0]), -2.0, {}, r"eta must be a finite number .*, got -2.0"),
-        (([0], [0]), 1.0, {"alpha": 0.0}, r"alpha is 0.0, expected a finite pseudo-count > 0"),
-        (([0], [0]), 1.0, {"alpha": float("inf")}, r"alpha is inf"),
-        (([0], [0]), 1.0, {"alpha": "one"}, r"alpha must be a number"),
+        (([0], [0]), 1.0, {"alpha": 0.0}, r"alpha must be a finite number > 0, got 0.0"),
+        (([0], [0]), 1.0, {"alpha": float("inf")}, r"alpha must be a finite number > 0, got inf"),
+        (([0], [0]), 1.0, {"alpha": "one"}, r"alpha must be a real number, got 'one'"),
     ],
 )
 def test_bad_input(demos, eta, kwargs, match):

@@ -47,13 +47,16 @@ def test_rng(learn, rng, msg):
 @pytest.mark.parametrize("kw, msg", [
     ({"episode_length": 0}, "episode_length must be an integer >= 1, got 0"),
     ({"start": np.ones(16)}, "start sums to 16, expected 1"),
-    ({"start": -np.eye(16)[0] + 2 * np.eye(16)[1]}, r"start\[0\] is -1.0"),
-    ({"start": np.ones(3) / 3}, r"start must be None or a distribution of shape \(16,\)"),
+    ({"start": -np.eye(16)[0] + 2 * np.eye(16)[1]}, r"start\[0\] is -1, expected a probability >= 0"),
+    ({"start": np.ones(3) / 3}, r"start must have shape \(16,\), got \(3,\)"),
     ({"checkpoints": 0}, "checkpoints must be an integer >= 1, got 0"),
     ({"checkpoints": [5, 3]}, r"checkpoints\[1\] is 3, expected strictly increasing"),
     ({"checkpoints": [5, 11]}, r"checkpoints\[1\] is 11, expected 1..n_steps=10"),
     ({"checkpoints": [2.5]}, "checkpoints must be a count or a 1-D array of sample counts"),
+    ({"start": np.r_[np.nan, np.ones(15) / 15]}, r"start\[0\] is nan, expected a finite"),
+    ({"start": "uniform"}, "start must be a real numeric array"),
     ({"reference": np.zeros(3)}, "reference must have shape"),
+    ({"reference": np.full(16, np.inf)}, r"reference\[0\] is inf, expected a finite number"),
     ({"callback": 3}, "callback must be callable"),
 ])
 def test_common_options(learn, kw, msg):
@@ -80,10 +83,11 @@ def test_not_a_model():
 
 
 @pytest.mark.parametrize("lam, msg", [
-    (1.5, "lam is 1.5, expected 0 <= lam <= 1"),
-    (-0.1, "lam is -0.1, expected 0 <= lam <= 1"),
-    (float("nan"), "lam is nan"),
-    ("0.5", "lam must be a number, got '0.5'"),
+    (1.5, "lam must be a finite number >= 0 and <= 1, got 1.5"),
+    (-0.1, "lam must be a finite number >= 0 and <= 1, got -0.1"),
+    (float("nan"), "lam must be a finite number >= 0 and <= 1, got nan"),
+    ("0.5", "lam must be a real number, got '0.5'"),
+    (0.5j, r"lam must be a real number, got 0.5j"),
 ])
 def test_lambda(lam, msg):
     with pytest.raises(ValidationError, match=msg):
@@ -91,7 +95,7 @@ def test_lambda(lam, msg):
 
 
 def test_trace_tol():
-    with pytest.raises(ValidationError, match="trace_tol is -1.0, expected 0 <= trace_tol <= 1"):
+    with pytest.raises(ValidationError, match="trace_tol must be a finite number >= 0 and <= 1, got -1.0"):
         td_lambda(M, POL, lam=0.5, n_steps=10, rng=0, trace_tol=-1.0)
 
 
@@ -118,7 +122,7 @@ def test_behaviour(f, behavior, msg):
 
 @pytest.mark.parametrize("eps", [-0.1, 1.5, float("inf")])
 def test_epsilon(eps):
-    with pytest.raises(ValidationError, match="epsilon is .*, expected 0 <= epsilon <= 1"):
+    with pytest.raises(ValidationError, match="epsilon must be a finite number >= 0 and <= 1, got"):
         EpsilonGreedy(eps)
 
 
@@ -127,28 +131,28 @@ def test_initial_estimates():
         td0(M, POL, n_steps=10, rng=0, V0=np.zeros(3))
     with pytest.raises(ValidationError, match=r"Q0 must have shape \(16, 5\)"):
         q_learning(M, n_steps=10, rng=0, Q0=np.zeros(16))
-    with pytest.raises(ValidationError, match=r"Q0\[2, 1\] is not finite"):
+    with pytest.raises(ValidationError, match=r"Q0\[2, 1\] is nan, expected a finite number"):
         Q0 = np.zeros((16, 5))
         Q0[2, 1] = np.nan
         rtdp(M, n_steps=10, rng=0, Q0=Q0)
 
 
 def test_step_size_counter_must_suit_the_learner():
-    with pytest.raises(ValidationError, match="step_size counts by 'pair', expected one of"):
+    with pytest.raises(ValidationError, match="step_size.by must be one of global, state; got 'pair'"):
         td0(M, POL, n_steps=10, rng=0, step_size=harmonic(by="pair"))
     with pytest.raises(ValidationError, match="step_size must be a StepSize"):
         q_learning(M, n_steps=10, rng=0, step_size=0.1)
 
 
 @pytest.mark.parametrize("make, msg", [
-    (lambda: constant(0.0), "step size scale is 0.0, expected 0 < scale <= 1"),
-    (lambda: constant(1.5), "step size scale is 1.5"),
-    (lambda: polynomial(1.2), "step size omega is 1.2, expected 0 <= omega <= 1"),
-    (lambda: polynomial(0.7, offset=-1), "step size offset is -1.0, expected offset >= 0"),
-    (lambda: polynomial(0.7, by="episode"), "step size by is 'episode', expected one of"),
-    (lambda: StepSize(scale="big"), "step size scale must be a number, got 'big'"),
-    (lambda: StepSize(omega=float("nan")), "step size omega is nan, expected a finite number"),
-    (lambda: rescaled_linear(1.0), "gamma is 1.0, expected 0 <= gamma < 1"),
+    (lambda: constant(0.0), "step size scale must be a finite number > 0 and <= 1, got 0.0"),
+    (lambda: constant(1.5), "step size scale must be a finite number > 0 and <= 1, got 1.5"),
+    (lambda: polynomial(1.2), "step size omega must be a finite number >= 0 and <= 1, got 1.2"),
+    (lambda: polynomial(0.7, offset=-1), "step size offset must be a finite number >= 0, got -1"),
+    (lambda: polynomial(0.7, by="episode"), "step size by must be one of global, state, pair; got 'episode'"),
+    (lambda: StepSize(scale="big"), "step size scale must be a real number, got 'big'"),
+    (lambda: StepSize(omega=float("nan")), "step size omega must be a finite number >= 0 and <= 1, got nan"),
+    (lambda: rescaled_linear(1.0), "gamma must be a finite number >= 0 and < 1, got 1.0"),
 ])
 def test_step_size_parameters(make, msg):
     with pytest.raises(ValidationError, match=msg):

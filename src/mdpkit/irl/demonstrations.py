@@ -7,17 +7,12 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import as_generator, integer, nonnegative
+from mdpkit._validate import as_generator, finite_array, integer, nonnegative, require_mdp
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 from mdpkit.planning.solve import solve
 
 __all__ = ["boltzmann_policy", "sample_demonstrations", "as_demonstrations", "demo_counts"]
-
-
-def check_eta(eta: Any, *, allow_zero: bool = True) -> float:
-    """Validate the confidence ``eta``: a finite number ``>= 0`` (``> 0`` where it divides)."""
-    return nonnegative(eta, "eta", allow_zero=allow_zero)
 
 
 def boltzmann_policy(Q: Any, eta: float) -> FloatArray:
@@ -30,13 +25,10 @@ def boltzmann_policy(Q: Any, eta: float) -> FloatArray:
     >>> boltzmann_policy([[0.0, 1.0]], 1e6).tolist()
     [[0.0, 1.0]]
     """
-    e = check_eta(eta)
-    q = np.asarray(Q, dtype=np.float64)
+    e = nonnegative(eta, "eta")
+    q = finite_array(Q, "Q")
     if q.ndim != 2 or q.shape[1] == 0:
         raise ValidationError(f"Q must have shape (S, A), got {q.shape}")
-    if not np.all(np.isfinite(q)):
-        x, a = (int(v) for v in np.argwhere(~np.isfinite(q))[0])
-        raise ValidationError(f"Q[{x}, {a}] is {q[x, a]}, expected a finite number")
     z = e * (q - q.max(axis=1, keepdims=True))
     p = np.exp(z)
     p /= p.sum(axis=1, keepdims=True)
@@ -119,18 +111,12 @@ def sample_demonstrations(
     >>> xs[:3].tolist(), int(acts[15])
     ([0, 1, 2], 4)
     """
-    if not isinstance(mdp, MDP):
-        raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
+    require_mdp(mdp)
     integer(n, "n", minimum=0)
-    e = check_eta(eta)
+    e = nonnegative(eta, "eta")
     gen = as_generator(rng)
     S, A = mdp.n_states, mdp.n_actions
-    if Q is None:
-        q = solve(mdp).Q
-    else:
-        q = np.asarray(Q, dtype=np.float64)
-        if q.shape != (S, A):
-            raise ValidationError(f"Q must have shape (S, A) = ({S}, {A}), got {q.shape}")
+    q = solve(mdp).Q if Q is None else finite_array(Q, "Q", (S, A))
     probs = boltzmann_policy(q, e)
     xs = _demo_states(states, int(n), S, gen)
     cdf = np.cumsum(probs[xs], axis=1)
@@ -141,6 +127,7 @@ def sample_demonstrations(
 
 def as_demonstrations(mdp: MDP, demos: Any) -> tuple[IntArray, IntArray]:
     """Validate demonstrations ``(states, actions)``: equal-length int arrays within range."""
+    require_mdp(mdp)
     try:
         xs_in, acts_in = demos
     except (TypeError, ValueError):

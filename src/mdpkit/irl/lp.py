@@ -12,13 +12,20 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.optimize import linprog
 
+from mdpkit._result import freeze
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import nonnegative
+from mdpkit._validate import (
+    as_policy,
+    integer,
+    nonnegative,
+    positive,
+    real,
+    require_discounted,
+    require_mdp,
+)
 from mdpkit.errors import SolverError, ValidationError
 from mdpkit.model import MDP
-from mdpkit._validate import require_discounted
 from mdpkit.planning.kernels import policy_model
-from mdpkit._validate import as_policy
 
 __all__ = [
     "DEFAULT_L1",
@@ -53,6 +60,8 @@ class ZeroRewardWarning(UserWarning):
 class LPIRLResult:
     r"""The solution of the LP IRL problem (13) and what the solver reported.
 
+    It follows the result protocol (:class:`mdpkit.Result`); every array is read-only.
+
     Attributes
     ----------
     r : (S,) float array
@@ -81,6 +90,10 @@ class LPIRLResult:
         Simplex or interior-point iterations reported by HiGHS.
     seconds : float
         Wall-clock time: building the constraints plus solving.
+    method : str
+        ``"lp_irl"``.
+    converged : bool
+        Always ``True``: a solver failure raises :class:`~mdpkit.errors.SolverError`.
     """
 
     r: FloatArray
@@ -96,6 +109,11 @@ class LPIRLResult:
     message: str
     iterations: int
     seconds: float
+    method: str = "lp_irl"
+    converged: bool = True
+
+    def __post_init__(self) -> None:
+        freeze(self)
 
 
 def _constraint_rows(mdp: MDP, P_pi: sp.csr_array) -> tuple[sp.csr_array, IntArray]:
@@ -177,17 +195,12 @@ def lp_irl_result(
     (0, True)
     """
     start = time.perf_counter()
-    if not isinstance(mdp, MDP):
-        raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
+    require_mdp(mdp)
     require_discounted(mdp, "lp_irl")
-    lam = nonnegative(l1, "l1", allow_zero=True)
-    rmax = nonnegative(r_max, "r_max", allow_zero=False)
-    try:
-        rmin = float(r_min)
-    except (TypeError, ValueError):
-        raise ValidationError(f"r_min must be a number, got {r_min!r}") from None
-    if not np.isfinite(rmin) or rmin >= rmax:
-        raise ValidationError(f"r_min is {r_min!r}, expected a finite number < r_max = {rmax:g}")
+    lam = nonnegative(l1, "l1")
+    rmax = positive(r_max, "r_max")
+    rmin = real(r_min, "r_min", high=rmax, high_open=True)
+    max_entries = integer(max_entries, "max_entries")
     pol = as_policy(mdp, policy)
     S, A = mdp.n_states, mdp.n_actions
     P_pi, _ = policy_model(mdp, pol)

@@ -33,21 +33,29 @@ the demonstrated states. One sparse LU of :math:`(I - \gamma P_\pi)` per gradien
 from __future__ import annotations
 
 import time
-import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.optimize import minimize
+from scipy.optimize import OptimizeResult, minimize
 
+from mdpkit._result import Progress, freeze, notify, warn_not_converged
 from mdpkit._typing import FloatArray
-from mdpkit._validate import integer, nonnegative
-from mdpkit.errors import ConvergenceWarning, ValidationError
-from mdpkit.irl.demonstrations import check_eta, demo_counts
+from mdpkit._validate import callback as check_callback
+from mdpkit._validate import (
+    finite_array,
+    integer,
+    nonnegative,
+    positive,
+    require_discounted,
+    require_mdp,
+)
+from mdpkit.errors import ValidationError
+from mdpkit.irl.demonstrations import demo_counts
 from mdpkit.model import MDP
-from mdpkit._validate import require_discounted
 
 __all__ = ["MaxEntIRLResult", "maxent_irl", "maxent_irl_result", "soft_bellman"]
 
@@ -59,6 +67,8 @@ _SOFT_MAX_ITER = 100
 @dataclass(frozen=True)
 class MaxEntIRLResult:
     r"""The maximum-entropy IRL estimate and its fit.
+
+    It follows the result protocol (:class:`mdpkit.Result`); every array is read-only.
 
     Attributes
     ----------
@@ -79,11 +89,13 @@ class MaxEntIRLResult:
     evaluations : int
         Objective and gradient evaluations (one soft Bellman solve each).
     converged : bool
-        Whether L-BFGS met its tolerance.
+        Whether L-BFGS met its tolerance and every inner soft Bellman solve met its own.
     message : str
-        The optimiser's message.
+        The optimiser's message, and how many inner solves stopped at their step limit.
     seconds : float
         Wall-clock time.
+    method : str
+        ``"maxent_irl"``.
     """
 
     r: FloatArray
@@ -96,6 +108,10 @@ class MaxEntIRLResult:
     converged: bool
     message: str
     seconds: float
+    method: str = "maxent_irl"
+
+    def __post_init__(self) -> None:
+        freeze(self)
 
 
 def _soft_backup(
@@ -118,16 +134,29 @@ def _chain(mdp: MDP, pi: FloatArray) -> sp.csc_array:
 
 
 def _solve_soft(
-    mdp: MDP, R: FloatArray, eta: float, V0: FloatArray | None, tol: float, max_iter: int
+    mdp: MDP,
+    R: FloatArray,
+    eta: float,
+    V0: FloatArray | None,
+    *,
+    tol: float,
+    max_iter: int,
+    callback: Callable[[Progress], Any] | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray, bool]:
     """Soft policy iteration; ``(V, Q, log_pi, converged)`` with ``log_pi = eta (Q - V)``."""
     S = mdp.n_states
     V = np.zeros(S) if V0 is None else np.array(V0, dtype=np.float64)
     converged = False
-    for _ in range(max_iter):
+    begin = time.perf_counter()
+    for k in range(1, max_iter + 1):
         Q, V_new, log_pi = _soft_backup(mdp, R, V, eta)
-        if np.max(np.abs(V_new - V)) < tol:
+        residual = float(np.max(np.abs(V_new - V)))
+        if residual < tol:
             converged = True
+            break
+        info = Progress("soft_bellman", k, max_iter, residual,
+                        seconds=time.perf_counter() - begin, value=V_new)
+        if notify(callback, info):
             break
         pi = np.exp(log_pi)
         reward = np.sum(pi * (R - log_pi / eta), axis=1)
@@ -141,9 +170,10 @@ def soft_bellman(
     r: Any,
     eta: float,
     *,
-    V0: FloatArray | None = None,
+    V0: Any = None,
     tol: float = 1e-10,
     max_iter: int = 200,
+    callback: Callable[[Progress], Any] | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     r"""Solve the soft Bellman equation for a reward ``(S, A)``; return ``(V, Q, policy)``.
 
@@ -152,26 +182,67 @@ def soft_bellman(
     :math:`(I - \gamma P_\pi) V = \sum_a \pi (r - \frac1\eta \log \pi)` (sparse LU), then
     set :math:`\pi \propto e^{\eta Q}`. This is Newton's method on the smooth Bellman
     equation: a handful of steps, each one factorisation plus ``O(nnz(P) + S A)``. Stops when
-    the sup-norm soft Bellman residual is below ``tol``; otherwise warns
-    (:class:`~mdpkit.errors.ConvergenceWarning`). ``policy`` is :math:`e^{\eta (Q - V)}`.
+    the sup-norm soft Bellman residual is below ``tol``; otherwise (``max_iter`` steps, or
+    the callback returned ``True``) warns once (:class:`~mdpkit.errors.ConvergenceWarning`).
+    ``policy`` is :math:`e^{\eta (Q - V)}`.
+
+    Parameters
+    ----------
+    mdp : MDP
+        Gives ``P`` and ``gamma < 1``; its reward is not used.
+    r : (S, A) or (S,) float array
+        The reward; a state reward is repeated over the actions.
+    eta : float
+        Inverse temperature :math:`\eta > 0`.
+    V0 : (S,) float array, keyword-only
+        Initial values (default 0).
+    tol : float, keyword-only
+        Tolerance on the sup-norm change of ``V`` in one backup.
+    max_iter : int, keyword-only
+        At most this many policy-iteration steps.
+    callback : callable, keyword-only
+        ``callback(info)`` with a :class:`mdpkit.Progress` after each step that did not meet
+        ``tol`` (``info.residual`` is the change of ``V``); ``True`` stops the solve.
+
+    Returns
+    -------
+    V : (S,) float array
+    Q : (S, A) float array
+    policy : (S, A) float array
+
+    Raises
+    ------
+    ValidationError
+        On a bad argument, or ``gamma = 1``.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> m = worlds.lab("deterministic")
+    >>> V, Q, pi = soft_bellman(m, m.r, 10.0)
+    >>> bool(abs(pi.sum(axis=1) - 1).max() < 1e-12), int(pi[15].argmax())
+    (True, 4)
     """
-    if not isinstance(mdp, MDP):
-        raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
+    require_mdp(mdp)
     require_discounted(mdp, "soft_bellman")
-    e = check_eta(eta, allow_zero=False)
-    R = np.asarray(r)
+    e = positive(eta, "eta")
+    R = finite_array(r, "r")
     S, A = mdp.n_states, mdp.n_actions
-    if not np.issubdtype(R.dtype, np.number) or np.issubdtype(R.dtype, np.complexfloating):
-        raise ValidationError(f"r must be a real numeric array, got dtype {R.dtype}")
-    R = R.astype(np.float64)
     if R.shape == (S,):
         R = np.repeat(R[:, None], A, axis=1)
-    if R.shape != (S, A) or not np.all(np.isfinite(R)):
-        raise ValidationError(f"r must be a finite array of shape (S, A) = ({S}, {A}) or (S,)")
-    V, Q, log_pi, converged = _solve_soft(mdp, R, e, V0, tol, max_iter)
+    if R.shape != (S, A):
+        raise ValidationError(
+            f"r must have shape (S, A) = ({S}, {A}) or (S,) = ({S},), got {R.shape}"
+        )
+    start = None if V0 is None else finite_array(V0, "V0", (S,))
+    steps = integer(max_iter, "max_iter")
+    V, Q, log_pi, converged = _solve_soft(
+        mdp, R, e, start, tol=positive(tol, "tol"), max_iter=steps,
+        callback=check_callback(callback),
+    )
     if not converged:
-        warnings.warn(f"soft_bellman stopped at max_iter={max_iter}", ConvergenceWarning,
-                      stacklevel=2)
+        warn_not_converged("soft_bellman", f"stopped after at most max_iter={steps} steps "
+                           f"before the change of V fell below tol={tol:g}")
     pi = np.exp(log_pi)
     return V, Q, pi / pi.sum(axis=1, keepdims=True)
 
@@ -181,10 +252,7 @@ def _features(mdp: MDP, features: Any) -> FloatArray:
     S, A = mdp.n_states, mdp.n_actions
     if features is None:
         return np.repeat(np.eye(S), A, axis=0)
-    phi = np.asarray(features)
-    if not np.issubdtype(phi.dtype, np.number) or np.issubdtype(phi.dtype, np.complexfloating):
-        raise ValidationError(f"features must be a real numeric array, got dtype {phi.dtype}")
-    phi = phi.astype(np.float64)
+    phi = finite_array(features, "features")
     if phi.ndim == 2 and phi.shape[0] == S and phi.shape[1] > 0:
         out = np.repeat(phi, A, axis=0)
     elif phi.ndim == 3 and phi.shape[:2] == (S, A) and phi.shape[2] > 0:
@@ -194,23 +262,28 @@ def _features(mdp: MDP, features: Any) -> FloatArray:
             f"features must have shape (S, K) = ({S}, K) or (S, A, K) = ({S}, {A}, K) with "
             f"K >= 1, got {phi.shape}"
         )
-    if not np.all(np.isfinite(out)):
-        raise ValidationError("features hold a non-finite entry")
     return out
 
 
 def _objective(
-    mdp: MDP, Phi: FloatArray, N: FloatArray, eta: float, l2: float, theta: FloatArray,
+    mdp: MDP,
+    theta: FloatArray,
+    *,
+    Phi: FloatArray,
+    N: FloatArray,
+    eta: float,
+    l2: float,
     V0: FloatArray | None,
-) -> tuple[float, FloatArray, FloatArray]:
-    """``(-L(theta), -grad L(theta), V_theta)`` for features ``Phi`` (S*A, K), counts ``N`` (S, A).
+) -> tuple[float, FloatArray, FloatArray, bool]:
+    """``(-L(theta), -grad L(theta), V_theta, soft solve converged)``.
 
-    The gradient is the adjoint formula of the module docstring: one transposed sparse solve.
+    For features ``Phi`` (S*A, K) and counts ``N`` (S, A). The gradient is the adjoint formula
+    of the module docstring: one transposed sparse solve.
     """
     S, A = mdp.n_states, mdp.n_actions
     n = float(N.sum())
     R = (Phi @ theta).reshape(S, A)
-    V, _, log_pi, _ = _solve_soft(mdp, R, eta, V0, _SOFT_TOL, _SOFT_MAX_ITER)
+    V, _, log_pi, ok = _solve_soft(mdp, R, eta, V0, tol=_SOFT_TOL, max_iter=_SOFT_MAX_ITER)
     pi = np.exp(log_pi)
     N_flat = N.reshape(-1)
     ll = float(N_flat @ log_pi.reshape(-1)) / n
@@ -218,7 +291,7 @@ def _objective(
     w = spla.splu(_chain(mdp, pi)).solve(back - N.sum(axis=1), trans="T")
     Phi_pi = (pi.reshape(S, A, 1) * Phi.reshape(S, A, -1)).sum(axis=1)
     grad = eta / n * (Phi.T @ N_flat + Phi_pi.T @ w) - l2 * theta
-    return -(ll - 0.5 * l2 * float(theta @ theta)), -grad, V
+    return -(ll - 0.5 * l2 * float(theta @ theta)), -grad, V, ok
 
 
 def maxent_irl_result(
@@ -230,6 +303,7 @@ def maxent_irl_result(
     l2: float = 1e-3,
     tol: float = 1e-6,
     max_iter: int = 500,
+    callback: Callable[[Progress], Any] | None = None,
 ) -> MaxEntIRLResult:
     r"""Maximum-entropy IRL: the reward whose soft-optimal policy best explains ``demos``.
 
@@ -258,11 +332,21 @@ def maxent_irl_result(
         L-BFGS-B's gradient tolerance.
     max_iter : int, keyword-only
         At most this many L-BFGS iterations; if reached, ``converged=False`` and a
-        :class:`~mdpkit.errors.ConvergenceWarning` is issued.
+        :class:`~mdpkit.errors.ConvergenceWarning` is issued. The same happens when an
+        inner soft Bellman solve stops at its own step limit (100 steps) unconverged.
+    callback : callable, keyword-only
+        ``callback(info)`` with a :class:`mdpkit.Progress` after each L-BFGS iteration
+        (``info.value`` is the current ``theta``, ``info.residual`` the objective
+        :math:`-L(\theta)`); returning ``True`` stops the fit (``converged=False``).
 
     Returns
     -------
     MaxEntIRLResult
+
+    Raises
+    ------
+    ValidationError
+        On a bad argument, ``gamma = 1`` or no demonstrations.
 
     References
     ----------
@@ -271,37 +355,54 @@ def maxent_irl_result(
     principle of maximum causal entropy", ICML 2010.
     """
     start = time.perf_counter()
-    if not isinstance(mdp, MDP):
-        raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
+    require_mdp(mdp)
     require_discounted(mdp, "maxent_irl")
-    e = check_eta(eta, allow_zero=False)
+    e = positive(eta, "eta")
     weight = nonnegative(l2, "l2")
-    gtol = nonnegative(tol, "tol", allow_zero=False)
-    integer(max_iter, "max_iter")
+    gtol = positive(tol, "tol")
+    steps = integer(max_iter, "max_iter")
+    check_callback(callback)
     N = demo_counts(mdp, demos)
     if N.sum() == 0:
         raise ValidationError("demos is empty: maxent_irl needs at least one state/action pair")
     Phi = _features(mdp, features)
-    cache: dict[str, Any] = {"V": None, "evals": 0}
+    state: dict[str, Any] = {"V": None, "evals": 0, "unconverged": 0, "iterations": 0}
 
     def fun(theta: FloatArray) -> tuple[float, FloatArray]:
-        value, grad, cache["V"] = _objective(mdp, Phi, N, e, weight, theta, cache["V"])
-        cache["evals"] += 1
+        value, grad, state["V"], ok = _objective(mdp, theta, Phi=Phi, N=N, eta=e, l2=weight,
+                                                 V0=state["V"])
+        state["evals"] += 1
+        state["unconverged"] += not ok
         return value, grad
+
+    def progress(intermediate_result: OptimizeResult) -> None:
+        state["iterations"] += 1
+        info = Progress("maxent_irl", state["iterations"], steps,
+                        float(intermediate_result.fun), seconds=time.perf_counter() - start,
+                        value=np.asarray(intermediate_result.x))
+        if notify(callback, info):
+            raise StopIteration
 
     opt = minimize(
         fun, np.zeros(Phi.shape[1]), jac=True, method="L-BFGS-B",
-        options={"gtol": gtol, "maxiter": int(max_iter)},
+        options={"gtol": gtol, "maxiter": steps},
+        callback=None if callback is None else progress,
     )
     theta = np.asarray(opt.x, dtype=np.float64)
     R = (Phi @ theta).reshape(mdp.n_states, mdp.n_actions)
-    V, _, log_pi, _ = _solve_soft(mdp, R, e, cache["V"], _SOFT_TOL, _SOFT_MAX_ITER)
+    V, _, log_pi, ok = _solve_soft(mdp, R, e, state["V"], tol=_SOFT_TOL,
+                                   max_iter=_SOFT_MAX_ITER)
+    state["unconverged"] += not ok
     pi = np.exp(log_pi)
     pi /= pi.sum(axis=1, keepdims=True)
-    converged = bool(opt.success)
+    message = str(opt.message)
+    if state["unconverged"]:
+        message += (f"; the inner soft Bellman solve stopped at its step limit "
+                    f"({_SOFT_MAX_ITER}) in {state['unconverged']} of "
+                    f"{state['evals'] + 1} solves")
+    converged = bool(opt.success) and not state["unconverged"]
     if not converged:
-        warnings.warn(f"maxent_irl: L-BFGS-B stopped: {opt.message}", ConvergenceWarning,
-                      stacklevel=2)
+        warn_not_converged("maxent_irl", f"L-BFGS-B stopped: {message}")
     return MaxEntIRLResult(
         r=R,
         theta=theta,
@@ -309,9 +410,9 @@ def maxent_irl_result(
         V=V,
         log_likelihood=float(np.sum(N * log_pi)) / float(N.sum()),
         iterations=int(opt.nit),
-        evaluations=int(cache["evals"]),
+        evaluations=int(state["evals"]),
         converged=converged,
-        message=str(opt.message),
+        message=message,
         seconds=time.perf_counter() - start,
     )
 
@@ -325,6 +426,7 @@ def maxent_irl(
     l2: float = 1e-3,
     tol: float = 1e-6,
     max_iter: int = 500,
+    callback: Callable[[Progress], Any] | None = None,
 ) -> FloatArray:
     r"""The maximum-entropy IRL reward ``(S, A)`` (see :func:`maxent_irl_result`).
 
@@ -337,5 +439,6 @@ def maxent_irl(
     ((16, 5), 15)
     """
     return maxent_irl_result(
-        mdp, demos, eta, features=features, l2=l2, tol=tol, max_iter=max_iter
+        mdp, demos, eta, features=features, l2=l2, tol=tol, max_iter=max_iter,
+        callback=callback,
     ).r

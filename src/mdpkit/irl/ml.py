@@ -7,8 +7,8 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray
-from mdpkit.errors import ValidationError
-from mdpkit.irl.demonstrations import check_eta, demo_counts
+from mdpkit._validate import positive, require_mdp
+from mdpkit.irl.demonstrations import demo_counts
 from mdpkit.model import MDP
 
 __all__ = ["ml_irl", "ml_q", "DEFAULT_PSEUDO_COUNT"]
@@ -28,13 +28,9 @@ def ml_q(mdp: MDP, demos: Any, eta: float, *, alpha: float = DEFAULT_PSEUDO_COUN
     ever sees 0: an unseen pair gets the finite floor :math:`\log(\alpha) / \eta` and a state
     without any demonstration gets equal values for all its actions (no preference).
     """
-    e = check_eta(eta, allow_zero=False)
-    try:
-        a = float(alpha)
-    except (TypeError, ValueError):
-        raise ValidationError(f"alpha must be a number, got {alpha!r}") from None
-    if not np.isfinite(a) or a <= 0:
-        raise ValidationError(f"alpha is {alpha!r}, expected a finite pseudo-count > 0")
+    require_mdp(mdp)
+    e = positive(eta, "eta")
+    a = positive(alpha, "alpha")
     return np.log(demo_counts(mdp, demos) + a) / e
 
 
@@ -79,8 +75,7 @@ def ml_irl(
     >>> int(policy_iteration(m.with_reward(r)).policy[15])  # NoOp at the goal
     4
     """
-    if not isinstance(mdp, MDP):
-        raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
+    require_mdp(mdp)
     Q = ml_q(mdp, demos, eta, alpha=alpha)
     future = (mdp.P @ Q.max(axis=1)).reshape(mdp.n_states, mdp.n_actions)
     return Q - mdp.gamma * future

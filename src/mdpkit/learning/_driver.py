@@ -1,24 +1,41 @@
-"""Shared plumbing of the learners: input checks, the block loop, checkpoints."""
+"""Shared plumbing of the learners: the one set-up, the block loop, checkpoints, the result.
+
+Every learner calls :func:`prepare` (model arrays, sample budget, restarts, checkpoints,
+visit counters), builds its own ``advance(u, t0)`` around a compiled kernel, runs it with
+:func:`run_blocks` and returns :func:`estimate`. Argument checks go through
+:mod:`mdpkit._validate`.
+"""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from types import ModuleType
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
+from mdpkit._result import Progress, notify, warn_not_converged
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._result import Progress, notify
-from mdpkit._validate import as_generator, integer
+from mdpkit._validate import (
+    as_generator,
+    as_policy,
+    choice,
+    finite_array,
+    integer,
+    probability_vector,
+    require_discounted,
+    require_mdp,
+)
 from mdpkit._validate import callback as check_callback
 from mdpkit.errors import ValidationError
 from mdpkit.learning.behavior import UNIFORM, EpsilonGreedy
+from mdpkit.learning.result import Estimate, History
 from mdpkit.learning.schedules import COUNTERS, StepSize
 from mdpkit.model import MDP
-from mdpkit._validate import require_discounted
-from mdpkit._validate import as_policy
+from mdpkit.planning.kernels import greedy
 
 #: Samples whose uniforms (3 each) are drawn from the Generator at once. The blocks
 #: concatenate to one stream, so results do not depend on this size.
@@ -47,8 +64,7 @@ class Model:
     __slots__ = ("indptr", "indices", "cdf", "r", "S", "A")
 
     def __init__(self, mdp: MDP) -> None:
-        if not isinstance(mdp, MDP):
-            raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
+        require_mdp(mdp)
         # Writeable copies: numba compiles read-only arrays as a separate type.
         self.indptr = np.array(mdp.P.indptr, dtype=np.int64)
         self.indices = np.array(mdp.P.indices, dtype=np.int64)
@@ -57,51 +73,69 @@ class Model:
         self.S, self.A = mdp.n_states, mdp.n_actions
 
 
-def show(value: Any) -> str:
-    """``repr`` of a value, numpy scalars shown as plain Python numbers."""
-    return repr(value.item() if isinstance(value, np.generic) else value)
+@dataclass(frozen=True)
+class Run:
+    """What every learner sets up the same way (see :func:`prepare`)."""
+
+    method: str
+    model: Model
+    kernels: ModuleType
+    n_steps: int
+    episode: int
+    start_cdf: FloatArray
+    points: IntArray
+    gamma: float
+    state_visits: IntArray
+    pair_visits: IntArray
+    cur: IntArray
 
 
-def check_discounted(mdp: MDP, name: str) -> None:
-    if not isinstance(mdp, MDP):
-        raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
-    require_discounted(mdp, name)
+def prepare(
+    mdp: MDP,
+    method: str,
+    *,
+    n_steps: Any,
+    episode_length: Any,
+    start: Any,
+    checkpoints: Any,
+    discounted: bool = True,
+) -> Run:
+    """Check the options every learner shares and build its :class:`Run`.
 
-
-def check_count(value: Any, name: str, minimum: int = 1) -> int:
-    """``value`` as an int ``>= minimum`` (see :func:`mdpkit._validate.integer`)."""
-    return integer(value, name, minimum=minimum)
-
-
-def check_real(value: Any, name: str, low: float, high: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
-        raise ValidationError(f"{name} must be a number, got {show(value)}")
-    v = float(value)
-    if not np.isfinite(v) or not low <= v <= high:
-        raise ValidationError(f"{name} is {show(value)}, expected {low:g} <= {name} <= {high:g}")
-    return v
+    ``discounted=False`` skips the ``gamma < 1`` requirement (the sampler needs none).
+    """
+    require_mdp(mdp)
+    if discounted:
+        require_discounted(mdp, method)
+    n = integer(n_steps, "n_steps")
+    model = Model(mdp)
+    return Run(
+        method=method,
+        model=model,
+        kernels=kernels(),
+        n_steps=n,
+        episode=episode(episode_length),
+        start_cdf=start_cdf(mdp, start),
+        points=checkpoint_counts(checkpoints, n),
+        gamma=float(mdp.gamma),
+        state_visits=np.zeros(model.S, dtype=np.int64),
+        pair_visits=np.zeros(model.S * model.A, dtype=np.int64),
+        cur=np.zeros(2, dtype=np.int64),
+    )
 
 
 def episode(value: Any) -> int:
+    """The episode length as an int (``None``: never restart)."""
     if value is None:
         return int(_NEVER)
-    return check_count(value, "episode_length")
+    return integer(value, "episode_length")
 
 
 def start_cdf(mdp: MDP, start: Any) -> FloatArray:
     """Cumulative start distribution; empty means uniform over all states."""
     if start is None:
         return np.zeros(0)
-    S = mdp.n_states
-    p = np.asarray(start, dtype=np.float64) if np.ndim(start) else None
-    if p is None or p.shape != (S,):
-        raise ValidationError(f"start must be None or a distribution of shape ({S},)")
-    bad = ~np.isfinite(p) | (p < 0)
-    if bad.any():
-        x = int(np.flatnonzero(bad)[0])
-        raise ValidationError(f"start[{x}] is {show(p[x])}, expected a probability >= 0")
-    if abs(p.sum() - 1.0) > 1e-9:
-        raise ValidationError(f"start sums to {p.sum():.10g}, expected 1 (tolerance 1e-09)")
+    p = probability_vector(start, "start", mdp.n_states)
     return _cdf_rows(p[None, :])[0]
 
 
@@ -127,17 +161,14 @@ def policy_cdf(mdp: MDP, policy: Any, name: str = "policy") -> FloatArray:
 def behavior(mdp: MDP, spec: Any) -> tuple[int, float, FloatArray]:
     """``(mode, epsilon, policy_cdf)`` for the kernels' action rule."""
     dummy = np.zeros((1, mdp.n_actions))
-    if isinstance(spec, str):
-        if spec != UNIFORM:
-            raise ValidationError(
-                f"behavior is {spec!r}, expected 'uniform', an EpsilonGreedy or a policy array"
-            )
-        return 0, 1.0, dummy
     if isinstance(spec, EpsilonGreedy):
         return 0, spec.epsilon, dummy
-    if spec is None or isinstance(spec, (int, float)):
+    if isinstance(spec, str) and spec == UNIFORM:
+        return 0, 1.0, dummy
+    if isinstance(spec, (str, dict)) or spec is None or np.ndim(spec) == 0:
+        shown = repr(spec.item() if isinstance(spec, np.generic) else spec)[:60]
         raise ValidationError(
-            f"behavior is {show(spec)}, expected 'uniform', an EpsilonGreedy or a policy array"
+            f"behavior is {shown}, expected 'uniform', an EpsilonGreedy or a policy array"
         )
     return 1, 1.0, policy_cdf(mdp, spec, "behavior")
 
@@ -149,30 +180,29 @@ def step_size(spec: Any, default: StepSize, allowed: tuple[str, ...]) -> tuple[i
         raise ValidationError(
             f"step_size must be a StepSize (see mdpkit.learning.schedules), got {spec!r}"
         )
-    if s.by not in allowed:
-        raise ValidationError(
-            f"step_size counts by {s.by!r}, expected one of {', '.join(map(repr, allowed))}"
-        )
+    choice(s.by, "step_size.by", allowed)
     return COUNTERS.index(s.by), s
 
 
-def checkpoints(spec: Any, n_steps: int) -> IntArray:
+def checkpoint_counts(spec: Any, n_steps: int) -> IntArray:
     """Increasing sample counts at which the history is recorded.
 
     An int ``k`` gives ``min(k, n_steps)`` distinct, roughly log-spaced counts from 1 to
     ``n_steps``.
     """
     if isinstance(spec, (int, np.integer)) and not isinstance(spec, bool):
-        k = min(check_count(spec, "checkpoints"), n_steps)
+        k = min(integer(spec, "checkpoints"), n_steps)
         if k == 1:
             return np.array([n_steps], dtype=np.int64)
         i = np.arange(k)
         pts = np.round(np.geomspace(1, n_steps, k)).astype(np.int64)
         pts = np.maximum.accumulate(pts - i) + i
-        return np.minimum(pts, n_steps - i[::-1])
+        return np.asarray(np.minimum(pts, n_steps - i[::-1]))
     arr = np.asarray(spec)
     if arr.ndim != 1 or arr.size == 0 or not np.issubdtype(arr.dtype, np.integer):
-        raise ValidationError("checkpoints must be a count or a 1-D array of sample counts")
+        raise ValidationError(
+            f"checkpoints must be a count or a 1-D array of sample counts, got {spec!r:.60}"
+        )
     pts = arr.astype(np.int64)
     bad = (pts < 1) | (pts > n_steps)
     if bad.any():
@@ -185,27 +215,21 @@ def checkpoints(spec: Any, n_steps: int) -> IntArray:
 
 
 def initial(value: Any, shape: tuple[int, ...], name: str) -> FloatArray:
+    """The initial estimate: zeros, or a finite float64 copy of ``value`` of ``shape``."""
     if value is None:
         return np.zeros(shape)
-    arr = np.array(value, dtype=np.float64)
-    if arr.shape != shape:
-        raise ValidationError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
-        raise ValidationError(f"{name}{list(idx)} is not finite")
-    return np.ascontiguousarray(arr)
+    return np.ascontiguousarray(finite_array(value, name, shape))
 
 
 def reference(value: Any, shapes: tuple[tuple[int, ...], ...]) -> FloatArray | None:
+    """The exact answer the history compares with, of one of ``shapes``, or None."""
     if value is None:
         return None
-    arr = np.asarray(value, dtype=np.float64)
+    arr = finite_array(value, "reference")
     if arr.shape not in shapes:
         raise ValidationError(
             f"reference must have shape {' or '.join(map(str, shapes))}, got {arr.shape}"
         )
-    if not np.all(np.isfinite(arr)):
-        raise ValidationError("reference holds non-finite values")
     return arr
 
 
@@ -236,23 +260,23 @@ def recorder(
 
 
 def run_blocks(
-    n_steps: int,
+    run: Run,
     rng: Any,
-    points: IntArray,
     advance: Callable[[FloatArray, int], None],
     record: Callable[[int], None],
-    callback: Callable[[Progress], Any] | None,
     *,
-    method: str = "learning",
-) -> float:
-    """Drive ``advance(u, t0)`` over ``n_steps`` samples; ``record(k)`` at checkpoint ``k``.
+    callback: Callable[[Progress], Any] | None = None,
+) -> tuple[float, int]:
+    """Drive ``advance(u, t0)`` over the run's samples; ``record(k)`` at checkpoint ``k``.
 
     Uniforms are drawn ``BLOCK`` samples at a time whatever the checkpoints, so a run's
-    samples depend only on ``rng`` (and a shorter run is a prefix of a longer one).
-    Returns the wall-clock seconds.
+    samples depend only on ``rng`` (and a shorter run is a prefix of a longer one). After
+    each block, ``callback(Progress(...))``; ``True`` stops the run. Returns
+    ``(seconds, samples done)``.
     """
     gen = as_generator(rng)
     check_callback(callback)
+    n_steps, points = run.n_steps, run.points
     begin = time.perf_counter()
     buf = np.empty((min(BLOCK, n_steps), 3))
     done = 0
@@ -271,12 +295,59 @@ def run_blocks(
                 record(k)
                 k += 1
         done += c
-        if notify(callback, Progress(method, done, n_steps, seconds=time.perf_counter() - begin)):
+        info = Progress(run.method, done, n_steps, seconds=time.perf_counter() - begin)
+        if notify(callback, info):
             break
-    return time.perf_counter() - begin
+    return time.perf_counter() - begin, done
 
 
-def readonly(*arrays: Any) -> None:
-    for a in arrays:
-        if isinstance(a, np.ndarray):
-            a.flags.writeable = False
+def estimate(
+    run: Run,
+    *,
+    V: FloatArray | None = None,
+    Q: FloatArray | None = None,
+    curve: tuple[FloatArray | None, FloatArray | None, FloatArray | None],
+    timing: tuple[float, int],
+    P: sp.csr_array | None = None,
+    r: FloatArray | None = None,
+) -> Estimate:
+    """The :class:`Estimate` of a finished run.
+
+    ``curve`` is ``(errors, snapshots, p_row_error)`` as recorded at the checkpoints and
+    ``timing`` is what :func:`run_blocks` returned. With ``Q``, ``V = max_a Q`` and the
+    policy is greedy in ``Q`` (lowest index among ties). A run stopped by its callback before
+    ``n_steps`` samples keeps the checkpoints it reached, has ``converged=False`` and warns.
+    """
+    seconds, done = timing
+    if V is None and Q is None:
+        raise TypeError("estimate() needs V or Q")
+    m = run.model
+    points = run.points
+    kept = int(np.searchsorted(points, done, side="right"))
+    err, snaps, row_err = (None if c is None else c[:kept] for c in curve)
+    policy = None
+    if Q is not None:
+        V = Q.max(axis=1)
+        policy = greedy(Q)
+    finished = done >= run.n_steps
+    if finished:
+        message = f"processed all {done} samples"
+    else:
+        message = f"stopped by the callback after {done} of {run.n_steps} samples"
+        warn_not_converged(run.method, message, stacklevel=4)
+    history = History(steps=points[:kept], error=err, estimates=snaps, p_row_error=row_err)
+    return Estimate(
+        method=run.method,
+        V=V,
+        Q=Q,
+        policy=policy,
+        P=P,
+        r=r,
+        visits=run.pair_visits.reshape(m.S, m.A),
+        history=history,
+        n_steps=done,
+        seconds=seconds,
+        converged=finished,
+        message=message,
+        iterations=done,
+    )

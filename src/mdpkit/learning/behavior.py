@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-import numpy as np
-
-from mdpkit.errors import ValidationError
+from mdpkit._validate import probability
 
 __all__ = ["EpsilonGreedy", "UNIFORM"]
 
@@ -31,9 +28,4 @@ class EpsilonGreedy:
     epsilon: float = 0.1
 
     def __post_init__(self) -> None:
-        e = self.epsilon
-        if isinstance(e, bool) or not isinstance(e, (int, float, np.number)):
-            raise ValidationError(f"epsilon must be a number, got {e!r}")
-        if not math.isfinite(float(e)) or not 0.0 <= float(e) <= 1.0:
-            raise ValidationError(f"epsilon is {float(e)!r}, expected 0 <= epsilon <= 1")
-        object.__setattr__(self, "epsilon", float(e))
+        object.__setattr__(self, "epsilon", probability(self.epsilon, "epsilon"))

@@ -7,13 +7,24 @@ from typing import Any
 
 import numpy as np
 
+from mdpkit._result import Progress
 from mdpkit._typing import FloatArray
-from mdpkit.learning import _driver as D
+from mdpkit.learning._driver import (
+    CHECKPOINTS,
+    EPISODE_LENGTH,
+    estimate,
+    initial,
+    prepare,
+    recorder,
+    run_blocks,
+)
+from mdpkit.learning._driver import behavior as check_behavior
+from mdpkit.learning._driver import reference as check_reference
+from mdpkit.learning._driver import step_size as check_step_size
 from mdpkit.learning.behavior import UNIFORM, EpsilonGreedy
-from mdpkit.learning.result import Estimate, History
+from mdpkit.learning.result import Estimate
 from mdpkit.learning.schedules import COUNTERS, StepSize, rescaled_linear
 from mdpkit.model import MDP
-from mdpkit.planning.kernels import greedy
 
 __all__ = ["q_learning"]
 
@@ -25,12 +36,12 @@ def q_learning(
     rng: np.random.Generator | int,
     behavior: str | EpsilonGreedy | Any = UNIFORM,
     step_size: StepSize | None = None,
-    episode_length: int | None = D.EPISODE_LENGTH,
+    episode_length: int | None = EPISODE_LENGTH,
     start: Any = None,
     Q0: Any = None,
     reference: Any = None,
-    checkpoints: Any = D.CHECKPOINTS,
-    callback: Callable[[int], None] | None = None,
+    checkpoints: Any = CHECKPOINTS,
+    callback: Callable[[Progress], Any] | None = None,
 ) -> Estimate:
     r"""Estimate :math:`Q^*` by Q-learning (eq. 8, Watkins 1989).
 
@@ -73,7 +84,9 @@ def q_learning(
     checkpoints : int or 1-D int array
         How many log-spaced checkpoints (default 50), or the sample counts themselves.
     callback : callable, optional
-        ``callback(n_done)`` after every block of at most 65 536 samples.
+        ``callback(info)`` with a :class:`mdpkit.Progress` (``info.iteration`` samples done
+        of ``info.total``) after every block of at most 65 536 samples; returning ``True``
+        stops the run (``converged=False``).
 
     Returns
     -------
@@ -88,41 +101,20 @@ def q_learning(
     >>> bool(abs(est.Q - policy_iteration(m).Q).max() < 0.05)
     True
     """
-    D.check_discounted(mdp, "q_learning")
-    n = D.check_count(n_steps, "n_steps")
-    model = D.Model(mdp)
-    K = D.kernels()
-    S, A = model.S, model.A
-    mode, eps, pol_cdf = D.behavior(mdp, behavior)
-    by, sched = D.step_size(step_size, rescaled_linear(mdp.gamma, by="pair"), COUNTERS)
-    length = D.episode(episode_length)
-    s_cdf = D.start_cdf(mdp, start)
-    Q = D.initial(Q0, (S, A), "Q0")
-    ref = D.reference(reference, ((S, A), (S,)))
-    points = D.checkpoints(checkpoints, n)
-    state_visits = np.zeros(S, dtype=np.int64)
-    pair_visits = np.zeros(S * A, dtype=np.int64)
-    cur = np.zeros(2, dtype=np.int64)
-    g = float(mdp.gamma)
+    run = prepare(mdp, "q_learning", n_steps=n_steps, episode_length=episode_length,
+                  start=start, checkpoints=checkpoints)
+    m, kern = run.model, run.kernels
+    mode, eps, pol_cdf = check_behavior(mdp, behavior)
+    by, sched = check_step_size(step_size, rescaled_linear(mdp.gamma, by="pair"), COUNTERS)
+    Q = initial(Q0, (m.S, m.A), "Q0")
+    ref = check_reference(reference, ((m.S, m.A), (m.S,)))
+    walker = (run.cur, run.episode, run.start_cdf, mode, eps, pol_cdf, by)
+    alpha = (sched.scale, sched.omega, sched.offset)
 
     def advance(u: FloatArray, t0: int) -> None:
-        K.q_block(model.indptr, model.indices, model.cdf, model.r, g, Q, state_visits,
-                  pair_visits, u, t0, cur, length, s_cdf, mode, eps, pol_cdf, by,
-                  sched.scale, sched.omega, sched.offset)
+        kern.q_block(m.indptr, m.indices, m.cdf, m.r, run.gamma, Q, run.state_visits,
+                     run.pair_visits, u, t0, *walker, *alpha)
 
-    err, snaps, record = D.recorder(Q, ref, points.size)
-    seconds = D.run_blocks(n, rng, points, advance, record, callback, method="q_learning")
-    return q_estimate("q_learning", Q, pair_visits, points, err, snaps, None, None, None, n,
-                      seconds)
-
-
-def q_estimate(algorithm, Q, pair_visits, points, err, snaps, p_row_error, P, r_hat, n,
-               seconds) -> Estimate:
-    S, A = Q.shape
-    visits = pair_visits.reshape(S, A)
-    V = Q.max(axis=1)
-    policy = greedy(Q)
-    history = History(steps=points, error=err, estimates=snaps, p_row_error=p_row_error)
-    D.readonly(Q, V, policy, visits, points, err, snaps, p_row_error, r_hat)
-    return Estimate(algorithm=algorithm, V=V, Q=Q, policy=policy, P=P, r=r_hat, visits=visits,
-                    history=history, n_steps=n, seconds=seconds)
+    err, snaps, record = recorder(Q, ref, run.points.size)
+    timing = run_blocks(run, rng, advance, record, callback=callback)
+    return estimate(run, Q=Q, curve=(err, snaps, None), timing=timing)

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import scipy.sparse as sp
 
+from mdpkit._result import freeze
 from mdpkit._typing import BoolArray, FloatArray, IntArray
 
 __all__ = ["Estimate", "History", "Transitions"]
@@ -33,6 +34,9 @@ class History:
     estimates: FloatArray | None = None
     p_row_error: FloatArray | None = None
 
+    def __post_init__(self) -> None:
+        freeze(self)
+
     def __len__(self) -> int:
         return int(self.steps.shape[0])
 
@@ -41,10 +45,14 @@ class History:
 class Estimate:
     """What a learner returns. Fields that do not apply to an algorithm are ``None``.
 
+    It follows the result protocol (:class:`mdpkit.Result`): ``method``, ``converged``,
+    ``message``, ``iterations``, ``seconds``. Every array is read-only.
+
     Attributes
     ----------
-    algorithm : str
-        ``"td0"``, ``"td_lambda"``, ``"q_learning"`` or ``"rtdp"``.
+    method : str
+        ``"td0"``, ``"td_lambda"``, ``"q_learning"`` or ``"rtdp"`` (also readable as
+        ``algorithm``).
     V : (S,) float array
         TD: the estimate of :math:`V^\\pi`. Q-learning, RTDP: :math:`\\max_a Q(x, a)`.
     Q : (S, A) float array or None
@@ -64,9 +72,17 @@ class Estimate:
         Samples (= updates) processed.
     seconds : float
         Wall-clock time of the run.
+    converged : bool
+        A learner has no stopping test: ``True`` when all ``n_steps`` samples requested were
+        processed, ``False`` when the callback stopped the run first (a
+        :class:`~mdpkit.ConvergenceWarning` then says so).
+    message : str
+        How the run ended.
+    iterations : int
+        Samples processed, the same as ``n_steps``.
     """
 
-    algorithm: str
+    method: str
     V: FloatArray
     Q: FloatArray | None
     policy: IntArray | None
@@ -76,6 +92,20 @@ class Estimate:
     history: History
     n_steps: int
     seconds: float
+    converged: bool = True
+    message: str = ""
+    iterations: int = 0
+
+    def __post_init__(self) -> None:
+        freeze(self)
+        if self.P is not None:
+            for a in (self.P.data, self.P.indices, self.P.indptr):
+                a.flags.writeable = False
+
+    @property
+    def algorithm(self) -> str:
+        """The same as :attr:`method` (the name used before the result protocol)."""
+        return self.method
 
     @property
     def updates_per_second(self) -> float:
@@ -103,6 +133,9 @@ class Transitions:
     reward: FloatArray
     y: IntArray
     restart: BoolArray
+
+    def __post_init__(self) -> None:
+        freeze(self)
 
     def __len__(self) -> int:
         return int(self.x.shape[0])

@@ -11,10 +11,21 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from mdpkit._result import Progress
 from mdpkit._typing import FloatArray
-from mdpkit.learning import _driver as D
+from mdpkit.learning._driver import (
+    CHECKPOINTS,
+    EPISODE_LENGTH,
+    Model,
+    estimate,
+    initial,
+    prepare,
+    recorder,
+    run_blocks,
+)
+from mdpkit.learning._driver import behavior as check_behavior
+from mdpkit.learning._driver import reference as check_reference
 from mdpkit.learning.behavior import UNIFORM, EpsilonGreedy
-from mdpkit.learning.qlearning import q_estimate
 from mdpkit.learning.result import Estimate
 from mdpkit.model import MDP
 
@@ -27,12 +38,12 @@ def rtdp(
     n_steps: int,
     rng: np.random.Generator | int,
     behavior: str | EpsilonGreedy | Any = UNIFORM,
-    episode_length: int | None = D.EPISODE_LENGTH,
+    episode_length: int | None = EPISODE_LENGTH,
     start: Any = None,
     Q0: Any = None,
     reference: Any = None,
-    checkpoints: Any = D.CHECKPOINTS,
-    callback: Callable[[int], None] | None = None,
+    checkpoints: Any = CHECKPOINTS,
+    callback: Callable[[Progress], Any] | None = None,
 ) -> Estimate:
     r"""Estimate :math:`P`, :math:`r` and :math:`Q^*` from samples by RTDP (eqs. 11-12).
 
@@ -81,43 +92,34 @@ def rtdp(
     True
     >>> learned = MDP(est.P, est.r, m.gamma)   # the estimated model is a valid MDP
     """
-    D.check_discounted(mdp, "rtdp")
-    n = D.check_count(n_steps, "n_steps")
-    model = D.Model(mdp)
-    K = D.kernels()
-    S, A = model.S, model.A
-    mode, eps, pol_cdf = D.behavior(mdp, behavior)
-    length = D.episode(episode_length)
-    s_cdf = D.start_cdf(mdp, start)
-    Q = D.initial(Q0, (S, A), "Q0")
-    ref = D.reference(reference, ((S, A), (S,)))
-    points = D.checkpoints(checkpoints, n)
+    run = prepare(mdp, "rtdp", n_steps=n_steps, episode_length=episode_length, start=start,
+                  checkpoints=checkpoints)
+    m, kern = run.model, run.kernels
+    mode, eps, pol_cdf = check_behavior(mdp, behavior)
+    Q = initial(Q0, (m.S, m.A), "Q0")
+    ref = check_reference(reference, ((m.S, m.A), (m.S,)))
     V = Q.max(axis=1)
-    counts = np.zeros(model.indices.shape[0])
-    r_hat = np.zeros((S, A))
-    state_visits = np.zeros(S, dtype=np.int64)
-    pair_visits = np.zeros(S * A, dtype=np.int64)
-    cur = np.zeros(2, dtype=np.int64)
-    g = float(mdp.gamma)
+    counts = np.zeros(m.indices.shape[0])
+    r_hat = np.zeros((m.S, m.A))
+    walker = (run.cur, run.episode, run.start_cdf, mode, eps, pol_cdf)
 
     def advance(u: FloatArray, t0: int) -> None:
-        K.rtdp_block(model.indptr, model.indices, model.cdf, model.r, g, Q, V, counts, r_hat,
-                     state_visits, pair_visits, u, cur, length, s_cdf, mode, eps, pol_cdf)
+        kern.rtdp_block(m.indptr, m.indices, m.cdf, m.r, run.gamma, Q, V, counts, r_hat,
+                        run.state_visits, run.pair_visits, u, *walker)
 
-    err, snaps, record_q = D.recorder(Q, ref, points.size)
-    row_err = np.empty(points.size)
+    err, snaps, record_q = recorder(Q, ref, run.points.size)
+    row_err = np.empty(run.points.size)
 
     def record(k: int) -> None:
         record_q(k)
-        row_err[k] = row_sum_error(estimated_P(model, counts, pair_visits))
+        row_err[k] = row_sum_error(estimated_P(m, counts, run.pair_visits))
 
-    seconds = D.run_blocks(n, rng, points, advance, record, callback, method="rtdp")
-    P_hat = estimated_P(model, counts, pair_visits)
-    return q_estimate("rtdp", Q, pair_visits, points, err, snaps, row_err, P_hat, r_hat, n,
-                      seconds)
+    timing = run_blocks(run, rng, advance, record, callback=callback)
+    P_hat = estimated_P(m, counts, run.pair_visits)
+    return estimate(run, Q=Q, curve=(err, snaps, row_err), timing=timing, P=P_hat, r=r_hat)
 
 
-def estimated_P(model: D.Model, counts: FloatArray, pair_visits: np.ndarray) -> sp.csr_array:
+def estimated_P(model: Model, counts: FloatArray, pair_visits: np.ndarray) -> sp.csr_array:
     """:math:`\\hat P` as CSR ``(S*A, S)``: ``C / N`` on visited rows, a self-loop elsewhere."""
     S, A = model.S, model.A
     n_rows = S * A

@@ -7,7 +7,8 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray
-from mdpkit.learning import _driver as D
+from mdpkit.learning._driver import EPISODE_LENGTH, prepare, run_blocks
+from mdpkit.learning._driver import behavior as check_behavior
 from mdpkit.learning.behavior import UNIFORM
 from mdpkit.learning.result import Transitions
 from mdpkit.model import MDP
@@ -21,7 +22,7 @@ def sample_transitions(
     *,
     n_steps: int,
     rng: np.random.Generator | int,
-    episode_length: int | None = D.EPISODE_LENGTH,
+    episode_length: int | None = EPISODE_LENGTH,
     start: Any = None,
 ) -> Transitions:
     """Sample ``n_steps`` transitions of one walker that restarts every ``episode_length`` steps.
@@ -39,14 +40,11 @@ def sample_transitions(
     >>> tr.restart.tolist()
     [True, False, True, False, True]
     """
-    n = D.check_count(n_steps, "n_steps")
-    model = D.Model(mdp)
-    K = D.kernels()
-    mode, _, pol_cdf = D.behavior(mdp, policy)
-    length = D.episode(episode_length)
-    s_cdf = D.start_cdf(mdp, start)
-    cur = np.zeros(2, dtype=np.int64)
-    dummy = np.zeros((1, model.A))
+    run = prepare(mdp, "sample_transitions", n_steps=n_steps, episode_length=episode_length,
+                  start=start, checkpoints=1, discounted=False)
+    m, kern, n = run.model, run.kernels, run.n_steps
+    mode, _, pol_cdf = check_behavior(mdp, policy)
+    dummy = np.zeros((1, m.A))
     xs = np.empty(n, dtype=np.int64)
     acts = np.empty(n, dtype=np.int64)
     ys = np.empty(n, dtype=np.int64)
@@ -55,10 +53,9 @@ def sample_transitions(
 
     def advance(u: FloatArray, t0: int) -> None:
         e = t0 + u.shape[0]
-        K.sample_block(model.indptr, model.indices, model.cdf, model.r, u, cur, length, s_cdf,
-                       mode, pol_cdf, dummy, xs[t0:e], acts[t0:e], rews[t0:e], ys[t0:e],
-                       restarts[t0:e])
+        kern.sample_block(m.indptr, m.indices, m.cdf, m.r, u, run.cur, run.episode,
+                          run.start_cdf, mode, pol_cdf, dummy, xs[t0:e], acts[t0:e],
+                          rews[t0:e], ys[t0:e], restarts[t0:e])
 
-    D.run_blocks(n, rng, np.zeros(0, dtype=np.int64), advance, lambda k: None, None)
-    D.readonly(xs, acts, rews, ys, restarts)
+    run_blocks(run, rng, advance, lambda k: None)
     return Transitions(x=xs, a=acts, reward=rews, y=ys, restart=restarts)

@@ -25,12 +25,12 @@ own visits (multiply the offset by ``S*A`` to compensate).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from mdpkit._typing import ArrayLike, FloatArray
+from mdpkit._validate import choice, nonnegative, probability, real
 from mdpkit.errors import ValidationError
 
 __all__ = ["StepSize", "constant", "harmonic", "polynomial", "rescaled_linear", "COUNTERS"]
@@ -61,25 +61,11 @@ class StepSize:
     by: str = "pair"
 
     def __post_init__(self) -> None:
-        for name in ("scale", "omega", "offset"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
-                raise ValidationError(f"step size {name} must be a number, got {value!r}")
-            if not math.isfinite(float(value)):
-                raise ValidationError(
-                    f"step size {name} is {float(value)!r}, expected a finite number"
-                )
-            object.__setattr__(self, name, float(value))
-        if not 0.0 < self.scale <= 1.0:
-            raise ValidationError(f"step size scale is {self.scale!r}, expected 0 < scale <= 1")
-        if not 0.0 <= self.omega <= 1.0:
-            raise ValidationError(f"step size omega is {self.omega!r}, expected 0 <= omega <= 1")
-        if self.offset < 0.0:
-            raise ValidationError(f"step size offset is {self.offset!r}, expected offset >= 0")
-        if self.by not in COUNTERS:
-            raise ValidationError(
-                f"step size by is {self.by!r}, expected one of {', '.join(map(repr, COUNTERS))}"
-            )
+        scale = real(self.scale, "step size scale", low=0.0, high=1.0, low_open=True)
+        object.__setattr__(self, "scale", scale)
+        object.__setattr__(self, "omega", probability(self.omega, "step size omega"))
+        object.__setattr__(self, "offset", nonnegative(self.offset, "step size offset"))
+        choice(self.by, "step size by", COUNTERS)
 
     def __call__(self, n: ArrayLike) -> FloatArray:
         """:math:`\\alpha(n)` for visit counts ``n >= 1`` (array in, array out)."""
@@ -112,7 +98,5 @@ def polynomial(
 
 def rescaled_linear(gamma: float, *, by: str = "pair") -> StepSize:
     r""":math:`\alpha = 1 / (1 + (1 - \gamma)(n - 1))`, the default for discount ``gamma``."""
-    g = float(gamma)
-    if not 0.0 <= g < 1.0:
-        raise ValidationError(f"gamma is {g!r}, expected 0 <= gamma < 1")
+    g = real(gamma, "gamma", low=0.0, high=1.0, high_open=True)
     return StepSize(scale=1.0, omega=1.0, offset=g / (1.0 - g), by=by)

@@ -7,9 +7,22 @@ from typing import Any
 
 import numpy as np
 
+from mdpkit._result import Progress
 from mdpkit._typing import FloatArray
-from mdpkit.learning import _driver as D
-from mdpkit.learning.result import Estimate, History
+from mdpkit._validate import probability
+from mdpkit.learning._driver import (
+    CHECKPOINTS,
+    EPISODE_LENGTH,
+    estimate,
+    initial,
+    policy_cdf,
+    prepare,
+    recorder,
+    run_blocks,
+)
+from mdpkit.learning._driver import reference as check_reference
+from mdpkit.learning._driver import step_size as check_step_size
+from mdpkit.learning.result import Estimate
 from mdpkit.learning.schedules import StepSize, rescaled_linear
 from mdpkit.model import MDP
 
@@ -25,12 +38,12 @@ def td0(
     n_steps: int,
     rng: np.random.Generator | int,
     step_size: StepSize | None = None,
-    episode_length: int | None = D.EPISODE_LENGTH,
+    episode_length: int | None = EPISODE_LENGTH,
     start: Any = None,
     V0: Any = None,
     reference: Any = None,
-    checkpoints: Any = D.CHECKPOINTS,
-    callback: Callable[[int], None] | None = None,
+    checkpoints: Any = CHECKPOINTS,
+    callback: Callable[[Progress], Any] | None = None,
 ) -> Estimate:
     r"""Estimate :math:`V^\pi` by TD(0) (eq. 7, Sutton 1988).
 
@@ -69,7 +82,9 @@ def td0(
     checkpoints : int or 1-D int array
         How many log-spaced checkpoints (default 50), or the sample counts themselves.
     callback : callable, optional
-        ``callback(n_done)`` after every block of at most 65 536 samples (progress bars).
+        ``callback(info)`` with a :class:`mdpkit.Progress` (``info.iteration`` samples done
+        of ``info.total``) after every block of at most 65 536 samples; returning ``True``
+        stops the run (``converged=False``).
 
     Returns
     -------
@@ -85,8 +100,9 @@ def td0(
     >>> bool(abs(est.V - sol.V).max() < 0.1)
     True
     """
-    return _td(mdp, policy, None, n_steps, rng, step_size, 0.0, episode_length, start, V0,
-               reference, checkpoints, callback)
+    return _td(mdp, policy, lam=None, trace_tol=0.0, n_steps=n_steps, rng=rng,
+               step_size=step_size, episode_length=episode_length, start=start, V0=V0,
+               reference=reference, checkpoints=checkpoints, callback=callback)
 
 
 def td_lambda(
@@ -98,12 +114,12 @@ def td_lambda(
     rng: np.random.Generator | int,
     step_size: StepSize | None = None,
     trace_tol: float = 1e-12,
-    episode_length: int | None = D.EPISODE_LENGTH,
+    episode_length: int | None = EPISODE_LENGTH,
     start: Any = None,
     V0: Any = None,
     reference: Any = None,
-    checkpoints: Any = D.CHECKPOINTS,
-    callback: Callable[[int], None] | None = None,
+    checkpoints: Any = CHECKPOINTS,
+    callback: Callable[[Progress], Any] | None = None,
 ) -> Estimate:
     r"""Estimate :math:`V^\pi` by TD(:math:`\lambda`) with accumulating traces (eq. 10).
 
@@ -139,38 +155,48 @@ def td_lambda(
     >>> bool(abs(est.V - sol.V).max() < 0.1)
     True
     """
-    lam_v = D.check_real(lam, "lam", 0.0, 1.0)
-    tol = D.check_real(trace_tol, "trace_tol", 0.0, 1.0)
-    return _td(mdp, policy, lam_v, n_steps, rng, step_size, tol, episode_length, start, V0,
-               reference, checkpoints, callback)
+    lam_v = probability(lam, "lam")
+    tol = probability(trace_tol, "trace_tol")
+    return _td(mdp, policy, lam=lam_v, trace_tol=tol, n_steps=n_steps, rng=rng,
+               step_size=step_size, episode_length=episode_length, start=start, V0=V0,
+               reference=reference, checkpoints=checkpoints, callback=callback)
 
 
-def _td(mdp, policy, lam, n_steps, rng, step_size, trace_tol, episode_length, start, V0,
-        reference, checkpoints, callback) -> Estimate:
-    name = "td0" if lam is None else "td_lambda"
-    D.check_discounted(mdp, name)
-    n = D.check_count(n_steps, "n_steps")
-    model = D.Model(mdp)
-    K = D.kernels()
-    S, A = model.S, model.A
-    pol_cdf = D.policy_cdf(mdp, policy)
-    by, sched = D.step_size(step_size, rescaled_linear(mdp.gamma, by="state"), _COUNTERS)
-    length = D.episode(episode_length)
-    s_cdf = D.start_cdf(mdp, start)
-    V = D.initial(V0, (S,), "V0")
-    ref = D.reference(reference, ((S,),))
-    points = D.checkpoints(checkpoints, n)
-    state_visits = np.zeros(S, dtype=np.int64)
-    pair_visits = np.zeros(S * A, dtype=np.int64)
-    cur = np.zeros(2, dtype=np.int64)
-    dummy = np.zeros((1, A))
-    g = float(mdp.gamma)
-    args = (sched.scale, sched.omega, sched.offset)
+def _td(
+    mdp: MDP,
+    policy: Any,
+    *,
+    lam: float | None,
+    trace_tol: float,
+    n_steps: Any,
+    rng: Any,
+    step_size: StepSize | None,
+    episode_length: Any,
+    start: Any,
+    V0: Any,
+    reference: Any,
+    checkpoints: Any,
+    callback: Callable[[Progress], Any] | None,
+) -> Estimate:
+    """TD(0) (``lam=None``) or TD(lambda): the shared set-up, the compiled loop, the result."""
+    run = prepare(mdp, "td0" if lam is None else "td_lambda", n_steps=n_steps,
+                  episode_length=episode_length, start=start, checkpoints=checkpoints)
+    m, kern = run.model, run.kernels
+    S = m.S
+    pol_cdf = policy_cdf(mdp, policy)
+    by, sched = check_step_size(step_size, rescaled_linear(mdp.gamma, by="state"), _COUNTERS)
+    V = initial(V0, (S,), "V0")
+    ref = check_reference(reference, ((S,),))
+    dummy = np.zeros((1, m.A))
+    alpha = (sched.scale, sched.omega, sched.offset)
+    walker = (run.cur, run.episode, run.start_cdf, pol_cdf, dummy, by)
+    visits = (run.state_visits, run.pair_visits)
     if lam is None:
         def advance(u: FloatArray, t0: int) -> None:
-            K.td0_block(model.indptr, model.indices, model.cdf, model.r, g, V, state_visits,
-                        pair_visits, u, t0, cur, length, s_cdf, pol_cdf, dummy, by, *args)
+            kern.td0_block(m.indptr, m.indices, m.cdf, m.r, run.gamma, V, *visits, u, t0,
+                           *walker, *alpha)
     else:
+        lam_v = lam
         Z = np.zeros(S)
         active = np.zeros(S, dtype=np.int64)
         in_active = np.zeros(S, dtype=np.bool_)
@@ -178,15 +204,10 @@ def _td(mdp, policy, lam, n_steps, rng, step_size, trace_tol, episode_length, st
         alpha_state = np.zeros(S)
 
         def advance(u: FloatArray, t0: int) -> None:
-            K.td_lambda_block(model.indptr, model.indices, model.cdf, model.r, g, lam,
-                              trace_tol, V, Z, active, in_active, n_active, state_visits,
-                              pair_visits, alpha_state, u, t0, cur, length, s_cdf, pol_cdf,
-                              dummy, by, *args)
+            kern.td_lambda_block(m.indptr, m.indices, m.cdf, m.r, run.gamma, lam_v, trace_tol,
+                                 V, Z, active, in_active, n_active, *visits, alpha_state, u,
+                                 t0, *walker, *alpha)
 
-    err, snaps, record = D.recorder(V, ref, points.size)
-    seconds = D.run_blocks(n, rng, points, advance, record, callback, method=name)
-    visits = pair_visits.reshape(S, A)
-    history = History(steps=points, error=err, estimates=snaps)
-    D.readonly(V, visits, points, err, snaps)
-    return Estimate(algorithm=name, V=V, Q=None, policy=None, P=None, r=None, visits=visits,
-                    history=history, n_steps=n, seconds=seconds)
+    err, snaps, record = recorder(V, ref, run.points.size)
+    timing = run_blocks(run, rng, advance, record, callback=callback)
+    return estimate(run, V=V, curve=(err, snaps, None), timing=timing)
