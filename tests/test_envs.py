@@ -101,9 +101,27 @@ def test_mdp_env_follows_the_model_and_the_seed():
     np.testing.assert_allclose(counts / 20_000, m.dense_P()[5, 0], atol=0.01)
     with pytest.raises(MDPKitError, match="action 7 out of range"):
         env.step(7)
-    with pytest.raises(MDPKitError, match="start must be a distribution"):
+    with pytest.raises(MDPKitError, match="start sums to 16, expected 1"):
         MDPEnv(m, start=np.ones(16))
-    with pytest.raises(MDPKitError, match="horizon must be >= 1"):
+    with pytest.raises(MDPKitError, match="horizon must be an integer >= 1, got 0"):
         MDPEnv(m, horizon=0)
-    with pytest.raises(MDPKitError, match=r"terminal_states must lie in 0..15"):
+    with pytest.raises(MDPKitError, match="horizon must be an integer >= 1, got 2.5"):
+        MDPEnv(m, horizon=2.5)
+    with pytest.raises(MDPKitError, match=r"terminal_states\[0\] must be an integer in 0..15"):
         MDPEnv(m, terminal_states=[16])
+    with pytest.raises(MDPKitError, match="terminal_states must be a sequence"):
+        MDPEnv(m, terminal_states=3)
+
+
+def test_env_refuses_a_start_with_nan():
+    """Issue 12: ``MDPEnv(m, start=[nan, ...])`` was accepted."""
+    from mdpkit.envs import MDPEnv
+
+    m = worlds.lab("deterministic")
+    start = np.r_[np.nan, np.full(15, 1 / 15)]
+    with pytest.raises(MDPKitError, match=r"start\[0\] is nan, expected a finite number"):
+        MDPEnv(m, start=start)
+    with pytest.raises(MDPKitError, match=r"start must have shape \(16,\), got \(3,\)"):
+        MDPEnv(m, start=[0.5, 0.5, 0.0])
+    with pytest.raises(MDPKitError, match="mdp must be an mdpkit.MDP, got dict"):
+        MDPEnv({})

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from mdpkit import MDPKitError, Solution, plot, value_iteration, worlds
-from mdpkit.scaling import ScalingResult, ScalingRow, scaling_study
+from mdpkit import MDPKitError, Progress, plot, value_iteration, worlds
+from mdpkit.planning.solve import METHODS
+from mdpkit.scaling import ScalingResult, ScalingRow, planners, scaling_study
 
 
 @pytest.fixture(scope="module")
@@ -59,11 +60,39 @@ def test_policy_iteration_and_callback():
     calls = []
     result = scaling_study(
         worlds.lab("hard_obstacle"), max_goals=3, repeats=2, method="pi",
-        callback=lambda length, rep, sol: calls.append((length, rep, type(sol))),
+        callback=calls.append,
     )
     assert result.method == "policy_iteration"
     assert result.n_states.tolist() == [15, 30, 45]
-    assert calls == [(L, r, Solution) for L in (1, 2, 3) for r in (0, 1)]
+    assert all(isinstance(info, Progress) and info.method == "scaling_study" for info in calls)
+    assert [(info.iteration, info.total) for info in calls] == [(k, 6) for k in range(1, 7)]
+    assert [info.value.shape for info in calls] == [(15 * L,) for L in (1, 2, 3) for _ in "ab"]
+    assert [info.policy.shape for info in calls] == [(15 * L,) for L in (1, 2, 3) for _ in "ab"]
+
+
+def test_callback_returning_true_stops_after_the_current_length():
+    result = scaling_study(worlds.lab("deterministic"), max_goals=5, repeats=2,
+                           callback=lambda info: info.iteration == 3)
+    assert result.lengths.tolist() == [1, 2]
+    assert len(result.rows[1].goals) == 2
+
+
+@pytest.mark.parametrize("name", sorted(METHODS))
+def test_every_planner_of_the_method_table(name):
+    """The study times whatever the dispatcher's table holds."""
+    base = worlds.lab("stochastic")
+    result = scaling_study(base, max_goals=2, repeats=1, method=name, rng=3)
+    exact = METHODS["pi"](worlds.sequential(base, result.rows[1].goals[0]))
+    assert result.rows[1].n_states == exact.V.shape[0]
+    assert planners()[name] is METHODS[name]
+
+
+def test_total_seconds_and_table(study):
+    assert study.seconds == pytest.approx(sum(sum(row.seconds) for row in study.rows))
+    lines = study.table()
+    assert len(lines) == 1 + len(study.rows)
+    assert [line.split()[:2] for line in lines[1:]] == [["1", "16"], ["2", "32"], ["3", "48"],
+                                                       ["4", "64"]]
     assert scaling_study(worlds.lab("hard_obstacle"), max_goals=1, repeats=1,
                          method="policy_iteration").method == "policy_iteration"
 
@@ -88,10 +117,13 @@ def test_medians():
         ({"max_goals": 2.5}, r"max_goals must be an integer >= 1, got 2\.5"),
         ({"max_goals": True}, r"max_goals must be an integer >= 1, got True"),
         ({"repeats": 0}, r"repeats must be an integer >= 1, got 0"),
-        ({"method": "auto"}, r"unknown method 'auto'; valid: vi, value_iteration, pi"),
+        ({"method": "auto"}, r"method must be one of vi, pi, .*; got 'auto'"),
+        ({"method": 3}, r"method must be one of vi, pi, .*; got 3"),
         ({"rng": None}, r"rng must be a numpy\.random\.Generator or an int seed"),
         ({"rng": -1}, r"rng seed must be >= 0, got -1"),
-        ({"tol": 0.0}, r"tol must be > 0, got 0\.0"),
+        ({"tol": 0.0}, r"tol must be a finite number > 0, got 0\.0"),
+        ({"tol": "1e-3"}, r"tol must be a real number, got '1e-3'"),
+        ({"callback": 5}, r"callback must be callable"),
     ],
 )
 def test_bad_arguments(kwargs, match):

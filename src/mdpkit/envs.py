@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from mdpkit._validate import integer, probability_vector, require_mdp
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 
@@ -24,6 +25,18 @@ def _require_gymnasium() -> None:
         raise ValidationError(
             "mdpkit.envs.MDPEnv needs gymnasium: install it with `pip install gymnasium`"
         )
+
+
+def _states(value: Any) -> list[Any]:
+    """``terminal_states`` (any iterable of state indices) as a list."""
+    try:
+        if isinstance(value, (str, bytes, dict)):
+            raise TypeError
+        return list(value)
+    except TypeError:
+        raise ValidationError(
+            f"terminal_states must be a sequence of state indices, got {value!r:.60}"
+        ) from None
 
 
 _Base: Any = gymnasium.Env if gymnasium is not None else object
@@ -50,22 +63,14 @@ class MDPEnv(_Base):
         terminal_states: Any = (),
     ) -> None:
         _require_gymnasium()
-        if not isinstance(mdp, MDP):
-            raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
+        require_mdp(mdp)
         S = mdp.n_states
-        if start is None:
-            p0 = np.full(S, 1.0 / S)
-        else:
-            p0 = np.asarray(start, dtype=np.float64)
-            if p0.shape != (S,) or np.any(p0 < 0) or abs(p0.sum() - 1) > 1e-9:
-                raise ValidationError(f"start must be a distribution over the {S} states")
-        if horizon is not None and horizon < 1:
-            raise ValidationError(f"horizon must be >= 1, got {horizon}")
+        p0 = np.full(S, 1.0 / S) if start is None else probability_vector(start, "start", S)
+        if horizon is not None:
+            horizon = integer(horizon, "horizon")
         term = np.zeros(S, dtype=bool)
-        idx = np.asarray(list(terminal_states), dtype=np.int64)
-        if idx.size and (idx.min() < 0 or idx.max() >= S):
-            raise ValidationError(f"terminal_states must lie in 0..{S - 1}, got {idx.tolist()}")
-        term[idx] = True
+        for i, x in enumerate(_states(terminal_states)):
+            term[integer(x, f"terminal_states[{i}]", minimum=0, maximum=S - 1)] = True
         self.mdp = mdp
         self.observation_space = spaces.Discrete(S)
         self.action_space = spaces.Discrete(mdp.n_actions)

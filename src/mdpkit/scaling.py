@@ -11,25 +11,27 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from mdpkit._result import Progress, notify
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import as_generator, integer
-from mdpkit.errors import ValidationError
+from mdpkit._validate import as_generator, choice, integer, positive, require_mdp
+from mdpkit._validate import callback as check_callback
 from mdpkit.model import MDP
-from mdpkit.planning import Solution, policy_iteration, value_iteration
+from mdpkit.planning.result import Solution
+from mdpkit.planning.solve import METHODS
 from mdpkit.worlds.sequential import sequential
 
-__all__ = ["ScalingResult", "ScalingRow", "scaling_study", "METHODS"]
+__all__ = ["ScalingResult", "ScalingRow", "planners", "scaling_study"]
 
-#: Planners the study can time, by short and long name.
-METHODS: dict[str, Callable[..., Solution]] = {
-    "vi": value_iteration,
-    "value_iteration": value_iteration,
-    "pi": policy_iteration,
-    "policy_iteration": policy_iteration,
-}
+
+def planners() -> dict[str, Callable[..., Solution]]:
+    """The planners the study can time: the keys of :data:`mdpkit.planning.solve.METHODS`,
+    and each planner's function name (``"value_iteration"`` for ``"vi"``, ...)."""
+    by_name = {f.__name__: f for f in METHODS.values()}
+    return {**METHODS, **{k: f for k, f in by_name.items() if k not in METHODS}}
 
 
 @dataclass(frozen=True)
@@ -119,6 +121,31 @@ class ScalingResult:
         """Median iterations per length ``(K,)``."""
         return np.array([row.median_iterations for row in self.rows], dtype=np.float64)
 
+    @property
+    def seconds(self) -> float:
+        """Total solve time over every task of the study (builds excluded)."""
+        return float(sum(sum(row.seconds) for row in self.rows))
+
+    def table(self) -> list[str]:
+        """The study as text lines: a header, then per length the states, the median
+        iterations, solve and build times.
+
+        Examples
+        --------
+        >>> from mdpkit import worlds
+        >>> result = scaling_study(worlds.lab("deterministic"), max_goals=2, repeats=1)
+        >>> result.table()[0].split()
+        ['length', 'states', 'iterations', 'solve', 's', 'build', 's']
+        """
+        lines = [f"{'length':>6}  {'states':>8}  {'iterations':>10}  {'solve s':>10}  "
+                 f"{'build s':>10}"]
+        for row in self.rows:
+            lines.append(
+                f"{row.length:>6}  {row.n_states:>8}  {row.median_iterations:>10g}  "
+                f"{row.median_seconds:>10.4f}  {row.median_build_seconds:>10.4f}"
+            )
+        return lines
+
 
 def scaling_study(
     world: MDP,
@@ -128,7 +155,7 @@ def scaling_study(
     rng: np.random.Generator | int = 0,
     method: str = "vi",
     tol: float = 1e-8,
-    callback: Callable[[int, int, Solution], None] | None = None,
+    callback: Callable[[Progress], Any] | None = None,
 ) -> ScalingResult:
     """Time the solution of sequential tasks of length ``1 .. max_goals`` on ``world``.
 
@@ -149,16 +176,26 @@ def scaling_study(
         Random goal sequences per length ``R >= 1``; the report is the median.
     rng : numpy.random.Generator or int
         Source of the goal sequences (default seed 0).
-    method : {'vi', 'pi'}
-        Value iteration or policy iteration (also by their long names).
+    method : str
+        A key of the planning method table :data:`mdpkit.planning.solve.METHODS` (``'vi'``,
+        ``'pi'``, ...) or the planner's function name (``'value_iteration'``, ...); see
+        :func:`planners`.
     tol : float
         Tolerance passed to the planner.
     callback : callable, optional
-        Called as ``callback(length, repeat, solution)`` after each solve (e.g. for progress).
+        ``callback(info)`` with a :class:`mdpkit.Progress` after each solve:
+        ``info.iteration`` solves done of ``info.total = repeats * max_goals``, and the
+        solved task's ``value`` and ``policy``; returning ``True`` stops the study after the
+        current length.
 
     Returns
     -------
     ScalingResult
+
+    Raises
+    ------
+    ValidationError
+        On a bad argument.
 
     Examples
     --------
@@ -167,17 +204,19 @@ def scaling_study(
     >>> result.lengths.tolist(), result.n_states.tolist()
     ([1, 2, 3], [16, 32, 48])
     """
-    if not isinstance(world, MDP):
-        raise ValidationError(f"world must be an mdpkit.MDP, got {type(world).__name__}")
+    require_mdp(world, "world")
     K = integer(max_goals, "max_goals")
     R = integer(repeats, "repeats")
-    if method not in METHODS:
-        raise ValidationError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
-    planner = METHODS[method]
+    table = planners()
+    planner = table[choice(method, "method", table)]
+    tol = positive(tol, "tol")
+    check_callback(callback)
     gen = as_generator(rng)
     S = world.n_states
     rows = []
     name = ""
+    begin = time.perf_counter()
+    stop = False
     for length in range(1, K + 1):
         goals, iterations, seconds, builds = [], [], [], []
         for rep in range(R):
@@ -190,10 +229,14 @@ def scaling_study(
             goals.append(g)
             iterations.append(sol.iterations)
             seconds.append(sol.seconds)
-            if callback is not None:
-                callback(length, rep, sol)
+            info = Progress("scaling_study", (length - 1) * R + rep + 1, K * R,
+                            seconds=time.perf_counter() - begin, value=sol.V,
+                            policy=sol.policy)
+            stop = notify(callback, info) or stop
         rows.append(ScalingRow(
             length=length, n_states=task.n_states, nnz=task.nnz, goals=tuple(goals),
             iterations=tuple(iterations), seconds=tuple(seconds), build_seconds=tuple(builds),
         ))
+        if stop:
+            break
     return ScalingResult(rows=tuple(rows), method=name, repeats=R, base_states=S)

@@ -7,7 +7,7 @@ from typing import Any
 
 from mdpkit._progress import progress
 from mdpkit.commands._common import check_plot_path, emit_json, load_world
-from mdpkit.scaling import ScalingResult, scaling_study
+from mdpkit.scaling import ScalingResult, planners, scaling_study
 from mdpkit.worlds import LAB_WORLDS
 
 __all__ = ["register"]
@@ -33,8 +33,8 @@ def register(subparsers: Any) -> None:
                    help="random goal sequences per length (default: 5)")
     p.add_argument("--seed", type=int, default=0, metavar="S",
                    help="seed of the goal sequences (default: 0)")
-    p.add_argument("--method", choices=("vi", "pi"), default="vi",
-                   help="planner to time: value iteration (default) or policy iteration")
+    p.add_argument("--method", choices=list(planners()), default="vi",
+                   help="planner to time (default vi, value iteration)")
     p.add_argument("--plot", metavar="FILE.png", help="draw solve time and states against length")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (goals as 0-based state indices)")
@@ -44,11 +44,10 @@ def register(subparsers: Any) -> None:
 def _run(args: argparse.Namespace) -> int:
     plot_path = check_plot_path(args.plot)
     world = load_world(args.world)
-    K, R = args.max_goals, args.repeats
-    with progress(R * K * (K + 1) / 2, "scaling study") as advance:
+    with progress(args.max_goals * args.repeats, "scaling study") as advance:
         result = scaling_study(
-            world, max_goals=K, repeats=R, rng=args.seed, method=args.method,
-            callback=lambda length, rep, sol: advance(length),
+            world, max_goals=args.max_goals, repeats=args.repeats, rng=args.seed,
+            method=args.method, callback=lambda info: advance(1),
         )
     if plot_path is not None:
         from mdpkit import plot
@@ -70,7 +69,7 @@ def _as_json(result: ScalingResult, args: argparse.Namespace) -> dict[str, Any]:
         "repeats": result.repeats,
         "seed": args.seed,
         "base_states": result.base_states,
-        "seconds": float(sum(sum(row.seconds) for row in result.rows)),
+        "seconds": result.seconds,
         "rows": [
             {
                 "length": row.length,
@@ -94,11 +93,6 @@ def _as_text(result: ScalingResult, args: argparse.Namespace) -> str:
     lines = [
         f"Sequential tasks on {args.world!r} ({result.base_states} states per stage): "
         f"{name}, median of {result.repeats} random goal sequences per length (seed {args.seed})",
-        f"{'length':>6}  {'states':>8}  {'iterations':>10}  {'solve s':>10}  {'build s':>10}",
+        *result.table(),
     ]
-    for row in result.rows:
-        lines.append(
-            f"{row.length:>6}  {row.n_states:>8}  {row.median_iterations:>10g}  "
-            f"{row.median_seconds:>10.4f}  {row.median_build_seconds:>10.4f}"
-        )
     return "\n".join(lines)

@@ -254,7 +254,7 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     st = ctx.settings
     result = scaling_study(base, max_goals=st.scaling_goals, repeats=st.scaling_repeats,
                            rng=ctx.rng("1.3", "scaling"),
-                           callback=lambda length, rep, s: ctx.advance(1))
+                           callback=lambda info: ctx.advance(1))
     fig = plot.scaling_curve(result)
     fig.axes[0].xaxis.set_major_locator(MaxNLocator(integer=True))
     img2 = ctx.save(fig, "fig-1-3-scaling.png",
