@@ -13,6 +13,7 @@ import pytest
 import mdpkit
 from mdpkit.cli import main
 from mdpkit.commands import learn
+from mdpkit.planning.kernels import policy_optimal
 
 
 @pytest.mark.parametrize("algo", ["td0", "td-lambda", "q-learning", "rtdp"])
@@ -30,7 +31,7 @@ def test_json_output_compares_with_the_exact_answer(capsys, algo, lab_world):
     else:
         assert data["Q"] is None and data["max_error_Q"] is None
     policy = np.array(data["policy"])
-    agrees = exact.Q[np.arange(m.n_states), policy] >= exact.V - 1e-6
+    agrees = policy_optimal(exact.Q, policy)
     assert data["agrees"] == agrees.tolist()
     assert data["policy_agreement"] >= 0.8
     assert data["lambda"] == (0.9 if algo == "td-lambda" else None)
@@ -86,10 +87,10 @@ def test_plot_writes_the_learning_curve(tmp_path, capsys):
 @pytest.mark.parametrize("args, msg", [
     (["--algo", "rtdp", "--lambda", "0.5"], "--lambda applies to --algo td-lambda only"),
     (["--algo", "td0", "--epsilon", "0.5"], "--epsilon applies to q-learning and rtdp only"),
-    (["--algo", "td-lambda", "--lambda", "1.5"], "lam is 1.5, expected 0 <= lam <= 1"),
+    (["--algo", "td-lambda", "--lambda", "1.5"], "lam must be a finite number >= 0 and <= 1, got 1.5"),
     (["--algo", "td0", "--steps", "lots"], "--steps 'lots': expected a whole number"),
     (["--algo", "td0", "--steps", "0"], "--steps is 0, expected at least 1"),
-    (["--algo", "q-learning", "--epsilon", "2"], "epsilon is 2.0, expected 0 <= epsilon <= 1"),
+    (["--algo", "q-learning", "--epsilon", "2"], "epsilon must be a finite number >= 0 and <= 1, got 2.0"),
     (["--algo", "q-learning", "--episode-length", "0"], "episode_length must be an integer >= 1"),
     (["--algo", "td0", "--plot", "curve.jpg"], "--plot file must end in .png"),
 ])

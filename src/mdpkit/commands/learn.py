@@ -4,23 +4,19 @@ from __future__ import annotations
 
 import argparse
 import re
-
-import numpy as np
+from typing import Any
 
 from mdpkit._progress import progress
 from mdpkit._result import Progress
 from mdpkit.commands._common import add_world_argument, check_plot_path, emit_json, load_world
 from mdpkit.errors import ValidationError
-from mdpkit.learning import EpsilonGreedy, q_learning, rtdp, td0, td_lambda
-from mdpkit.planning import evaluate_policy, greedy, policy_iteration, q_from_v
+from mdpkit.learning import EpsilonGreedy, compare_with_exact
 from mdpkit.plot.text import policy_text, values_text
 
 ALGOS = ("td0", "td-lambda", "q-learning", "rtdp")
 TITLES = {"td0": "TD(0)", "td-lambda": "TD(λ)", "q-learning": "Q-learning", "rtdp": "RTDP"}
 DEFAULT_STEPS = 2_000_000
 DEFAULT_LAMBDA = 0.9
-#: An action agrees with the optimum when ``Q*(x, a) >= V*(x) - AGREE_TOL`` (ties count).
-AGREE_TOL = 1e-6
 #: Runs at least this long draw a progress bar (on a terminal only).
 PROGRESS_MIN_STEPS = 1_000_000
 
@@ -85,17 +81,15 @@ def _run(args: argparse.Namespace) -> int:
     n_steps = parse_steps(args.steps)
     _check_options(args)
     mdp = load_world(args.world)
-    exact = policy_iteration(mdp)
     is_td = args.algo in ("td0", "td-lambda")
-    lam_value = DEFAULT_LAMBDA if args.lam is None else float(args.lam)
-    lam = lam_value if args.algo == "td-lambda" else None
-    options = {"n_steps": n_steps, "rng": args.seed}
+    lam = (DEFAULT_LAMBDA if args.lam is None else args.lam) if args.algo == "td-lambda" else None
+    options: dict[str, Any] = {}
+    if lam is not None:
+        options["lam"] = lam
     if args.episode_length is not None:
         options["episode_length"] = args.episode_length
     if args.epsilon is not None:
         options["behavior"] = EpsilonGreedy(args.epsilon)
-    V_exact = evaluate_policy(mdp, exact.policy) if is_td else exact.V
-    options["reference"] = V_exact if is_td else exact.Q
 
     title = TITLES[args.algo] if lam is None else f"TD(λ={lam:g})"
     with progress(n_steps, f"{title} on {args.world}",
@@ -106,22 +100,9 @@ def _run(args: argparse.Namespace) -> int:
             advance(info.iteration - done[0])
             done[0] = info.iteration
 
-        options["callback"] = callback
-        if args.algo == "td0":
-            est = td0(mdp, exact.policy, **options)
-        elif args.algo == "td-lambda":
-            est = td_lambda(mdp, exact.policy, lam=lam_value, **options)
-        elif args.algo == "q-learning":
-            est = q_learning(mdp, **options)
-        else:
-            est = rtdp(mdp, **options)
-
-    Q_learned = q_from_v(mdp, est.V) if est.Q is None else est.Q
-    policy = greedy(Q_learned)
-    S = mdp.n_states
-    agrees = exact.Q[np.arange(S), policy] >= exact.V - AGREE_TOL
-    err_V = float(np.max(np.abs(est.V - V_exact)))
-    err_Q = None if est.Q is None else float(np.max(np.abs(est.Q - exact.Q)))
+        cmp = compare_with_exact(mdp, args.algo.replace("-", "_"), n_steps=n_steps,
+                                 rng=args.seed, callback=callback, **options)
+    est, exact = cmp.estimate, cmp.exact
 
     if plot_path is not None:
         from mdpkit import plot
@@ -133,42 +114,43 @@ def _run(args: argparse.Namespace) -> int:
             "world": args.world,
             "algo": args.algo,
             "steps": n_steps,
-            "iterations": n_steps,
+            "iterations": est.iterations,
             "seed": args.seed,
             "lambda": lam,
             "seconds": est.seconds,
             "updates_per_second": est.updates_per_second,
             "V": est.V,
-            "V_exact": V_exact,
+            "V_exact": cmp.V_exact,
             "Q": None if is_td else est.Q,
             "Q_exact": exact.Q,
-            "policy": policy,
+            "policy": cmp.policy,
             "policy_exact": exact.policy,
-            "max_error_V": err_V,
-            "max_error_Q": err_Q,
-            "policy_agreement": float(agrees.mean()),
-            "agrees": agrees,
+            "max_error_V": cmp.max_error_V,
+            "max_error_Q": cmp.max_error_Q,
+            "policy_agreement": cmp.policy_agreement,
+            "agrees": cmp.agrees,
             "history": {"steps": est.history.steps, "error": est.history.error},
             "plot": None if plot_path is None else str(plot_path),
         })
         return 0
 
+    S = mdp.n_states
     target = "V^π of the optimal policy" if is_td else "Q*"
     print(f"World: {args.world} ({S} states, {mdp.n_actions} actions, gamma = {mdp.gamma:g})")
     print(f"{title} estimating {target}: {n_steps:,} samples in {est.seconds:.3f} s "
           f"({est.updates_per_second / 1e6:.1f} M updates/s), seed {args.seed}")
     print("Compared with the exact answer (policy iteration, exact evaluation):")
-    if err_Q is not None:
-        print(f"  max |Q - Q*| = {err_Q:.4g}")
-    print(f"  max |V - V{'^π' if is_td else '*'}| = {err_V:.4g}")
+    if cmp.max_error_Q is not None:
+        print(f"  max |Q - Q*| = {cmp.max_error_Q:.4g}")
+    print(f"  max |V - V{'^π' if is_td else '*'}| = {cmp.max_error_V:.4g}")
     how = "greedy in Q from the learned V (eq. 4)" if is_td else "greedy in the learned Q"
-    print(f"  policy agreement: {int(agrees.sum())}/{S} states ({how}; an action agrees when "
-          f"Q*(x, a) >= V*(x) - {AGREE_TOL:g}, so tied optimal actions count)")
+    print(f"  policy agreement: {int(cmp.agrees.sum())}/{S} states ({how}; an action agrees "
+          f"when Q*(x, a) >= max_b Q*(x, b) - {cmp.tie_tol:g}, so tied optimal actions count)")
     print()
-    print(_side_by_side(policy_text(mdp, policy), policy_text(mdp, exact.policy),
+    print(_side_by_side(policy_text(mdp, cmp.policy), policy_text(mdp, exact.policy),
                         ("Learned policy:", "Optimal policy:")))
     print()
-    print(_side_by_side(values_text(mdp, est.V), values_text(mdp, V_exact),
+    print(_side_by_side(values_text(mdp, est.V), values_text(mdp, cmp.V_exact),
                         ("Learned values:", "Exact values:")))
     if plot_path is not None:
         print(f"\nLearning curve written to {plot_path}")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from mdpkit.learning import schedules
 from mdpkit.learning.behavior import UNIFORM, EpsilonGreedy
+from mdpkit.learning.compare import LEARNERS, LearningComparison, compare_with_exact
 from mdpkit.learning.qlearning import q_learning
 from mdpkit.learning.result import Estimate, History, Transitions
 from mdpkit.learning.rtdp import rtdp
@@ -23,12 +24,15 @@ from mdpkit.learning.schedules import StepSize, constant, harmonic, polynomial, 
 from mdpkit.learning.td import td0, td_lambda
 
 __all__ = [
+    "LEARNERS",
     "UNIFORM",
     "EpsilonGreedy",
     "Estimate",
     "History",
+    "LearningComparison",
     "StepSize",
     "Transitions",
+    "compare_with_exact",
     "constant",
     "harmonic",
     "polynomial",
