@@ -121,4 +121,4 @@ def test_negative_lower_bound_option(capsys):
     data = json.loads(capsys.readouterr().out)
     assert data["r_min"] == -1.0 and min(data["r"]) == pytest.approx(-1.0)
     assert main(["irl", "soft_obstacle", "--r-min", "2"]) == 2
-    assert "r_min is 2.0, expected a finite number < r_max = 1" in capsys.readouterr().err
+    assert "r_min must be a finite number < 1, got 2.0" in capsys.readouterr().err

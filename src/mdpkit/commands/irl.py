@@ -6,23 +6,14 @@ Also ``--json`` (one JSON object) and ``--plot FILE.png`` (rewards and induced p
 from __future__ import annotations
 
 import argparse
-import time
-from typing import Any
 
 import numpy as np
 
 from mdpkit.commands._common import add_world_argument, check_plot_path, emit_json, load_world
-from mdpkit.irl import lp_irl_result, maxent_irl_result, ml_irl, sample_demonstrations
+from mdpkit.irl.compare import DEMOS_PER_STATE, IRL_METHODS, IRLComparison, compare_irl
 from mdpkit.irl.lp import DEFAULT_L1
-from mdpkit.irl.ml import DEFAULT_PSEUDO_COUNT
 from mdpkit.model import MDP
-from mdpkit.planning import solve
 from mdpkit.plot.text import policy_text
-
-#: Demonstrations per state when ``--demos`` is not given.
-DEMOS_PER_STATE = 200
-#: Tolerance on ``Q`` under which two actions count as tied.
-TIE_TOL = 1e-9
 
 _TITLES = {
     "lp": "LP IRL (handout problem 13, Ng & Russell 2000)",
@@ -43,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
     )
     add_world_argument(p)
-    p.add_argument("--method", choices=("lp", "ml", "maxent"), default="lp",
+    p.add_argument("--method", choices=IRL_METHODS, default="lp",
                    help="LP IRL from the optimal policy (default), ML IRL or MaxEnt IRL from "
                         "demonstrations")
     p.add_argument("--l1", type=float, default=DEFAULT_L1, metavar="λ",
@@ -64,83 +55,43 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_run)
 
 
-def _goal_states(mdp: MDP) -> list[int]:
-    geo = mdp.geometry
-    if geo is None:
-        return []
-    found = (geo.state_at(i, j) for i, j in geo.cells_of("G"))
-    return sorted(x for x in found if x is not None)
-
-
-def _match(Q_true: np.ndarray, original: np.ndarray, recovered: np.ndarray) -> list[str]:
-    """Per state: ``yes`` (same action), ``tie`` (another optimal action), ``no``."""
-    S = Q_true.shape[0]
-    best = Q_true.max(axis=1)
-    taken = Q_true[np.arange(S), recovered]
-    return ["yes" if recovered[x] == original[x] else
-            "tie" if taken[x] >= best[x] - TIE_TOL else "no" for x in range(S)]
-
-
 def _fmt_reward(row: np.ndarray) -> str:
     if np.ptp(row) <= 1e-12:
         return f"{row[0]:.4g}"
     return " ".join(f"{v:.3g}" for v in row)
 
 
-def _recover(args: argparse.Namespace, mdp: MDP, sol: Any) -> tuple[np.ndarray, dict[str, Any]]:
-    if args.method == "lp":
-        res = lp_irl_result(mdp, sol.policy, l1=args.l1, r_max=args.r_max, r_min=args.r_min)
-        return res.r, {
-            "l1": res.l1, "r_max": res.r_max, "r_min": res.r_min,
-            "objective": res.objective, "F": res.F, "status": res.status,
-            "message": res.message, "n_constraints": res.n_constraints,
-            "min_margin": float(res.margins.min()),
-        }
-    n = DEMOS_PER_STATE * mdp.n_states if args.demos is None else args.demos
-    demos = sample_demonstrations(mdp, n, args.eta, args.seed, Q=sol.Q)
-    info: dict[str, Any] = {"eta": args.eta, "n_demos": n, "seed": args.seed}
-    if args.method == "ml":
-        info["alpha"] = DEFAULT_PSEUDO_COUNT
-        return ml_irl(mdp, demos, args.eta), info
-    fit = maxent_irl_result(mdp, demos, args.eta)
-    info.update(theta=fit.theta, log_likelihood=fit.log_likelihood,
-                iterations=fit.iterations, converged=fit.converged, message=fit.message)
-    return fit.r, info
-
-
 def _run(args: argparse.Namespace) -> int:
     plot_path = check_plot_path(args.plot)
-    start = time.perf_counter()
     mdp = load_world(args.world)
-    sol = solve(mdp)
-    r, info = _recover(args, mdp, sol)
-    rec = solve(mdp.with_reward(r))
-    match = _match(sol.Q, sol.policy, rec.policy)
-    goals = _goal_states(mdp)
-    seconds = time.perf_counter() - start
+    cmp = compare_irl(mdp, args.method, l1=args.l1, r_max=args.r_max, r_min=args.r_min,
+                      eta=args.eta, n_demos=args.demos, rng=args.seed)
     if plot_path is not None:
         from mdpkit import plot
 
         title = f"{args.world}: {_TITLES[args.method]}"
-        plot.save(plot.irl_comparison(mdp, r, title=title), plot_path)
+        plot.save(plot.irl_comparison(mdp, cmp.r, title=title), plot_path)
     if args.json:
         emit_json({
             "world": args.world, "method": args.method,
             "n_states": mdp.n_states, "n_actions": mdp.n_actions, "gamma": mdp.gamma,
-            "r_true": mdp.r, "r": r,
-            "policy_true": sol.policy, "policy": rec.policy, "V": rec.V,
-            "match": match, "n_match": match.count("yes"), "n_tie": match.count("tie"),
-            "goal_states": goals, **info,
-            "seconds": seconds, "plot": None if plot_path is None else str(plot_path),
+            "r_true": mdp.r, "r": cmp.r,
+            "policy_true": cmp.true.policy, "policy": cmp.recovered.policy,
+            "V": cmp.recovered.V,
+            "match": list(cmp.match), "n_match": cmp.n_match, "n_tie": cmp.n_tie,
+            "goal_states": list(cmp.goal_states), **cmp.details,
+            "seconds": cmp.seconds, "plot": None if plot_path is None else str(plot_path),
         })
         return 0
-    _print_text(args, mdp, r, info, sol.policy, rec.policy, match, goals, seconds)
+    _print_text(args, mdp, cmp)
     if plot_path is not None:
         print(f"\nIRL plot written to {plot_path}")
     return 0
 
 
-def _print_text(args, mdp, r, info, original, recovered, match, goals, seconds) -> None:
+def _print_text(args: argparse.Namespace, mdp: MDP, cmp: IRLComparison) -> None:
+    info, r, match, goals = cmp.details, cmp.r, list(cmp.match), cmp.goal_states
+    original, recovered = cmp.true.policy, cmp.recovered.policy
     labels = mdp.action_labels
     print(f"World: {args.world} ({mdp.n_states} states, {mdp.n_actions} actions, "
           f"gamma = {mdp.gamma:g})")
@@ -157,7 +108,7 @@ def _print_text(args, mdp, r, info, original, recovered, match, goals, seconds) 
             print(f"  log-likelihood {info['log_likelihood']:.4f} per pair, "
                   f"{info['iterations']} L-BFGS iterations"
                   + ("" if info["converged"] else f" (not converged: {info['message']})"))
-    print(f"  {seconds:.3f} seconds")
+    print(f"  {cmp.seconds:.3f} seconds")
     print()
     true_txt = [_fmt_reward(row) for row in mdp.r]
     rr = np.asarray(r)
