@@ -1,16 +1,34 @@
-"""Tools for testing code built on mdpkit: random sparse MDPs and a model conformance check."""
+"""Tools for testing code built on mdpkit: random sparse MDPs and model conformance checks.
+
+:func:`check_mdp` and :func:`check_pomdp` check a model's invariants; :func:`check_sampling`
+and :func:`check_determinism` check its behaviour as a simulator, in the manner of
+Gymnasium's environment checker; :func:`builtin_models` yields every kind of model the
+package builds (no data files needed), and :func:`check_all` runs every check over them.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
-from mdpkit._validate import as_generator
-from mdpkit.model import MDP, ROW_SUM_TOL
+from mdpkit._validate import as_generator, integer, positive, require_mdp, require_pomdp
+from mdpkit.model import MDP, POMDP, ROW_SUM_TOL
 
-__all__ = ["random_mdp", "check_mdp"]
+__all__ = [
+    "builtin_models",
+    "check_all",
+    "check_determinism",
+    "check_mdp",
+    "check_pomdp",
+    "check_sampling",
+    "random_mdp",
+]
+
+#: Default width of the sampling check, in standard deviations of a binomial frequency.
+SAMPLING_SIGMAS = 6.0
 
 
 def random_mdp(
@@ -25,7 +43,29 @@ def random_mdp(
     (with replacement, so possibly fewer distinct ones) with random weights; ``r ~ N(0, 1)``.
 
     Built straight into CSR arrays: memory ``O(S * A * n_successors)``.
+
+    Parameters
+    ----------
+    n_states, n_actions, n_successors : int
+        ``S``, ``A`` and successors drawn per pair, all ``>= 1``.
+    rng : numpy.random.Generator or int
+        Randomness; the same seed gives the same model.
+    gamma : float, keyword-only
+        The discount.
+
+    Returns
+    -------
+    MDP
+
+    Examples
+    --------
+    >>> m = random_mdp(10, 2, 3, rng=0)
+    >>> m.n_states, m.n_actions, m.P.nnz
+    (10, 2, 60)
     """
+    n_states = integer(n_states, "n_states")
+    n_actions = integer(n_actions, "n_actions")
+    n_successors = integer(n_successors, "n_successors")
     gen = as_generator(rng)
     rows = n_states * n_actions
     k = n_successors
@@ -52,7 +92,24 @@ def check_mdp(mdp: MDP) -> None:
     Checks shapes, that every row of ``P`` is a distribution, that stored arrays are
     read-only, that ``dense_P`` and ``transition`` agree with the CSR form, and that labels
     and geometry match the state count. Works under ``python -O`` too.
+
+    Parameters
+    ----------
+    mdp : MDP
+
+    Raises
+    ------
+    AssertionError
+        Naming the first invariant that fails.
+    ValidationError
+        When ``mdp`` is not an :class:`~mdpkit.MDP`.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> check_mdp(worlds.lab("stochastic"))
     """
+    require_mdp(mdp)
     S, A = mdp.n_states, mdp.n_actions
     _require(mdp.P.shape == (S * A, S), f"P has shape {mdp.P.shape}, expected {(S * A, S)}")
     _require(mdp.r.shape == (S, A), f"r has shape {mdp.r.shape}, expected {(S, A)}")
@@ -72,3 +129,239 @@ def check_mdp(mdp: MDP) -> None:
     if mdp.geometry is not None:
         cells = mdp.geometry.n_cells * mdp.geometry.n_stages
         _require(cells == S, f"geometry describes {cells} states, the model has {S}")
+
+
+def check_pomdp(pomdp: POMDP) -> None:
+    """Raise ``AssertionError`` unless ``pomdp`` honours every invariant of :class:`POMDP`.
+
+    Checks its MDP with :func:`check_mdp`, then that ``O`` has shape ``(S, A, Z)``, is
+    finite, non-negative and row-stochastic, that the start belief is a distribution over
+    the states, that the arrays are read-only and that there is one label per observation.
+
+    Parameters
+    ----------
+    pomdp : POMDP
+
+    Raises
+    ------
+    AssertionError
+        Naming the first invariant that fails.
+    ValidationError
+        When ``pomdp`` is not a :class:`~mdpkit.POMDP`.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> check_pomdp(worlds.lab_pomdp())
+    """
+    require_pomdp(pomdp)
+    check_mdp(pomdp.mdp)
+    S, A = pomdp.n_states, pomdp.n_actions
+    O = pomdp.O
+    _require(O.ndim == 3 and O.shape[:2] == (S, A), f"O has shape {O.shape}, expected (S, A, Z)")
+    Z = O.shape[2]
+    _require(Z >= 1 and Z == pomdp.n_observations, f"n_observations is {pomdp.n_observations}")
+    _require(bool(np.all(np.isfinite(O)) and np.all(O >= 0)), "O has a negative or NaN entry")
+    _require(bool(np.all(np.abs(O.sum(axis=2) - 1) <= ROW_SUM_TOL)), "a row of O does not sum to 1")
+    b0 = pomdp.start
+    _require(b0.shape == (S,), f"start has shape {b0.shape}, expected {(S,)}")
+    _require(bool(np.all(b0 >= 0)) and abs(float(b0.sum()) - 1) <= ROW_SUM_TOL,
+             "start is not a distribution over the states")
+    _require(not O.flags.writeable and not b0.flags.writeable, "POMDP arrays are writable")
+    n_labels = len(pomdp.observation_labels)
+    _require(n_labels == Z, f"{n_labels} observation labels for {Z} observations")
+
+
+def _pairs(mdp: MDP, max_pairs: int, gen: np.random.Generator) -> np.ndarray:
+    """Row indices ``x*A + a`` to sample: all of them, or ``max_pairs`` drawn at random."""
+    n_rows = mdp.n_states * mdp.n_actions
+    if n_rows <= max_pairs:
+        return np.arange(n_rows)
+    return np.sort(gen.choice(n_rows, size=max_pairs, replace=False))
+
+
+def check_sampling(
+    mdp: MDP,
+    rng: Any = 0,
+    *,
+    n_samples: int = 4000,
+    max_pairs: int = 64,
+    sigmas: float = SAMPLING_SIGMAS,
+) -> None:
+    r"""Raise ``AssertionError`` unless :meth:`MDP.step` samples ``P`` and ``r`` faithfully.
+
+    For every pair (or ``max_pairs`` pairs drawn at random) it draws ``n`` = ``n_samples``
+    next states with one vectorised ``step`` call and checks that
+
+    - every sampled successor has ``P[x, a, y] > 0`` and every reward equals ``r[x, a]``;
+    - each empirical frequency :math:`\hat p` is within the statistical tolerance
+      :math:`|\hat p - p| \le k \sqrt{p (1 - p) / n} + 1/n` of ``p = P[x, a, y]``, with
+      ``k = sigmas`` (default 6: a correct sampler fails an entry with probability below
+      about ``1e-8`` by the normal approximation, plus the ``1/n`` rounding slack).
+
+    Cost ``O(pairs * n_samples * log nnz(P))``.
+
+    Parameters
+    ----------
+    mdp : MDP
+    rng : numpy.random.Generator or int
+        Randomness of the draws (default seed 0).
+    n_samples : int, keyword-only
+        Draws per pair.
+    max_pairs : int, keyword-only
+        At most this many state-action pairs are checked.
+    sigmas : float, keyword-only
+        Width of the tolerance ``k``.
+
+    Raises
+    ------
+    AssertionError
+        Naming the first pair and successor that fails.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> check_sampling(worlds.lab("stochastic"), rng=1)
+    """
+    require_mdp(mdp)
+    n = integer(n_samples, "n_samples")
+    k = positive(sigmas, "sigmas")
+    gen = as_generator(rng)
+    A = mdp.n_actions
+    rows = _pairs(mdp, integer(max_pairs, "max_pairs"), gen)
+    xs, acts = np.repeat(rows // A, n), np.repeat(rows % A, n)
+    y, reward = mdp.step(xs, acts, gen)
+    _require(bool(np.all(reward == mdp.r[xs, acts])), "step returned a reward other than r[x, a]")
+    P = mdp.P
+    for j, row in enumerate(rows):
+        x, a = divmod(int(row), A)
+        got = np.bincount(y[j * n:(j + 1) * n], minlength=mdp.n_states) / n
+        p = np.zeros(mdp.n_states)
+        lo, hi = P.indptr[row], P.indptr[row + 1]
+        np.add.at(p, P.indices[lo:hi], P.data[lo:hi])
+        outside = np.flatnonzero((p == 0) & (got > 0))
+        _require(outside.size == 0,
+                 f"step({x}, {a}) sampled state {outside[:1].tolist()} where P[{x}, {a}, y] = 0")
+        bound = k * np.sqrt(p * (1 - p) / n) + 1.0 / n
+        off = np.flatnonzero(np.abs(got - p) > bound)
+        if off.size:
+            z = int(off[0])
+            raise AssertionError(
+                f"step({x}, {a}) sampled state {z} with frequency {got[z]:.4f} over {n} draws; "
+                f"P[{x}, {a}, {z}] = {p[z]:.4f} (tolerance {bound[z]:.4f})"
+            )
+
+
+def check_determinism(mdp: MDP, seed: int = 0, *, n_steps: int = 200) -> None:
+    """Raise ``AssertionError`` unless the same seed gives the same step sequence.
+
+    Follows one trajectory of ``n_steps`` uniformly random actions twice from
+    ``numpy.random.default_rng(seed)`` (actions and next states drawn from the one
+    generator) and compares the states, actions and rewards; a third run with another seed
+    must also be a valid trajectory. With gymnasium installed, the same is checked for
+    :class:`mdpkit.envs.MDPEnv` through ``reset(seed=seed)``.
+
+    Parameters
+    ----------
+    mdp : MDP
+    seed : int
+        The seed replayed.
+    n_steps : int, keyword-only
+        Length of the trajectory.
+
+    Raises
+    ------
+    AssertionError
+        When the two runs differ.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> check_determinism(worlds.lab("soft_obstacle"), seed=3)
+    """
+    require_mdp(mdp)
+    as_generator(seed, name="seed")
+    T = integer(n_steps, "n_steps")
+
+    def trajectory(s: int) -> tuple[list[int], list[int], list[float]]:
+        gen = np.random.default_rng(s)
+        x = int(gen.integers(mdp.n_states))
+        states, actions, rewards = [x], [], []
+        for _ in range(T):
+            a = int(gen.integers(mdp.n_actions))
+            x, reward = mdp.step(x, a, gen)
+            states.append(int(x))
+            actions.append(a)
+            rewards.append(float(reward))
+        return states, actions, rewards
+
+    first, again = trajectory(seed), trajectory(seed)
+    _require(first == again, f"two runs with seed {seed} gave different step sequences")
+    other = trajectory(seed + 1)
+    P = mdp.P
+    for x, a, y in zip(other[0][:-1], other[1], other[0][1:], strict=True):
+        _require(P[x * mdp.n_actions + a, y] > 0,
+                 f"step({x}, {a}) went to state {y}, which has probability 0")
+    try:
+        from mdpkit.envs import MDPEnv, gymnasium
+    except ImportError:  # pragma: no cover - the module itself always imports
+        return
+    if gymnasium is None:
+        return
+
+    def episode() -> list[tuple[int, float]]:
+        env = MDPEnv(mdp)
+        obs, _ = env.reset(seed=seed)
+        env.action_space.seed(seed)
+        out = [(int(obs), 0.0)]
+        for _ in range(min(T, 50)):
+            y, reward, *_ = env.step(env.action_space.sample())
+            out.append((int(y), float(reward)))
+        return out
+
+    _require(episode() == episode(), f"MDPEnv.reset(seed={seed}) did not replay the episode")
+
+
+def builtin_models() -> Iterator[tuple[str, MDP | POMDP]]:
+    """``(name, model)`` for every kind of model the package builds, without data files.
+
+    The four lab worlds, a sequential task, a custom grid with every cell kind, the lab's
+    goal-sensor POMDP, a random sparse MDP, and the POMDP benchmark worlds where the
+    package provides them. Small sizes, so the checks over them run in seconds.
+
+    Examples
+    --------
+    >>> names = [name for name, _ in builtin_models()]
+    >>> names[:4]
+    ['deterministic', 'stochastic', 'hard_obstacle', 'soft_obstacle']
+    """
+    from mdpkit import worlds
+
+    for name in worlds.LAB_WORLDS:
+        yield name, worlds.lab(name)
+    yield "sequential", worlds.sequential(worlds.lab("hard_obstacle"), [9, 14, 9])
+    yield "grid", worlds.grid(["..#~", "G..."], 0.5, 0.3, 0.2, gamma=0.9)
+    yield "lab_pomdp", worlds.lab_pomdp()
+    yield "random", random_mdp(40, 3, 4, 0)
+    if hasattr(worlds, "tag"):
+        yield "tag", worlds.tag()
+    if hasattr(worlds, "rocksample"):
+        yield "rocksample", worlds.rocksample(4, 4)
+
+
+def check_all(model: MDP | POMDP, rng: Any = 0) -> None:
+    """Every check of this module on ``model``: invariants, sampling and determinism.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> check_all(worlds.lab_pomdp())
+    """
+    if isinstance(model, POMDP):
+        check_pomdp(model)
+        mdp = model.mdp
+    else:
+        check_mdp(model)
+        mdp = model
+    check_sampling(mdp, rng)
+    check_determinism(mdp)
