@@ -1,0 +1,375 @@
+"""Every public callable refuses garbage with an MDPKitError (issue 12, item 8).
+
+The walk covers ``mdpkit.__all__`` and the public names of ``mdpkit.worlds``, ``mdpkit.io``
+and ``mdpkit.plot``. Each callable has a recipe: a valid call, built lazily. The test then
+replaces, one at a time, the model argument and each numeric argument (parameters annotated
+``int`` or ``float``, seeds, and those a recipe names) by values of the wrong type or NaN,
+and expects an :class:`~mdpkit.MDPKitError` (the per-module tests check that the message
+names the argument). A public name without a recipe fails the test
+until it gets one (or a reason to be skipped), so new public functions are walked too.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+import numpy as np
+import pytest
+
+import mdpkit
+from mdpkit import MDPKitError, io, plot, worlds
+
+#: Values of the wrong type (and NaN) given in place of a model or a number.
+GARBAGE: dict[str, Any] = {
+    "None": None,
+    "dict": {},
+    "str": "1",
+    "complex": 1j,
+    "nan": math.nan,
+}
+
+#: Public names that take no user input worth walking: result records, protocols, errors.
+NOT_WALKED = {
+    "Progress": "a record the library builds",
+    "Result": "a protocol",
+    "Estimate": "a result the learners build",
+    "Solution": "a result the planners build",
+    "LPIRLResult": "a result lp_irl_result builds",
+    "MaxEntIRLResult": "a result maxent_irl_result builds",
+    "ExactSolution": "a result solve_pomdp_exact builds",
+    "PomdpEvaluation": "a result evaluate_pomdp_policy builds",
+    "PomdpSolution": "a result solve_pomdp builds",
+    "AlphaVectorPolicy": "a rule the POMDP solvers build",
+    "Grid": "geometry the world builders attach",
+    "MDPKitError": "an exception",
+    "ParseError": "an exception",
+    "SolverError": "an exception",
+    "ValidationError": "an exception",
+    "ConvergenceWarning": "a warning",
+    "io": "a module",
+    "worlds": "a module",
+}
+
+#: (function, argument) pairs whose fix is in flight on another engineer's branch: the
+#: functions of the examples issue 12 lists for planning, pomdp and grid.
+IN_FLIGHT = {
+    **{("mdpkit", f, arg): "issue 12 example; fixed on branch planning"
+       for f in ("value_iteration", "policy_iteration", "evaluate_policy", "solve")
+       for arg in ("mdp", "tol", "max_iter")},
+    **{("mdpkit", "solve_pomdp", arg): "issue 12 example; fixed on branch pomdp"
+       for arg in ("pomdp", "rtol", "atol", "tol", "max_seconds")},
+    **{("worlds", "grid", arg): "issue 12 example; fixed on branch harden"
+       for arg in ("layout", "success", "fail", "slip", "gamma", "goal_reward",
+                   "puddle_reward")},
+}
+
+#: What else this walk found in modules owned by other engineers, who apply issue 12 there
+#: (not among the issue's listed examples); the coordinator removes the marks at merge.
+FOUND_ELSEWHERE = {
+    ("mdpkit", "MDP", "gamma"): "model",
+    ("mdpkit", "q_from_v", "mdp"): "planning",
+    ("mdpkit", "belief_update", "pomdp"): "pomdp",
+    ("mdpkit", "evaluate_pomdp_policy", "pomdp"): "pomdp",
+    ("mdpkit", "mls_policy", "pomdp"): "pomdp",
+    ("mdpkit", "qmdp_policy", "pomdp"): "pomdp",
+    ("mdpkit", "solve_pomdp_exact", "pomdp"): "pomdp",
+    ("mdpkit", "solve_pomdp_exact", "tol"): "pomdp",
+    ("mdpkit", "solve_pomdp_exact", "max_vectors"): "pomdp",
+    ("worlds", "lab", "name"): "worlds",
+    ("worlds", "lab_pomdp", "name"): "worlds",
+    ("worlds", "goal_sensor_pomdp", "mdp"): "worlds",
+    ("worlds", "sequential", "goal_reward"): "worlds",
+    **{("io", f, arg): "io"
+       for f, arg in (("load", "path"), ("read_mdp", "path"), ("read_pomdp", "path"),
+                      ("read_model", "path"), ("parse_mdp", "text"), ("parse_pomdp", "text"),
+                      ("from_gymnasium", "gamma"))},
+    **{("plot", f, arg): "plot"
+       for f, arg in (("belief_episode", "pomdp"), ("belief_episode", "max_panels"),
+                      ("belief_episode", "columns"), ("irl_comparison", "mdp"),
+                      ("irl_comparison", "tol"), ("policy", "mdp"), ("policy_text", "mdp"),
+                      ("values", "mdp"), ("values", "vmin"), ("values", "vmax"),
+                      ("values_text", "mdp"), ("save", "fig"), ("save", "dpi"))},
+}
+
+
+@cache
+def _world() -> mdpkit.MDP:
+    return worlds.lab("deterministic")
+
+
+@cache
+def _pomdp() -> mdpkit.POMDP:
+    return worlds.lab_pomdp()
+
+
+@cache
+def _policy() -> np.ndarray:
+    return mdpkit.policy_iteration(_world()).policy
+
+
+@cache
+def _demos() -> tuple[np.ndarray, np.ndarray]:
+    return mdpkit.sample_demonstrations(_world(), 32, 10.0, 0)
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A valid call ``make() -> (args, kwargs)``; ``numeric`` adds arguments to walk."""
+
+    make: Callable[[], tuple[tuple[Any, ...], dict[str, Any]]]
+    numeric: tuple[str, ...] = ()
+    model: str | None = None
+
+
+def _fig() -> Any:
+    from matplotlib.figure import Figure
+
+    return Figure()
+
+
+RECIPES: dict[str, Recipe] = {
+    # models
+    "MDP": Recipe(lambda: ((np.eye(2)[:, None, :], np.zeros((2, 1)), 0.9), {}), model="P"),
+    "POMDP": Recipe(lambda: ((_world(), np.ones((16, 5, 1))), {})),
+    "EpsilonGreedy": Recipe(lambda: ((0.2,), {})),
+    # planning
+    "evaluate_policy": Recipe(lambda: ((_world(), _policy(), "iterative"), {})),
+    "q_from_v": Recipe(lambda: ((_world(), np.zeros(16)), {})),
+    "value_iteration": Recipe(lambda: ((_world(),), {})),
+    "policy_iteration": Recipe(lambda: ((_world(),), {})),
+    "solve": Recipe(lambda: ((_world(),), {})),
+    # learning
+    "td0": Recipe(lambda: ((_world(), _policy()), {"n_steps": 100, "rng": 0})),
+    "td_lambda": Recipe(lambda: ((_world(), _policy()), {"lam": 0.5, "n_steps": 100, "rng": 0})),
+    "q_learning": Recipe(lambda: ((_world(),), {"n_steps": 100, "rng": 0})),
+    "rtdp": Recipe(lambda: ((_world(),), {"n_steps": 100, "rng": 0})),
+    # inverse RL
+    "lp_irl": Recipe(lambda: ((_world(), _policy()), {})),
+    "lp_irl_result": Recipe(lambda: ((_world(), _policy()), {})),
+    "sample_demonstrations": Recipe(lambda: ((_world(), 16, 10.0, 0), {})),
+    "ml_irl": Recipe(lambda: ((_world(), _demos(), 10.0), {})),
+    "maxent_irl": Recipe(lambda: ((_world(), _demos(), 10.0), {"max_iter": 3})),
+    "maxent_irl_result": Recipe(lambda: ((_world(), _demos(), 10.0), {"max_iter": 3})),
+    # POMDPs
+    "belief_update": Recipe(lambda: ((_pomdp(), _pomdp().start, 0, 0), {}), numeric=("a", "z")),
+    "mls_policy": Recipe(lambda: ((_pomdp(),), {})),
+    "qmdp_policy": Recipe(lambda: ((_pomdp(),), {})),
+    "evaluate_pomdp_policy": Recipe(
+        lambda: ((_pomdp(), mdpkit.qmdp_policy(_pomdp())),
+                 {"n_episodes": 5, "horizon": 5, "rng": 0})),
+    "solve_pomdp": Recipe(lambda: ((_pomdp(),), {"max_seconds": 2.0, "n_beliefs": 20})),
+    "solve_pomdp_exact": Recipe(lambda: ((_pomdp(),), {"horizon": 2})),
+    # worlds
+    "lab": Recipe(lambda: (("stochastic",), {}), model="name"),
+    "lab_pomdp": Recipe(lambda: (("stochastic",), {}), model="name"),
+    "grid": Recipe(lambda: ((["..G"],), {}), model="layout"),
+    "sequential": Recipe(lambda: ((_world(), [3]), {})),
+    "goal_sensor_pomdp": Recipe(lambda: ((_world(),), {})),
+    # io
+    "format_mdp": Recipe(lambda: ((_world(),), {})),
+    "format_pomdp": Recipe(lambda: ((_pomdp(),), {})),
+    "from_gymnasium": Recipe(lambda: ((_gym_env(), 0.9), {}), model="env"),
+    "load": Recipe(lambda: (("missing.npz",), {}), model="path"),
+    "read_mdp": Recipe(lambda: (("missing.MDP",), {}), model="path"),
+    "read_pomdp": Recipe(lambda: (("missing.POMDP",), {}), model="path"),
+    "read_model": Recipe(lambda: (("missing.npz",), {}), model="path"),
+    "parse_mdp": Recipe(lambda: ((io.format_mdp(_world()),), {}), model="text"),
+    "parse_pomdp": Recipe(lambda: ((io.format_pomdp(_pomdp()),), {}), model="text"),
+    "save": Recipe(lambda: ((_world(), "out.npz"), {})),
+    "write_mdp": Recipe(lambda: ((_world(), "out.MDP"), {})),
+    "write_pomdp": Recipe(lambda: ((_pomdp(), "out.POMDP"), {})),
+    # plot
+    "policy": Recipe(lambda: ((_world(), _policy()), {})),
+    "values": Recipe(lambda: ((_world(), np.zeros(16)), {})),
+    "policy_text": Recipe(lambda: ((_world(), _policy()), {})),
+    "values_text": Recipe(lambda: ((_world(), np.zeros(16)), {})),
+    "irl_comparison": Recipe(lambda: ((_world(), np.zeros(16)), {})),
+    "learning_curve": Recipe(
+        lambda: ((mdpkit.td0(_world(), _policy(), n_steps=100, rng=0, reference=np.zeros(16)),),
+                 {}), model="results"),
+    "scaling_curve": Recipe(
+        lambda: ((mdpkit.scaling.scaling_study(_world(), max_goals=1, repeats=1),), {}),
+        model="result"),
+    "belief_episode": Recipe(lambda: ((_pomdp(), _belief_trace()), {})),
+    "save_figure": Recipe(lambda: ((_fig(), "out.png"), {}), model="fig"),
+}
+
+#: Model-like first parameters, walked with garbage.
+_MODEL_NAMES = ("mdp", "pomdp", "world", "model")
+#: Annotations of numeric parameters.
+_NUMERIC = re.compile(r"^(int|float)( \| None)?$")
+#: Parameters that are seeds or sources of randomness, walked like numbers.
+_SEEDS = ("rng", "seed")
+
+
+def _gym_env() -> Any:
+    gym = pytest.importorskip("gymnasium")
+    return gym.make("FrozenLake-v1")
+
+
+def _belief_trace() -> Any:
+    pomdp = _pomdp()
+    from mdpkit.pomdp import simulate_episode
+
+    return simulate_episode(pomdp, mdpkit.qmdp_policy(pomdp), horizon=3, rng=0)
+
+
+def _public() -> list[tuple[str, str, Any]]:
+    """``(namespace, name, object)`` for every public callable walked."""
+    out = []
+    for ns, module in (("mdpkit", mdpkit), ("worlds", worlds), ("io", io), ("plot", plot)):
+        for name in module.__all__:
+            obj = getattr(module, name)
+            if callable(obj) and not inspect.ismodule(obj):
+                out.append((ns, name, obj))
+    return out
+
+
+def _key(ns: str, name: str) -> str:
+    return "save_figure" if (ns, name) == ("plot", "save") else name
+
+
+def _cases() -> list[Any]:
+    cases = []
+    for ns, name, obj in _public():
+        key = _key(ns, name)
+        if key in NOT_WALKED or key not in RECIPES:
+            continue
+        recipe = RECIPES[key]
+        try:
+            params = inspect.signature(obj).parameters
+        except (TypeError, ValueError):
+            continue
+        walked = []
+        model = recipe.model or next((p for p in params if p in _MODEL_NAMES), None)
+        if model is not None:
+            walked.append(model)
+        for p in params.values():
+            text = p.annotation if isinstance(p.annotation, str) else ""
+            if (_NUMERIC.match(text) or p.name in _SEEDS or p.name in recipe.numeric) and (
+                p.name not in walked
+            ):
+                walked.append(p.name)
+        for arg in walked:
+            optional = arg in params and (
+                params[arg].default is None or "None" in str(params[arg].annotation)
+            )
+            for label, value in GARBAGE.items():
+                if value is None and optional:
+                    continue
+                marks = []
+                reason = IN_FLIGHT.get((ns, name, arg))
+                if (ns, name, arg) in FOUND_ELSEWHERE:
+                    reason = f"found by this walk; owner: {FOUND_ELSEWHERE[ns, name, arg]}"
+                if reason is not None:
+                    marks.append(pytest.mark.xfail(strict=False, reason=reason))
+                cases.append(pytest.param(ns, name, arg, value, marks=marks,
+                                          id=f"{ns}.{name}-{arg}-{label}"))
+    return cases
+
+
+def test_every_public_callable_has_a_recipe():
+    missing = [f"{ns}.{name}" for ns, name, _ in _public()
+               if _key(ns, name) not in RECIPES and _key(ns, name) not in NOT_WALKED]
+    assert missing == []
+
+
+def _obj(ns: str, name: str) -> Any:
+    return next(o for s, n, o in _public() if (s, n) == (ns, name))
+
+
+def _call(ns: str, name: str, arg: str, value: Any) -> Any:
+    obj = _obj(ns, name)
+    args, kwargs = RECIPES[_key(ns, name)].make()
+    bound = inspect.signature(obj).bind_partial(*args, **kwargs)
+    bound.arguments[arg] = value
+    return obj(*bound.args, **bound.kwargs)
+
+
+@pytest.mark.filterwarnings("ignore::mdpkit.ConvergenceWarning")
+@pytest.mark.parametrize(("ns", "name", "arg", "value"), _cases())
+def test_garbage_raises_an_mdpkit_error(ns, name, arg, value, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(MDPKitError):
+        _call(ns, name, arg, value)
+
+
+@pytest.mark.filterwarnings("ignore::mdpkit.ConvergenceWarning")
+@pytest.mark.parametrize(("ns", "name"), sorted({(ns, name) for ns, name, _ in _public()
+                                                  if _key(ns, name) in RECIPES}))
+def test_recipes_are_valid_calls(ns, name, tmp_path, monkeypatch):
+    """Each recipe itself runs, so the errors above come from the garbage alone."""
+    if name in ("load", "read_mdp", "read_pomdp", "read_model"):
+        pytest.skip("the recipe names a missing file; the garbage is the path itself")
+    monkeypatch.chdir(tmp_path)
+    obj = _obj(ns, name)
+    args, kwargs = RECIPES[_key(ns, name)].make()
+    obj(*args, **kwargs)
+
+
+# ------------------------------------------------------------------ the issue's examples
+def _vi_max_iter_float():
+    mdpkit.value_iteration(_world(), max_iter=2.5)
+
+
+def _vi_dict():
+    mdpkit.value_iteration({})
+
+
+def _vi_tol_string():
+    mdpkit.value_iteration(_world(), tol="1e-3")
+
+
+def _pi_max_iter_zero():
+    mdpkit.policy_iteration(_world(), max_iter=0)
+
+
+def _evaluate_max_iter_zero():
+    mdpkit.evaluate_policy(_world(), _policy(), "iterative", max_iter=0)
+
+
+def _solve_pi_v0():
+    mdpkit.solve(_world(), "pi", V0=np.zeros(16))
+
+
+def _pomdp_rtol_string():
+    mdpkit.solve_pomdp(_pomdp(), rtol="x")
+
+
+def _grid_success_string():
+    worlds.grid(["..G"], success="a")
+
+
+def _env_nan_start():
+    pytest.importorskip("gymnasium")
+    from mdpkit.envs import MDPEnv
+
+    MDPEnv(_world(), start=np.r_[np.nan, np.full(15, 1 / 15)])
+
+
+def _issue(fn: Callable[[], None], branch: str | None = None) -> Any:
+    marks = [] if branch is None else [pytest.mark.xfail(strict=False,
+                                                         reason=f"fixed on branch {branch}")]
+    return pytest.param(fn, marks=marks, id=fn.__name__.strip("_"))
+
+
+@pytest.mark.parametrize("example", [
+    _issue(_vi_max_iter_float, "planning"),
+    _issue(_vi_dict, "planning"),
+    _issue(_vi_tol_string, "planning"),
+    _issue(_pi_max_iter_zero, "planning"),
+    _issue(_evaluate_max_iter_zero, "planning"),
+    _issue(_solve_pi_v0, "planning"),
+    _issue(_pomdp_rtol_string, "pomdp"),
+    _issue(_grid_success_string, "harden"),
+    _issue(_env_nan_start),
+])
+def test_issue_examples_raise_an_mdpkit_error(example):
+    with pytest.raises(MDPKitError):
+        example()
