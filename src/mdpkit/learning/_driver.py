@@ -89,6 +89,21 @@ class Run:
     pair_visits: IntArray
     cur: IntArray
 
+    @property
+    def arrays(self) -> tuple[IntArray, IntArray, FloatArray, FloatArray, float]:
+        """The kernels' ``model = (indptr, indices, cdf, r, gamma)``."""
+        m = self.model
+        return m.indptr, m.indices, m.cdf, m.r, self.gamma
+
+    @property
+    def counters(self) -> tuple[IntArray, IntArray]:
+        """The kernels' ``counters = (state_visits, pair_visits)``."""
+        return self.state_visits, self.pair_visits
+
+    def walker(self, mode: int, eps: float, pol_cdf: FloatArray) -> tuple[Any, ...]:
+        """The kernels' ``walker = (cur, episode, start_cdf, mode, eps, pol_cdf)``."""
+        return self.cur, self.episode, self.start_cdf, mode, eps, pol_cdf
+
 
 def prepare(
     mdp: MDP,

@@ -96,13 +96,15 @@ def _row_max(Q, y):
 
 
 @njit(cache=True, inline="always")
-def _walk(u, i, x, left, episode, n_states, n_actions, start_cdf, mode, eps, pol_cdf, Q,
-          indptr, cdf):
+def _walk(model, walker, Q, u, i, x, left):
     """One walker step on uniforms ``u[i]``: restart when the episode is over, choose the
     action, and find the CSR position ``p`` of the sampled successor.
 
     Returns ``(x, a, k, p, left, fresh)`` with ``k = x*A + a`` and ``left`` already counted down.
     """
+    indptr, _, cdf, r, _ = model
+    _, episode, start_cdf, mode, eps, pol_cdf = walker
+    n_states, n_actions = r.shape
     fresh = left == 0
     if fresh:
         x = _start(u[i, 0], n_states, start_cdf)
@@ -114,15 +116,21 @@ def _walk(u, i, x, left, episode, n_states, n_actions, start_cdf, mode, eps, pol
 
 
 @njit(cache=True)
-def sample_block(indptr, indices, cdf, r, u, cur, episode, start_cdf, mode, pol_cdf, dummy_q,
-                 xs, acts, rews, ys, restarts):
-    """Fill ``xs, acts, rews, ys, restarts`` with ``len(u)`` transitions of the walker."""
-    n_states, n_actions = r.shape
+def sample_block(model, block, walker, out):
+    """Fill ``out = (xs, acts, rews, ys, restarts)`` with ``len(u)`` transitions of the walker.
+
+    ``model = (indptr, indices, cdf, r, gamma)``, ``block = (u, t0)`` and ``walker = (cur,
+    episode, start_cdf, mode, eps, pol_cdf)``, as for every kernel below.
+    """
+    _, indices, _, r, _ = model
+    u = block[0]
+    cur = walker[0]
+    xs, acts, rews, ys, restarts = out
+    dummy_q = np.zeros((1, r.shape[1]))
     x = cur[0]
     left = cur[1]
     for i in range(u.shape[0]):
-        x, a, k, p, left, fresh = _walk(u, i, x, left, episode, n_states, n_actions, start_cdf,
-                                        mode, 1.0, pol_cdf, dummy_q, indptr, cdf)
+        x, a, k, p, left, fresh = _walk(model, walker, dummy_q, u, i, x, left)
         y = indices[p]
         xs[i] = x
         acts[i] = a
@@ -135,15 +143,19 @@ def sample_block(indptr, indices, cdf, r, u, cur, episode, start_cdf, mode, pol_
 
 
 @njit(cache=True)
-def td0_block(indptr, indices, cdf, r, gamma, V, state_visits, pair_visits, u, t0, cur,
-              episode, start_cdf, pol_cdf, dummy_q, by, scale, omega, offset):
-    """TD(0), eq. 7, over one block; ``by`` 0 = global count, 1 = per state."""
-    n_states, n_actions = r.shape
+def td0_block(model, V, counters, block, walker, step):
+    """TD(0), eq. 7, over one block; ``step = (by, scale, omega, offset)`` with ``by`` 0 =
+    global count, 1 = per state; ``counters = (state_visits, pair_visits)``."""
+    _, indices, _, r, gamma = model
+    state_visits, pair_visits = counters
+    u, t0 = block
+    cur = walker[0]
+    by, scale, omega, offset = step
+    dummy_q = np.zeros((1, r.shape[1]))
     x = cur[0]
     left = cur[1]
     for i in range(u.shape[0]):
-        x, a, k, p, left, _ = _walk(u, i, x, left, episode, n_states, n_actions, start_cdf, 1,
-                                    1.0, pol_cdf, dummy_q, indptr, cdf)
+        x, a, k, p, left, _ = _walk(model, walker, dummy_q, u, i, x, left)
         y = indices[p]
         state_visits[x] += 1
         pair_visits[k] += 1
@@ -158,22 +170,26 @@ def td0_block(indptr, indices, cdf, r, gamma, V, state_visits, pair_visits, u, t
 
 
 @njit(cache=True)
-def td_lambda_block(indptr, indices, cdf, r, gamma, lam, trace_tol, V, Z, active, in_active,
-                    n_active, state_visits, pair_visits, alpha_state, u, t0, cur, episode,
-                    start_cdf, pol_cdf, dummy_q, by, scale, omega, offset):
+def td_lambda_block(model, V, trace, counters, block, walker, step):
     """TD(lambda) with accumulating traces, eq. 10, over one block.
 
-    Only states whose trace exceeds ``trace_tol`` are kept in ``active[:n_active[0]]``;
-    traces are cleared at every restart (a new episode).
+    ``trace = (lam, trace_tol, Z, active, in_active, n_active, alpha_state)``. Only states
+    whose trace exceeds ``trace_tol`` are kept in ``active[:n_active[0]]``; traces are
+    cleared at every restart (a new episode).
     """
-    n_states, n_actions = r.shape
+    _, indices, _, r, gamma = model
+    lam, trace_tol, Z, active, in_active, n_active, alpha_state = trace
+    state_visits, pair_visits = counters
+    u, t0 = block
+    cur = walker[0]
+    by, scale, omega, offset = step
+    dummy_q = np.zeros((1, r.shape[1]))
     decay = gamma * lam
     x = cur[0]
     left = cur[1]
     n = n_active[0]
     for i in range(u.shape[0]):
-        x, a, k, p, left, fresh = _walk(u, i, x, left, episode, n_states, n_actions, start_cdf,
-                                        1, 1.0, pol_cdf, dummy_q, indptr, cdf)
+        x, a, k, p, left, fresh = _walk(model, walker, dummy_q, u, i, x, left)
         if fresh:
             for j in range(n):
                 s = active[j]
@@ -219,15 +235,17 @@ def td_lambda_block(indptr, indices, cdf, r, gamma, lam, trace_tol, V, Z, active
 
 
 @njit(cache=True)
-def q_block(indptr, indices, cdf, r, gamma, Q, state_visits, pair_visits, u, t0, cur, episode,
-            start_cdf, mode, eps, pol_cdf, by, scale, omega, offset):
+def q_block(model, Q, counters, block, walker, step):
     """Q-learning, eq. 8, over one block; ``by`` 0 = global, 1 = per state, 2 = per pair."""
-    n_states, n_actions = r.shape
+    _, indices, _, r, gamma = model
+    state_visits, pair_visits = counters
+    u, t0 = block
+    cur = walker[0]
+    by, scale, omega, offset = step
     x = cur[0]
     left = cur[1]
     for i in range(u.shape[0]):
-        x, a, k, p, left, _ = _walk(u, i, x, left, episode, n_states, n_actions, start_cdf,
-                                    mode, eps, pol_cdf, Q, indptr, cdf)
+        x, a, k, p, left, _ = _walk(model, walker, Q, u, i, x, left)
         y = indices[p]
         state_visits[x] += 1
         pair_visits[k] += 1
@@ -245,20 +263,22 @@ def q_block(indptr, indices, cdf, r, gamma, Q, state_visits, pair_visits, u, t0,
 
 
 @njit(cache=True)
-def rtdp_block(indptr, indices, cdf, r, gamma, Q, V, counts, r_hat, state_visits, pair_visits,
-               u, cur, episode, start_cdf, mode, eps, pol_cdf):
-    """Model-based RTDP, eqs. 11-12, over one block.
+def rtdp_block(model, Q, estimate, counters, block, walker):
+    """Model-based RTDP, eqs. 11-12, over one block; ``estimate = (V, counts, r_hat)``.
 
     ``counts[p]`` counts observed transitions to ``indices[p]`` in the CSR row of the pair,
     so the estimate is ``P_hat[x, a, y] = counts / N(x, a)`` (eq. 11 unrolled); ``V`` holds
     ``max_b Q[y, b]``.
     """
-    n_states, n_actions = r.shape
+    indptr, indices, _, r, gamma = model
+    V, counts, r_hat = estimate
+    state_visits, pair_visits = counters
+    u = block[0]
+    cur = walker[0]
     x = cur[0]
     left = cur[1]
     for i in range(u.shape[0]):
-        x, a, k, p, left, _ = _walk(u, i, x, left, episode, n_states, n_actions, start_cdf,
-                                    mode, eps, pol_cdf, Q, indptr, cdf)
+        x, a, k, p, left, _ = _walk(model, walker, Q, u, i, x, left)
         lo = indptr[k]
         hi = indptr[k + 1]
         y = indices[p]

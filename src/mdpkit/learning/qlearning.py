@@ -108,12 +108,11 @@ def q_learning(
     by, sched = check_step_size(step_size, rescaled_linear(mdp.gamma, by="pair"), COUNTERS)
     Q = initial(Q0, (m.S, m.A), "Q0")
     ref = check_reference(reference, ((m.S, m.A), (m.S,)))
-    walker = (run.cur, run.episode, run.start_cdf, mode, eps, pol_cdf, by)
-    alpha = (sched.scale, sched.omega, sched.offset)
+    model, counters, walker = run.arrays, run.counters, run.walker(mode, eps, pol_cdf)
+    step = (by, sched.scale, sched.omega, sched.offset)
 
     def advance(u: FloatArray, t0: int) -> None:
-        kern.q_block(m.indptr, m.indices, m.cdf, m.r, run.gamma, Q, run.state_visits,
-                     run.pair_visits, u, t0, *walker, *alpha)
+        kern.q_block(model, Q, counters, (u, t0), walker, step)
 
     err, snaps, record = recorder(Q, ref, run.points.size)
     timing = run_blocks(run, rng, advance, record, callback=callback)

@@ -101,11 +101,11 @@ def rtdp(
     V = Q.max(axis=1)
     counts = np.zeros(m.indices.shape[0])
     r_hat = np.zeros((m.S, m.A))
-    walker = (run.cur, run.episode, run.start_cdf, mode, eps, pol_cdf)
+    model, counters, walker = run.arrays, run.counters, run.walker(mode, eps, pol_cdf)
+    est = (V, counts, r_hat)
 
     def advance(u: FloatArray, t0: int) -> None:
-        kern.rtdp_block(m.indptr, m.indices, m.cdf, m.r, run.gamma, Q, V, counts, r_hat,
-                        run.state_visits, run.pair_visits, u, *walker)
+        kern.rtdp_block(model, Q, est, counters, (u, t0), walker)
 
     err, snaps, record_q = recorder(Q, ref, run.points.size)
     row_err = np.empty(run.points.size)

@@ -42,9 +42,9 @@ def sample_transitions(
     """
     run = prepare(mdp, "sample_transitions", n_steps=n_steps, episode_length=episode_length,
                   start=start, checkpoints=1, discounted=False)
-    m, kern, n = run.model, run.kernels, run.n_steps
+    kern, n = run.kernels, run.n_steps
     mode, _, pol_cdf = check_behavior(mdp, policy)
-    dummy = np.zeros((1, m.A))
+    model, walker = run.arrays, run.walker(mode, 1.0, pol_cdf)
     xs = np.empty(n, dtype=np.int64)
     acts = np.empty(n, dtype=np.int64)
     ys = np.empty(n, dtype=np.int64)
@@ -53,9 +53,8 @@ def sample_transitions(
 
     def advance(u: FloatArray, t0: int) -> None:
         e = t0 + u.shape[0]
-        kern.sample_block(m.indptr, m.indices, m.cdf, m.r, u, run.cur, run.episode,
-                          run.start_cdf, mode, pol_cdf, dummy, xs[t0:e], acts[t0:e],
-                          rews[t0:e], ys[t0:e], restarts[t0:e])
+        out = (xs[t0:e], acts[t0:e], rews[t0:e], ys[t0:e], restarts[t0:e])
+        kern.sample_block(model, (u, t0), walker, out)
 
     run_blocks(run, rng, advance, lambda k: None)
     return Transitions(x=xs, a=acts, reward=rews, y=ys, restart=restarts)

@@ -181,32 +181,24 @@ def _td(
     """TD(0) (``lam=None``) or TD(lambda): the shared set-up, the compiled loop, the result."""
     run = prepare(mdp, "td0" if lam is None else "td_lambda", n_steps=n_steps,
                   episode_length=episode_length, start=start, checkpoints=checkpoints)
-    m, kern = run.model, run.kernels
-    S = m.S
+    kern = run.kernels
+    S = run.model.S
     pol_cdf = policy_cdf(mdp, policy)
     by, sched = check_step_size(step_size, rescaled_linear(mdp.gamma, by="state"), _COUNTERS)
     V = initial(V0, (S,), "V0")
     ref = check_reference(reference, ((S,),))
-    dummy = np.zeros((1, m.A))
-    alpha = (sched.scale, sched.omega, sched.offset)
-    walker = (run.cur, run.episode, run.start_cdf, pol_cdf, dummy, by)
-    visits = (run.state_visits, run.pair_visits)
+    model, counters = run.arrays, run.counters
+    walker = run.walker(1, 1.0, pol_cdf)
+    step = (by, sched.scale, sched.omega, sched.offset)
     if lam is None:
         def advance(u: FloatArray, t0: int) -> None:
-            kern.td0_block(m.indptr, m.indices, m.cdf, m.r, run.gamma, V, *visits, u, t0,
-                           *walker, *alpha)
+            kern.td0_block(model, V, counters, (u, t0), walker, step)
     else:
-        lam_v = lam
-        Z = np.zeros(S)
-        active = np.zeros(S, dtype=np.int64)
-        in_active = np.zeros(S, dtype=np.bool_)
-        n_active = np.zeros(1, dtype=np.int64)
-        alpha_state = np.zeros(S)
+        trace = (lam, trace_tol, np.zeros(S), np.zeros(S, dtype=np.int64),
+                 np.zeros(S, dtype=np.bool_), np.zeros(1, dtype=np.int64), np.zeros(S))
 
         def advance(u: FloatArray, t0: int) -> None:
-            kern.td_lambda_block(m.indptr, m.indices, m.cdf, m.r, run.gamma, lam_v, trace_tol,
-                                 V, Z, active, in_active, n_active, *visits, alpha_state, u,
-                                 t0, *walker, *alpha)
+            kern.td_lambda_block(model, V, trace, counters, (u, t0), walker, step)
 
     err, snaps, record = recorder(V, ref, run.points.size)
     timing = run_blocks(run, rng, advance, record, callback=callback)
