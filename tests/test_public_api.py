@@ -59,14 +59,19 @@ NOT_WALKED = {
 #: (function, argument) pairs whose fix is in flight on another engineer's branch: the
 #: functions of the examples issue 12 lists for planning, pomdp and grid.
 IN_FLIGHT = {
-    **{("mdpkit", f, arg): "issue 12 example; fixed on branch planning"
-       for f in ("value_iteration", "policy_iteration", "evaluate_policy", "solve")
-       for arg in ("mdp", "tol", "max_iter")},
-    **{("mdpkit", "solve_pomdp", arg): "issue 12 example; fixed on branch pomdp"
-       for arg in ("pomdp", "rtol", "atol", "tol", "max_seconds")},
-    **{("worlds", "grid", arg): "issue 12 example; fixed on branch harden"
-       for arg in ("layout", "success", "fail", "slip", "gamma", "goal_reward",
-                   "puddle_reward")},
+    **{
+        ("mdpkit", f, arg): "issue 12 example; fixed on branch planning"
+        for f in ("value_iteration", "policy_iteration", "evaluate_policy", "solve")
+        for arg in ("mdp", "tol", "max_iter")
+    },
+    **{
+        ("mdpkit", "solve_pomdp", arg): "issue 12 example; fixed on branch pomdp"
+        for arg in ("pomdp", "rtol", "atol", "tol", "max_seconds")
+    },
+    **{
+        ("worlds", "grid", arg): "issue 12 example; fixed on branch harden"
+        for arg in ("layout", "success", "fail", "slip", "gamma", "goal_reward", "puddle_reward")
+    },
 }
 
 #: What else this walk found in modules owned by other engineers, who apply issue 12 there
@@ -85,16 +90,36 @@ FOUND_ELSEWHERE = {
     ("worlds", "lab_pomdp", "name"): "worlds",
     ("worlds", "goal_sensor_pomdp", "mdp"): "worlds",
     ("worlds", "sequential", "goal_reward"): "worlds",
-    **{("io", f, arg): "io"
-       for f, arg in (("load", "path"), ("read_mdp", "path"), ("read_pomdp", "path"),
-                      ("read_model", "path"), ("parse_mdp", "text"), ("parse_pomdp", "text"),
-                      ("from_gymnasium", "gamma"))},
-    **{("plot", f, arg): "plot"
-       for f, arg in (("belief_episode", "pomdp"), ("belief_episode", "max_panels"),
-                      ("belief_episode", "columns"), ("irl_comparison", "mdp"),
-                      ("irl_comparison", "tol"), ("policy", "mdp"), ("policy_text", "mdp"),
-                      ("values", "mdp"), ("values", "vmin"), ("values", "vmax"),
-                      ("values_text", "mdp"), ("save", "fig"), ("save", "dpi"))},
+    **{
+        ("io", f, arg): "io"
+        for f, arg in (
+            ("load", "path"),
+            ("read_mdp", "path"),
+            ("read_pomdp", "path"),
+            ("read_model", "path"),
+            ("parse_mdp", "text"),
+            ("parse_pomdp", "text"),
+            ("from_gymnasium", "gamma"),
+        )
+    },
+    **{
+        ("plot", f, arg): "plot"
+        for f, arg in (
+            ("belief_episode", "pomdp"),
+            ("belief_episode", "max_panels"),
+            ("belief_episode", "columns"),
+            ("irl_comparison", "mdp"),
+            ("irl_comparison", "tol"),
+            ("policy", "mdp"),
+            ("policy_text", "mdp"),
+            ("values", "mdp"),
+            ("values", "vmin"),
+            ("values", "vmax"),
+            ("values_text", "mdp"),
+            ("save", "fig"),
+            ("save", "dpi"),
+        )
+    },
 }
 
 
@@ -161,8 +186,11 @@ RECIPES: dict[str, Recipe] = {
     "mls_policy": Recipe(lambda: ((_pomdp(),), {})),
     "qmdp_policy": Recipe(lambda: ((_pomdp(),), {})),
     "evaluate_pomdp_policy": Recipe(
-        lambda: ((_pomdp(), mdpkit.qmdp_policy(_pomdp())),
-                 {"n_episodes": 5, "horizon": 5, "rng": 0})),
+        lambda: (
+            (_pomdp(), mdpkit.qmdp_policy(_pomdp())),
+            {"n_episodes": 5, "horizon": 5, "rng": 0},
+        )
+    ),
     "solve_pomdp": Recipe(lambda: ((_pomdp(),), {"max_seconds": 2.0, "n_beliefs": 20})),
     "solve_pomdp_exact": Recipe(lambda: ((_pomdp(),), {"horizon": 2})),
     # worlds
@@ -191,11 +219,16 @@ RECIPES: dict[str, Recipe] = {
     "values_text": Recipe(lambda: ((_world(), np.zeros(16)), {})),
     "irl_comparison": Recipe(lambda: ((_world(), np.zeros(16)), {})),
     "learning_curve": Recipe(
-        lambda: ((mdpkit.td0(_world(), _policy(), n_steps=100, rng=0, reference=np.zeros(16)),),
-                 {}), model="results"),
+        lambda: (
+            (mdpkit.td0(_world(), _policy(), n_steps=100, rng=0, reference=np.zeros(16)),),
+            {},
+        ),
+        model="results",
+    ),
     "scaling_curve": Recipe(
         lambda: ((mdpkit.scaling.scaling_study(_world(), max_goals=1, repeats=1),), {}),
-        model="result"),
+        model="result",
+    ),
     "belief_episode": Recipe(lambda: ((_pomdp(), _belief_trace()), {})),
     "save_figure": Recipe(lambda: ((_fig(), "out.png"), {}), model="fig"),
 }
@@ -269,14 +302,18 @@ def _cases() -> list[Any]:
                     reason = f"found by this walk; owner: {FOUND_ELSEWHERE[ns, name, arg]}"
                 if reason is not None:
                     marks.append(pytest.mark.xfail(strict=False, reason=reason))
-                cases.append(pytest.param(ns, name, arg, value, marks=marks,
-                                          id=f"{ns}.{name}-{arg}-{label}"))
+                cases.append(
+                    pytest.param(ns, name, arg, value, marks=marks, id=f"{ns}.{name}-{arg}-{label}")
+                )
     return cases
 
 
 def test_every_public_callable_has_a_recipe():
-    missing = [f"{ns}.{name}" for ns, name, _ in _public()
-               if _key(ns, name) not in RECIPES and _key(ns, name) not in NOT_WALKED]
+    missing = [
+        f"{ns}.{name}"
+        for ns, name, _ in _public()
+        if _key(ns, name) not in RECIPES and _key(ns, name) not in NOT_WALKED
+    ]
     assert missing == []
 
 
@@ -301,8 +338,9 @@ def test_garbage_raises_an_mdpkit_error(ns, name, arg, value, tmp_path, monkeypa
 
 
 @pytest.mark.filterwarnings("ignore::mdpkit.ConvergenceWarning")
-@pytest.mark.parametrize(("ns", "name"), sorted({(ns, name) for ns, name, _ in _public()
-                                                  if _key(ns, name) in RECIPES}))
+@pytest.mark.parametrize(
+    ("ns", "name"), sorted({(ns, name) for ns, name, _ in _public() if _key(ns, name) in RECIPES})
+)
 def test_recipes_are_valid_calls(ns, name, tmp_path, monkeypatch):
     """Each recipe itself runs, so the errors above come from the garbage alone."""
     if name in ("load", "read_mdp", "read_pomdp", "read_model"):
@@ -354,22 +392,28 @@ def _env_nan_start():
 
 
 def _issue(fn: Callable[[], None], branch: str | None = None) -> Any:
-    marks = [] if branch is None else [pytest.mark.xfail(strict=False,
-                                                         reason=f"fixed on branch {branch}")]
+    marks = (
+        []
+        if branch is None
+        else [pytest.mark.xfail(strict=False, reason=f"fixed on branch {branch}")]
+    )
     return pytest.param(fn, marks=marks, id=fn.__name__.strip("_"))
 
 
-@pytest.mark.parametrize("example", [
-    _issue(_vi_max_iter_float, "planning"),
-    _issue(_vi_dict, "planning"),
-    _issue(_vi_tol_string, "planning"),
-    _issue(_pi_max_iter_zero, "planning"),
-    _issue(_evaluate_max_iter_zero, "planning"),
-    _issue(_solve_pi_v0, "planning"),
-    _issue(_pomdp_rtol_string, "pomdp"),
-    _issue(_grid_success_string, "harden"),
-    _issue(_env_nan_start),
-])
+@pytest.mark.parametrize(
+    "example",
+    [
+        _issue(_vi_max_iter_float, "planning"),
+        _issue(_vi_dict, "planning"),
+        _issue(_vi_tol_string, "planning"),
+        _issue(_pi_max_iter_zero, "planning"),
+        _issue(_evaluate_max_iter_zero, "planning"),
+        _issue(_solve_pi_v0, "planning"),
+        _issue(_pomdp_rtol_string, "pomdp"),
+        _issue(_grid_success_string, "harden"),
+        _issue(_env_nan_start),
+    ],
+)
 def test_issue_examples_raise_an_mdpkit_error(example):
     with pytest.raises(MDPKitError):
         example()

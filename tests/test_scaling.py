@@ -59,7 +59,10 @@ def test_goals_cover_the_states_uniformly():
 def test_policy_iteration_and_callback():
     calls = []
     result = scaling_study(
-        worlds.lab("hard_obstacle"), max_goals=3, repeats=2, method="pi",
+        worlds.lab("hard_obstacle"),
+        max_goals=3,
+        repeats=2,
+        method="pi",
         callback=calls.append,
     )
     assert result.method == "policy_iteration"
@@ -71,8 +74,12 @@ def test_policy_iteration_and_callback():
 
 
 def test_callback_returning_true_stops_after_the_current_length():
-    result = scaling_study(worlds.lab("deterministic"), max_goals=5, repeats=2,
-                           callback=lambda info: info.iteration == 3)
+    result = scaling_study(
+        worlds.lab("deterministic"),
+        max_goals=5,
+        repeats=2,
+        callback=lambda info: info.iteration == 3,
+    )
     assert result.lengths.tolist() == [1, 2]
     assert len(result.rows[1].goals) == 2
 
@@ -91,16 +98,30 @@ def test_total_seconds_and_table(study):
     assert study.seconds == pytest.approx(sum(sum(row.seconds) for row in study.rows))
     lines = study.table()
     assert len(lines) == 1 + len(study.rows)
-    assert [line.split()[:2] for line in lines[1:]] == [["1", "16"], ["2", "32"], ["3", "48"],
-                                                       ["4", "64"]]
-    assert scaling_study(worlds.lab("hard_obstacle"), max_goals=1, repeats=1,
-                         method="policy_iteration").method == "policy_iteration"
+    assert [line.split()[:2] for line in lines[1:]] == [
+        ["1", "16"],
+        ["2", "32"],
+        ["3", "48"],
+        ["4", "64"],
+    ]
+    assert (
+        scaling_study(
+            worlds.lab("hard_obstacle"), max_goals=1, repeats=1, method="policy_iteration"
+        ).method
+        == "policy_iteration"
+    )
 
 
 def test_medians():
-    row = ScalingRow(length=2, n_states=32, nnz=160, goals=((0, 1),) * 4,
-                     iterations=(10, 30, 20, 40), seconds=(0.4, 0.1, 0.3, 0.2),
-                     build_seconds=(1.0, 3.0, 2.0, 9.0))
+    row = ScalingRow(
+        length=2,
+        n_states=32,
+        nnz=160,
+        goals=((0, 1),) * 4,
+        iterations=(10, 30, 20, 40),
+        seconds=(0.4, 0.1, 0.3, 0.2),
+        build_seconds=(1.0, 3.0, 2.0, 9.0),
+    )
     assert row.median_iterations == 25.0
     assert row.median_seconds == pytest.approx(0.25)
     assert row.median_build_seconds == pytest.approx(2.5)

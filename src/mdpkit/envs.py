@@ -42,7 +42,7 @@ def _states(value: Any) -> list[Any]:
 _Base: Any = gymnasium.Env if gymnasium is not None else object
 
 
-class MDPEnv(_Base):
+class MDPEnv(_Base):  # type: ignore[misc]  # gymnasium.Env, or object without it
     """Gymnasium view of an :class:`~mdpkit.MDP`: Discrete(S) observations, Discrete(A) actions.
 
     ``reset`` draws the start state from ``start`` (default uniform over all states);
@@ -80,13 +80,17 @@ class MDPEnv(_Base):
         self._state = 0
         self._t = 0
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[int, dict[str, Any]]:
+        """Start an episode: draw the start state (seeded by ``seed``); return ``(x, {})``."""
         super().reset(seed=seed)
         self._state = int(self.np_random.choice(self.mdp.n_states, p=self._start))
         self._t = 0
         return self._state, {}
 
-    def step(self, action: Any):
+    def step(self, action: Any) -> tuple[int, float, bool, bool, dict[str, Any]]:
+        """Sample ``y ~ P[x, action, :]``; return ``(y, reward, terminated, truncated, {})``."""
         if not self.action_space.contains(action):
             raise ValidationError(f"action {action!r} out of range 0..{self.mdp.n_actions - 1}")
         y, reward = self.mdp.step(self._state, int(action), self.np_random)

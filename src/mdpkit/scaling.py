@@ -28,8 +28,16 @@ __all__ = ["ScalingResult", "ScalingRow", "planners", "scaling_study"]
 
 
 def planners() -> dict[str, Callable[..., Solution]]:
-    """The planners the study can time: the keys of :data:`mdpkit.planning.solve.METHODS`,
-    and each planner's function name (``"value_iteration"`` for ``"vi"``, ...)."""
+    """Return the planners the study can time, by name.
+
+    The keys of :data:`mdpkit.planning.solve.METHODS`, and each planner's function name
+    (``"value_iteration"`` for ``"vi"``, ...).
+
+    Examples
+    --------
+    >>> planners()["vi"].__name__
+    'value_iteration'
+    """
     by_name = {f.__name__: f for f in METHODS.values()}
     return {**METHODS, **{k: f for k, f in by_name.items() if k not in METHODS}}
 
@@ -127,8 +135,9 @@ class ScalingResult:
         return float(sum(sum(row.seconds) for row in self.rows))
 
     def table(self) -> list[str]:
-        """The study as text lines: a header, then per length the states, the median
-        iterations, solve and build times.
+        """Return the study as text lines.
+
+        A header, then per length the states, the median iterations, solve and build times.
 
         Examples
         --------
@@ -137,8 +146,9 @@ class ScalingResult:
         >>> result.table()[0].split()
         ['length', 'states', 'iterations', 'solve', 's', 'build', 's']
         """
-        lines = [f"{'length':>6}  {'states':>8}  {'iterations':>10}  {'solve s':>10}  "
-                 f"{'build s':>10}"]
+        lines = [
+            f"{'length':>6}  {'states':>8}  {'iterations':>10}  {'solve s':>10}  {'build s':>10}"
+        ]
         for row in self.rows:
             lines.append(
                 f"{row.length:>6}  {row.n_states:>8}  {row.median_iterations:>10g}  "
@@ -229,14 +239,26 @@ def scaling_study(
             goals.append(g)
             iterations.append(sol.iterations)
             seconds.append(sol.seconds)
-            info = Progress("scaling_study", (length - 1) * R + rep + 1, K * R,
-                            seconds=time.perf_counter() - begin, value=sol.V,
-                            policy=sol.policy)
+            info = Progress(
+                "scaling_study",
+                (length - 1) * R + rep + 1,
+                K * R,
+                seconds=time.perf_counter() - begin,
+                value=sol.V,
+                policy=sol.policy,
+            )
             stop = notify(callback, info) or stop
-        rows.append(ScalingRow(
-            length=length, n_states=task.n_states, nnz=task.nnz, goals=tuple(goals),
-            iterations=tuple(iterations), seconds=tuple(seconds), build_seconds=tuple(builds),
-        ))
+        rows.append(
+            ScalingRow(
+                length=length,
+                n_states=task.n_states,
+                nnz=task.nnz,
+                goals=tuple(goals),
+                iterations=tuple(iterations),
+                seconds=tuple(seconds),
+                build_seconds=tuple(builds),
+            )
+        )
         if stop:
             break
     return ScalingResult(rows=tuple(rows), method=name, repeats=R, base_states=S)

@@ -39,8 +39,10 @@ def random_mdp(
     *,
     gamma: float = 0.95,
 ) -> MDP:
-    """A random sparse MDP: each ``(x, a)`` has ``n_successors`` successors drawn uniformly
-    (with replacement, so possibly fewer distinct ones) with random weights; ``r ~ N(0, 1)``.
+    """Build a random sparse MDP.
+
+    Each ``(x, a)`` has ``n_successors`` successors drawn uniformly (with replacement, so
+    possibly fewer distinct ones) with random weights; ``r ~ N(0, 1)``.
 
     Built straight into CSR arrays: memory ``O(S * A * n_successors)``.
 
@@ -60,8 +62,8 @@ def random_mdp(
     Examples
     --------
     >>> m = random_mdp(10, 2, 3, rng=0)
-    >>> m.n_states, m.n_actions, m.P.nnz
-    (10, 2, 60)
+    >>> m.n_states, m.n_actions, m.P.shape, bool(m.P.nnz <= 10 * 2 * 3)
+    (10, 2, (20, 10), True)
     """
     n_states = integer(n_states, "n_states")
     n_actions = integer(n_actions, "n_actions")
@@ -157,17 +159,21 @@ def check_pomdp(pomdp: POMDP) -> None:
     require_pomdp(pomdp)
     check_mdp(pomdp.mdp)
     S, A = pomdp.n_states, pomdp.n_actions
-    O = pomdp.O
-    _require(O.ndim == 3 and O.shape[:2] == (S, A), f"O has shape {O.shape}, expected (S, A, Z)")
-    Z = O.shape[2]
+    obs = pomdp.O
+    shape_ok = obs.ndim == 3 and obs.shape[:2] == (S, A)
+    _require(shape_ok, f"O has shape {obs.shape}, expected (S, A, Z)")
+    Z = obs.shape[2]
     _require(Z >= 1 and Z == pomdp.n_observations, f"n_observations is {pomdp.n_observations}")
-    _require(bool(np.all(np.isfinite(O)) and np.all(O >= 0)), "O has a negative or NaN entry")
-    _require(bool(np.all(np.abs(O.sum(axis=2) - 1) <= ROW_SUM_TOL)), "a row of O does not sum to 1")
+    _require(bool(np.all(np.isfinite(obs)) and np.all(obs >= 0)), "O has a negative or NaN entry")
+    sums_ok = bool(np.all(np.abs(obs.sum(axis=2) - 1) <= ROW_SUM_TOL))
+    _require(sums_ok, "a row of O does not sum to 1")
     b0 = pomdp.start
     _require(b0.shape == (S,), f"start has shape {b0.shape}, expected {(S,)}")
-    _require(bool(np.all(b0 >= 0)) and abs(float(b0.sum()) - 1) <= ROW_SUM_TOL,
-             "start is not a distribution over the states")
-    _require(not O.flags.writeable and not b0.flags.writeable, "POMDP arrays are writable")
+    _require(
+        bool(np.all(b0 >= 0)) and abs(float(b0.sum()) - 1) <= ROW_SUM_TOL,
+        "start is not a distribution over the states",
+    )
+    _require(not obs.flags.writeable and not b0.flags.writeable, "POMDP arrays are writable")
     n_labels = len(pomdp.observation_labels)
     _require(n_labels == Z, f"{n_labels} observation labels for {Z} observations")
 
@@ -235,13 +241,15 @@ def check_sampling(
     P = mdp.P
     for j, row in enumerate(rows):
         x, a = divmod(int(row), A)
-        got = np.bincount(y[j * n:(j + 1) * n], minlength=mdp.n_states) / n
+        got = np.bincount(y[j * n : (j + 1) * n], minlength=mdp.n_states) / n
         p = np.zeros(mdp.n_states)
         lo, hi = P.indptr[row], P.indptr[row + 1]
         np.add.at(p, P.indices[lo:hi], P.data[lo:hi])
         outside = np.flatnonzero((p == 0) & (got > 0))
-        _require(outside.size == 0,
-                 f"step({x}, {a}) sampled state {outside[:1].tolist()} where P[{x}, {a}, y] = 0")
+        _require(
+            outside.size == 0,
+            f"step({x}, {a}) sampled state {outside[:1].tolist()} where P[{x}, {a}, y] = 0",
+        )
         bound = k * np.sqrt(p * (1 - p) / n) + 1.0 / n
         off = np.flatnonzero(np.abs(got - p) > bound)
         if off.size:
@@ -300,8 +308,10 @@ def check_determinism(mdp: MDP, seed: int = 0, *, n_steps: int = 200) -> None:
     other = trajectory(seed + 1)
     P = mdp.P
     for x, a, y in zip(other[0][:-1], other[1], other[0][1:], strict=True):
-        _require(P[x * mdp.n_actions + a, y] > 0,
-                 f"step({x}, {a}) went to state {y}, which has probability 0")
+        _require(
+            P[x * mdp.n_actions + a, y] > 0,
+            f"step({x}, {a}) went to state {y}, which has probability 0",
+        )
     try:
         from mdpkit.envs import MDPEnv, gymnasium
     except ImportError:  # pragma: no cover - the module itself always imports

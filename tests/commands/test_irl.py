@@ -18,7 +18,7 @@ def _table(out: str) -> list[list[str]]:
     lines = out.splitlines()
     head = next(i for i, line in enumerate(lines) if line.split()[:1] == ["state"])
     rows = []
-    for line in lines[head + 1:]:
+    for line in lines[head + 1 :]:
         if not line.strip() or line.startswith("("):
             break
         rows.append(line.split())
@@ -93,7 +93,10 @@ def test_plot(tmp_path, capsys):
     [
         (["irl", "deterministic", "--l1", "-1"], "l1 must be a finite number >= 0, got -1.0"),
         (["irl", "deterministic", "--method", "ml", "--demos", "5"], "n is 5, expected n >= S"),
-        (["irl", "deterministic", "--method", "ml", "--eta", "-1"], "eta must be a finite number >= 0, got -1.0"),
+        (
+            ["irl", "deterministic", "--method", "ml", "--eta", "-1"],
+            "eta must be a finite number >= 0, got -1.0",
+        ),
         (["irl", "deterministic", "--method", "ml", "--seed", "-1"], "rng seed must be >= 0"),
         (["irl", "nowhere"], "unknown world 'nowhere'"),
         (["irl", "deterministic", "--plot", "x.pdf"], "--plot file must end in .png"),
@@ -109,7 +112,10 @@ def test_errors_are_one_line_and_status_2(capsys, argv, message):
 def test_real_subprocess():
     proc = subprocess.run(
         [sys.executable, "-m", "mdpkit.cli", "irl", "hard_obstacle", "--json"],
-        capture_output=True, text=True, timeout=120, check=False,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
     )
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)

@@ -78,22 +78,36 @@ def test_epsilon_greedy_behaviour(capsys):
 
 def test_plot_writes_the_learning_curve(tmp_path, capsys):
     target = tmp_path / "curve.png"
-    assert main(["learn", "stochastic", "--algo", "td0", "--steps", "100000",
-                 "--plot", str(target)]) == 0
+    assert (
+        main(["learn", "stochastic", "--algo", "td0", "--steps", "100000", "--plot", str(target)])
+        == 0
+    )
     assert target.read_bytes()[:4] == b"\x89PNG"
     assert f"Learning curve written to {target}" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("args, msg", [
-    (["--algo", "rtdp", "--lambda", "0.5"], "--lambda applies to --algo td-lambda only"),
-    (["--algo", "td0", "--epsilon", "0.5"], "--epsilon applies to q-learning and rtdp only"),
-    (["--algo", "td-lambda", "--lambda", "1.5"], "lam must be a finite number >= 0 and <= 1, got 1.5"),
-    (["--algo", "td0", "--steps", "lots"], "--steps 'lots': expected a whole number"),
-    (["--algo", "td0", "--steps", "0"], "--steps is 0, expected at least 1"),
-    (["--algo", "q-learning", "--epsilon", "2"], "epsilon must be a finite number >= 0 and <= 1, got 2.0"),
-    (["--algo", "q-learning", "--episode-length", "0"], "episode_length must be an integer >= 1"),
-    (["--algo", "td0", "--plot", "curve.jpg"], "--plot file must end in .png"),
-])
+@pytest.mark.parametrize(
+    "args, msg",
+    [
+        (["--algo", "rtdp", "--lambda", "0.5"], "--lambda applies to --algo td-lambda only"),
+        (["--algo", "td0", "--epsilon", "0.5"], "--epsilon applies to q-learning and rtdp only"),
+        (
+            ["--algo", "td-lambda", "--lambda", "1.5"],
+            "lam must be a finite number >= 0 and <= 1, got 1.5",
+        ),
+        (["--algo", "td0", "--steps", "lots"], "--steps 'lots': expected a whole number"),
+        (["--algo", "td0", "--steps", "0"], "--steps is 0, expected at least 1"),
+        (
+            ["--algo", "q-learning", "--epsilon", "2"],
+            "epsilon must be a finite number >= 0 and <= 1, got 2.0",
+        ),
+        (
+            ["--algo", "q-learning", "--episode-length", "0"],
+            "episode_length must be an integer >= 1",
+        ),
+        (["--algo", "td0", "--plot", "curve.jpg"], "--plot file must end in .png"),
+    ],
+)
 def test_errors_are_one_line_and_exit_2(capsys, args, msg):
     assert main(["learn", "stochastic", *args]) == 2
     err = capsys.readouterr().err
@@ -123,17 +137,32 @@ def test_progress_is_fed_every_sample(monkeypatch, capsys):
     assert fed[0][2] is False
 
 
-@pytest.mark.parametrize("text, n", [("2000000", 2_000_000), ("2_000_000", 2_000_000),
-                                     ("2e6", 2_000_000), ("1.5e3", 1500)])
+@pytest.mark.parametrize(
+    "text, n",
+    [("2000000", 2_000_000), ("2_000_000", 2_000_000), ("2e6", 2_000_000), ("1.5e3", 1500)],
+)
 def test_steps_syntax(text, n):
     assert learn.parse_steps(text) == n
 
 
 def test_real_subprocess_is_quiet_on_a_pipe():
     proc = subprocess.run(
-        [sys.executable, "-m", "mdpkit.cli", "learn", "deterministic", "--algo", "rtdp",
-         "--steps", "200000", "--json"],
-        capture_output=True, text=True, timeout=120, check=False,
+        [
+            sys.executable,
+            "-m",
+            "mdpkit.cli",
+            "learn",
+            "deterministic",
+            "--algo",
+            "rtdp",
+            "--steps",
+            "200000",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
     )
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""

@@ -24,12 +24,28 @@ def test_text_table(capsys):
 
 
 def test_json(capsys):
-    argv = ["scaling", "--world", "stochastic", "--max-goals", "2", "--repeats", "3",
-            "--seed", "4", "--method", "pi", "--json"]
+    argv = [
+        "scaling",
+        "--world",
+        "stochastic",
+        "--max-goals",
+        "2",
+        "--repeats",
+        "3",
+        "--seed",
+        "4",
+        "--method",
+        "pi",
+        "--json",
+    ]
     assert main(argv) == 0
     data = json.loads(capsys.readouterr().out)
     assert (data["world"], data["method"], data["repeats"], data["seed"]) == (
-        "stochastic", "policy_iteration", 3, 4)
+        "stochastic",
+        "policy_iteration",
+        3,
+        4,
+    )
     assert data["base_states"] == 16 and data["plot"] is None
     rows = data["rows"]
     assert [r["length"] for r in rows] == [1, 2]
@@ -43,7 +59,8 @@ def test_json(capsys):
     again = main(argv)
     assert again == 0
     assert [r["goals"] for r in json.loads(capsys.readouterr().out)["rows"]] == [
-        r["goals"] for r in rows]
+        r["goals"] for r in rows
+    ]
 
 
 def test_plot(tmp_path, capsys):
@@ -86,9 +103,21 @@ def test_bad_method_is_an_argparse_error(capsys):
 
 def test_as_a_subprocess_is_quiet_when_piped():
     proc = subprocess.run(
-        [sys.executable, "-m", "mdpkit.cli", "scaling", "--max-goals", "2", "--repeats", "1",
-         "--json"],
-        capture_output=True, text=True, timeout=120, check=False,
+        [
+            sys.executable,
+            "-m",
+            "mdpkit.cli",
+            "scaling",
+            "--max-goals",
+            "2",
+            "--repeats",
+            "1",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
     )
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""

@@ -12,14 +12,18 @@ from mdpkit.plot.irl import MISMATCH, TIED, optimal_action_sets
 
 
 def _frames(ax):
-    return [p for p in ax.patches
-            if isinstance(p, Rectangle) and not p.get_fill()
-            and p.get_edgecolor()[:3] == pytest.approx(_rgb(MISMATCH))]
+    return [
+        p
+        for p in ax.patches
+        if isinstance(p, Rectangle)
+        and not p.get_fill()
+        and p.get_edgecolor()[:3] == pytest.approx(_rgb(MISMATCH))
+    ]
 
 
 def _rgb(hex_colour):
     h = hex_colour.lstrip("#")
-    return tuple(int(h[i:i + 2], 16) / 255 for i in (0, 2, 4))
+    return tuple(int(h[i : i + 2], 16) / 255 for i in (0, 2, 4))
 
 
 def test_soft_obstacle_figure_shows_the_tie_beside_the_puddle(tmp_path, solved):
@@ -29,11 +33,13 @@ def test_soft_obstacle_figure_shows_the_tie_beside_the_puddle(tmp_path, solved):
     assert isinstance(fig, Figure)
     grids = [ax for ax in fig.axes if ax.get_title()]
     assert [ax.get_title() for ax in grids] == [
-        "true reward (max over actions)", "recovered reward", "policy under recovered reward"]
+        "true reward (max over actions)",
+        "recovered reward",
+        "policy under recovered reward",
+    ]
     frames = _frames(grids[2])
     assert len(frames) == 1 and frames[0].get_xy() == pytest.approx((2.05, 0.05))  # state 9
-    tied = [p for p in grids[2].patches
-            if p.get_facecolor()[:3] == pytest.approx(_rgb(TIED))]
+    tied = [p for p in grids[2].patches if p.get_facecolor()[:3] == pytest.approx(_rgb(TIED))]
     assert len(tied) == 2  # states 5 and 9 show their second optimal move
     assert "tied actions (2 states)" in grids[2].get_xlabel()
     target = plot.save(fig, tmp_path / "irl.png")

@@ -84,8 +84,9 @@ def test_constraints_hold_and_objective_is_recomputed(solved, lab_world, l1):
     F = float(margins.sum())
     assert res.F == pytest.approx(F, abs=1e-8)
     assert res.objective == pytest.approx(F - l1 * np.abs(res.r).sum(), abs=1e-7)
-    V = np.linalg.solve(np.eye(mdp.n_states) - mdp.gamma * mdp.dense_P()[
-        np.arange(mdp.n_states), sol.policy], res.r)
+    V = np.linalg.solve(
+        np.eye(mdp.n_states) - mdp.gamma * mdp.dense_P()[np.arange(mdp.n_states), sol.policy], res.r
+    )
     np.testing.assert_allclose(res.V, V, atol=1e-10)
 
 
@@ -117,8 +118,13 @@ def test_objective_is_optimal(solved, lab_world):
     mdp, sol = solved[name]
     G = dense_G(mdp, sol.policy).reshape(-1, mdp.n_states)
     l1 = DEFAULT_L1
-    ref = linprog(-(G.sum(axis=0) - l1), A_ub=-G, b_ub=np.zeros(len(G)),
-                  bounds=[(0, 1)] * mdp.n_states, method="highs-ipm")
+    ref = linprog(
+        -(G.sum(axis=0) - l1),
+        A_ub=-G,
+        b_ub=np.zeros(len(G)),
+        bounds=[(0, 1)] * mdp.n_states,
+        method="highs-ipm",
+    )
     assert ref.status == 0
     assert lp_irl_result(mdp, sol.policy, l1=l1).objective == pytest.approx(-ref.fun, abs=1e-6)
 
@@ -142,8 +148,18 @@ def test_stochastic_policy_makes_every_mixed_action_optimal(solved, optimal_sets
 
 
 def test_larger_noisy_grid(optimal_sets):
-    layout = ["......#...", "..~...#...", "......#...", "...~......", "..........",
-              "####.###..", "..........", ".~......~.", "..........", ".........G"]
+    layout = [
+        "......#...",
+        "..~...#...",
+        "......#...",
+        "...~......",
+        "..........",
+        "####.###..",
+        "..........",
+        ".~......~.",
+        "..........",
+        ".........G",
+    ]
     mdp = worlds.grid(layout)
     sol = mdpkit.policy_iteration(mdp)
     res = lp_irl_result(mdp, sol.policy)
@@ -163,8 +179,14 @@ def test_solver_failure_raises_solver_error(solved, monkeypatch):
     mdp, sol = solved["deterministic"]
 
     def failing(*args, **kwargs):
-        return OptimizeResult(x=None, fun=None, status=4, success=False, nit=3,
-                              message="Numerical difficulties encountered.")
+        return OptimizeResult(
+            x=None,
+            fun=None,
+            status=4,
+            success=False,
+            nit=3,
+            message="Numerical difficulties encountered.",
+        )
 
     monkeypatch.setattr(lp_module, "linprog", failing)
     with pytest.raises(SolverError, match=r"status 4: Numerical difficulties"):

@@ -78,11 +78,16 @@ def test_gradient_matches_finite_differences(solved, kind):
     value, grad, _, ok = _objective(mdp, theta, Phi=Phi, N=N, eta=2.0, l2=0.1, V0=None)
     assert ok
     h = 1e-6
-    fd = np.array([
-        (_objective(mdp, theta + h * e, Phi=Phi, N=N, eta=2.0, l2=0.1, V0=None)[0]
-         - _objective(mdp, theta - h * e, Phi=Phi, N=N, eta=2.0, l2=0.1, V0=None)[0]) / (2 * h)
-        for e in np.eye(theta.size)
-    ])
+    fd = np.array(
+        [
+            (
+                _objective(mdp, theta + h * e, Phi=Phi, N=N, eta=2.0, l2=0.1, V0=None)[0]
+                - _objective(mdp, theta - h * e, Phi=Phi, N=N, eta=2.0, l2=0.1, V0=None)[0]
+            )
+            / (2 * h)
+            for e in np.eye(theta.size)
+        ]
+    )
     np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-7)
 
 
@@ -135,7 +140,10 @@ def test_same_demonstrations_same_reward(solved):
         ({"max_iter": 0}, r"max_iter must be an integer >= 1, got 0"),
         ({"features": np.ones((15, 2))}, r"features must have shape \(S, K\) = \(16, K\)"),
         ({"features": np.ones((16, 5, 0))}, r"features must have shape"),
-        ({"features": np.full((16, 2), np.nan)}, r"features\[0, 0\] is nan, expected a finite number"),
+        (
+            {"features": np.full((16, 2), np.nan)},
+            r"features\[0, 0\] is nan, expected a finite number",
+        ),
         ({"features": np.array([["a"]] * 16)}, r"features must be a real numeric array"),
         ({"demos": ([], [])}, r"demos is empty"),
         ({"demos": ([0], [7])}, r"demos actions\[0\] is 7"),
@@ -149,7 +157,9 @@ def test_bad_input(kwargs, match):
 
 def test_bad_soft_bellman_input(solved):
     mdp, _ = solved["deterministic"]
-    with pytest.raises(MDPKitError, match=r"r must have shape \(S, A\) = \(16, 5\) or \(S,\) = \(16,\), got \(3,\)"):
+    with pytest.raises(
+        MDPKitError, match=r"r must have shape \(S, A\) = \(16, 5\) or \(S,\) = \(16,\), got \(3,\)"
+    ):
         soft_bellman(mdp, np.zeros(3), 1.0)
     with pytest.raises(MDPKitError, match="r must be a real numeric array"):
         soft_bellman(mdp, ["a"] * 16, 1.0)

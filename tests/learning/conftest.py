@@ -70,7 +70,11 @@ def h():
     the best strictly suboptimal Q*), ``value_optimal(sol, policy, slack)`` (per state,
     Q*(x, policy(x)) >= V*(x) - slack: tied actions count as optimal)."""
     return SimpleNamespace(
-        solved=_solved, random_mdp=_random_mdp, arbitrary_policy=_arbitrary_policy,
-        uniform_policy=_uniform_policy, gaps=_gaps, value_optimal=_value_optimal,
+        solved=_solved,
+        random_mdp=_random_mdp,
+        arbitrary_policy=_arbitrary_policy,
+        uniform_policy=_uniform_policy,
+        gaps=_gaps,
+        value_optimal=_value_optimal,
         TIE_TOL=TIE_TOL,
     )

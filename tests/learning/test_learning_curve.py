@@ -32,8 +32,15 @@ def test_draws_into_given_axes_and_handles_zero_error(h):
     ax = fig.add_subplot()
     assert plot.learning_curve(est, ax) is fig
     assert ax.get_title() == "Learning curve: RTDP"
-    exact = td0(mdp, sol.policy, n_steps=1000, rng=0, reference=np.zeros(16), V0=np.zeros(16),
-                step_size=None)
+    exact = td0(
+        mdp,
+        sol.policy,
+        n_steps=1000,
+        rng=0,
+        reference=np.zeros(16),
+        V0=np.zeros(16),
+        step_size=None,
+    )
     plot.learning_curve(exact)
 
 

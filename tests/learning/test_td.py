@@ -13,8 +13,11 @@ N_STEPS = 2_000_000
 POLICIES = ("optimal", "arbitrary", "uniform")
 #: max |V - V^pi| allowed after N_STEPS samples, by (algorithm, policy kind).
 TOL = {
-    ("td0", "optimal"): 0.1, ("td0", "arbitrary"): 0.25, ("td0", "uniform"): 0.1,
-    ("td_lambda", "optimal"): 0.15, ("td_lambda", "arbitrary"): 0.35,
+    ("td0", "optimal"): 0.1,
+    ("td0", "arbitrary"): 0.25,
+    ("td0", "uniform"): 0.1,
+    ("td_lambda", "optimal"): 0.15,
+    ("td_lambda", "arbitrary"): 0.35,
     ("td_lambda", "uniform"): 0.1,
 }
 

@@ -23,42 +23,54 @@ def learn(request):
     return LEARNERS[request.param]
 
 
-@pytest.mark.parametrize("n, msg", [
-    (0, "n_steps must be an integer >= 1, got 0"),
-    (-5, "n_steps must be an integer >= 1, got -5"),
-    (1.5, "n_steps must be an integer >= 1, got 1.5"),
-    (True, "n_steps must be an integer >= 1, got True"),
-])
+@pytest.mark.parametrize(
+    "n, msg",
+    [
+        (0, "n_steps must be an integer >= 1, got 0"),
+        (-5, "n_steps must be an integer >= 1, got -5"),
+        (1.5, "n_steps must be an integer >= 1, got 1.5"),
+        (True, "n_steps must be an integer >= 1, got True"),
+    ],
+)
 def test_n_steps(learn, n, msg):
     with pytest.raises(ValidationError, match=msg):
         learn(n_steps=n, rng=0)
 
 
-@pytest.mark.parametrize("rng, msg", [
-    (None, "rng must be a numpy.random.Generator or an int seed, got NoneType"),
-    (-1, "rng seed must be >= 0"),
-    ("seed", "got str"),
-])
+@pytest.mark.parametrize(
+    "rng, msg",
+    [
+        (None, "rng must be a numpy.random.Generator or an int seed, got NoneType"),
+        (-1, "rng seed must be >= 0"),
+        ("seed", "got str"),
+    ],
+)
 def test_rng(learn, rng, msg):
     with pytest.raises(ValidationError, match=msg):
         learn(n_steps=10, rng=rng)
 
 
-@pytest.mark.parametrize("kw, msg", [
-    ({"episode_length": 0}, "episode_length must be an integer >= 1, got 0"),
-    ({"start": np.ones(16)}, "start sums to 16, expected 1"),
-    ({"start": -np.eye(16)[0] + 2 * np.eye(16)[1]}, r"start\[0\] is -1, expected a probability >= 0"),
-    ({"start": np.ones(3) / 3}, r"start must have shape \(16,\), got \(3,\)"),
-    ({"checkpoints": 0}, "checkpoints must be an integer >= 1, got 0"),
-    ({"checkpoints": [5, 3]}, r"checkpoints\[1\] is 3, expected strictly increasing"),
-    ({"checkpoints": [5, 11]}, r"checkpoints\[1\] is 11, expected 1..n_steps=10"),
-    ({"checkpoints": [2.5]}, "checkpoints must be a count or a 1-D array of sample counts"),
-    ({"start": np.r_[np.nan, np.ones(15) / 15]}, r"start\[0\] is nan, expected a finite"),
-    ({"start": "uniform"}, "start must be a real numeric array"),
-    ({"reference": np.zeros(3)}, "reference must have shape"),
-    ({"reference": np.full(16, np.inf)}, r"reference\[0\] is inf, expected a finite number"),
-    ({"callback": 3}, "callback must be callable"),
-])
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        ({"episode_length": 0}, "episode_length must be an integer >= 1, got 0"),
+        ({"start": np.ones(16)}, "start sums to 16, expected 1"),
+        (
+            {"start": -np.eye(16)[0] + 2 * np.eye(16)[1]},
+            r"start\[0\] is -1, expected a probability >= 0",
+        ),
+        ({"start": np.ones(3) / 3}, r"start must have shape \(16,\), got \(3,\)"),
+        ({"checkpoints": 0}, "checkpoints must be an integer >= 1, got 0"),
+        ({"checkpoints": [5, 3]}, r"checkpoints\[1\] is 3, expected strictly increasing"),
+        ({"checkpoints": [5, 11]}, r"checkpoints\[1\] is 11, expected 1..n_steps=10"),
+        ({"checkpoints": [2.5]}, "checkpoints must be a count or a 1-D array of sample counts"),
+        ({"start": np.r_[np.nan, np.ones(15) / 15]}, r"start\[0\] is nan, expected a finite"),
+        ({"start": "uniform"}, "start must be a real numeric array"),
+        ({"reference": np.zeros(3)}, "reference must have shape"),
+        ({"reference": np.full(16, np.inf)}, r"reference\[0\] is inf, expected a finite number"),
+        ({"callback": 3}, "callback must be callable"),
+    ],
+)
 def test_common_options(learn, kw, msg):
     with pytest.raises(ValidationError, match=msg):
         learn(n_steps=10, rng=0, **kw)
@@ -82,39 +94,50 @@ def test_not_a_model():
         q_learning({}, n_steps=10, rng=0)
 
 
-@pytest.mark.parametrize("lam, msg", [
-    (1.5, "lam must be a finite number >= 0 and <= 1, got 1.5"),
-    (-0.1, "lam must be a finite number >= 0 and <= 1, got -0.1"),
-    (float("nan"), "lam must be a finite number >= 0 and <= 1, got nan"),
-    ("0.5", "lam must be a real number, got '0.5'"),
-    (0.5j, r"lam must be a real number, got 0.5j"),
-])
+@pytest.mark.parametrize(
+    "lam, msg",
+    [
+        (1.5, "lam must be a finite number >= 0 and <= 1, got 1.5"),
+        (-0.1, "lam must be a finite number >= 0 and <= 1, got -0.1"),
+        (float("nan"), "lam must be a finite number >= 0 and <= 1, got nan"),
+        ("0.5", "lam must be a real number, got '0.5'"),
+        (0.5j, r"lam must be a real number, got 0.5j"),
+    ],
+)
 def test_lambda(lam, msg):
     with pytest.raises(ValidationError, match=msg):
         td_lambda(M, POL, lam=lam, n_steps=10, rng=0)
 
 
 def test_trace_tol():
-    with pytest.raises(ValidationError, match="trace_tol must be a finite number >= 0 and <= 1, got -1.0"):
+    with pytest.raises(
+        ValidationError, match="trace_tol must be a finite number >= 0 and <= 1, got -1.0"
+    ):
         td_lambda(M, POL, lam=0.5, n_steps=10, rng=0, trace_tol=-1.0)
 
 
-@pytest.mark.parametrize("policy, msg", [
-    (np.zeros(15, dtype=int), r"policy must have shape \(S,\) = \(16,\)"),
-    (np.full(16, 5), r"policy\[0\] is 5, expected an action in 0..4"),
-    (np.full((16, 5), 0.3), r"policy\[0, :\] sums to 1.5"),
-])
+@pytest.mark.parametrize(
+    "policy, msg",
+    [
+        (np.zeros(15, dtype=int), r"policy must have shape \(S,\) = \(16,\)"),
+        (np.full(16, 5), r"policy\[0\] is 5, expected an action in 0..4"),
+        (np.full((16, 5), 0.3), r"policy\[0, :\] sums to 1.5"),
+    ],
+)
 def test_td_policy(policy, msg):
     with pytest.raises(ValidationError, match=msg):
         td0(M, policy, n_steps=10, rng=0)
 
 
 @pytest.mark.parametrize("f", [q_learning, rtdp])
-@pytest.mark.parametrize("behavior, msg", [
-    ("greedy", "behavior is 'greedy', expected 'uniform', an EpsilonGreedy or a policy array"),
-    (0.1, "behavior is 0.1, expected"),
-    (np.full((16, 5), 0.5), r"behavior\[0, :\] sums to 2.5"),
-])
+@pytest.mark.parametrize(
+    "behavior, msg",
+    [
+        ("greedy", "behavior is 'greedy', expected 'uniform', an EpsilonGreedy or a policy array"),
+        (0.1, "behavior is 0.1, expected"),
+        (np.full((16, 5), 0.5), r"behavior\[0, :\] sums to 2.5"),
+    ],
+)
 def test_behaviour(f, behavior, msg):
     with pytest.raises(ValidationError, match=msg):
         f(M, n_steps=10, rng=0, behavior=behavior)
@@ -138,22 +161,36 @@ def test_initial_estimates():
 
 
 def test_step_size_counter_must_suit_the_learner():
-    with pytest.raises(ValidationError, match="step_size.by must be one of global, state; got 'pair'"):
+    with pytest.raises(
+        ValidationError, match="step_size.by must be one of global, state; got 'pair'"
+    ):
         td0(M, POL, n_steps=10, rng=0, step_size=harmonic(by="pair"))
     with pytest.raises(ValidationError, match="step_size must be a StepSize"):
         q_learning(M, n_steps=10, rng=0, step_size=0.1)
 
 
-@pytest.mark.parametrize("make, msg", [
-    (lambda: constant(0.0), "step size scale must be a finite number > 0 and <= 1, got 0.0"),
-    (lambda: constant(1.5), "step size scale must be a finite number > 0 and <= 1, got 1.5"),
-    (lambda: polynomial(1.2), "step size omega must be a finite number >= 0 and <= 1, got 1.2"),
-    (lambda: polynomial(0.7, offset=-1), "step size offset must be a finite number >= 0, got -1"),
-    (lambda: polynomial(0.7, by="episode"), "step size by must be one of global, state, pair; got 'episode'"),
-    (lambda: StepSize(scale="big"), "step size scale must be a real number, got 'big'"),
-    (lambda: StepSize(omega=float("nan")), "step size omega must be a finite number >= 0 and <= 1, got nan"),
-    (lambda: rescaled_linear(1.0), "gamma must be a finite number >= 0 and < 1, got 1.0"),
-])
+@pytest.mark.parametrize(
+    "make, msg",
+    [
+        (lambda: constant(0.0), "step size scale must be a finite number > 0 and <= 1, got 0.0"),
+        (lambda: constant(1.5), "step size scale must be a finite number > 0 and <= 1, got 1.5"),
+        (lambda: polynomial(1.2), "step size omega must be a finite number >= 0 and <= 1, got 1.2"),
+        (
+            lambda: polynomial(0.7, offset=-1),
+            "step size offset must be a finite number >= 0, got -1",
+        ),
+        (
+            lambda: polynomial(0.7, by="episode"),
+            "step size by must be one of global, state, pair; got 'episode'",
+        ),
+        (lambda: StepSize(scale="big"), "step size scale must be a real number, got 'big'"),
+        (
+            lambda: StepSize(omega=float("nan")),
+            "step size omega must be a finite number >= 0 and <= 1, got nan",
+        ),
+        (lambda: rescaled_linear(1.0), "gamma must be a finite number >= 0 and < 1, got 1.0"),
+    ],
+)
 def test_step_size_parameters(make, msg):
     with pytest.raises(ValidationError, match=msg):
         make()

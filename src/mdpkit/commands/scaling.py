@@ -14,6 +14,7 @@ __all__ = ["register"]
 
 
 def register(subparsers: Any) -> None:
+    """Add the ``scaling`` subcommand to the CLI's subparsers."""
     p = subparsers.add_parser(
         "scaling",
         help="time sequential tasks of length 1..K (assignment 1.3 f)",
@@ -24,20 +25,34 @@ def register(subparsers: Any) -> None:
         ),
     )
     p.add_argument(
-        "--world", default="deterministic", metavar="WORLD",
+        "--world",
+        default="deterministic",
+        metavar="WORLD",
         help=f"base world: {', '.join(LAB_WORLDS)} or a model file (default: deterministic)",
     )
-    p.add_argument("--max-goals", type=int, default=10, metavar="K",
-                   help="longest task length (default: 10)")
-    p.add_argument("--repeats", type=int, default=5, metavar="R",
-                   help="random goal sequences per length (default: 5)")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
-                   help="seed of the goal sequences (default: 0)")
-    p.add_argument("--method", choices=list(planners()), default="vi",
-                   help="planner to time (default vi, value iteration)")
+    p.add_argument(
+        "--max-goals", type=int, default=10, metavar="K", help="longest task length (default: 10)"
+    )
+    p.add_argument(
+        "--repeats",
+        type=int,
+        default=5,
+        metavar="R",
+        help="random goal sequences per length (default: 5)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, metavar="S", help="seed of the goal sequences (default: 0)"
+    )
+    p.add_argument(
+        "--method",
+        choices=list(planners()),
+        default="vi",
+        help="planner to time (default vi, value iteration)",
+    )
     p.add_argument("--plot", metavar="FILE.png", help="draw solve time and states against length")
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON object (goals as 0-based state indices)")
+    p.add_argument(
+        "--json", action="store_true", help="print one JSON object (goals as 0-based state indices)"
+    )
     p.set_defaults(run=_run)
 
 
@@ -46,8 +61,12 @@ def _run(args: argparse.Namespace) -> int:
     world = load_world(args.world)
     with progress(args.max_goals * args.repeats, "scaling study") as advance:
         result = scaling_study(
-            world, max_goals=args.max_goals, repeats=args.repeats, rng=args.seed,
-            method=args.method, callback=lambda info: advance(1),
+            world,
+            max_goals=args.max_goals,
+            repeats=args.repeats,
+            rng=args.seed,
+            method=args.method,
+            callback=lambda info: advance(1),
         )
     if plot_path is not None:
         from mdpkit import plot

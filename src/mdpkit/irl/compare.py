@@ -39,7 +39,7 @@ DEMOS_PER_STATE = 200
 
 
 def goal_states(mdp: MDP) -> list[int]:
-    """The stage-0 states of the grid's goal cells ``G`` (empty without a grid)."""
+    """Return the stage-0 states of the grid's goal cells ``G`` (empty without a grid)."""
     require_mdp(mdp)
     geo = mdp.geometry
     if geo is None:
@@ -51,8 +51,10 @@ def goal_states(mdp: MDP) -> list[int]:
 def match_policies(
     Q_true: Any, original: Any, recovered: Any, *, tol: float = TIE_TOL
 ) -> list[str]:
-    """Per state, ``"yes"`` (same action), ``"tie"`` (another action optimal for ``Q_true``
-    by the one tie rule :func:`~mdpkit.planning.kernels.policy_optimal`) or ``"no"``.
+    """Compare two policies state by state: ``"yes"``, ``"tie"`` or ``"no"``.
+
+    ``"yes"``: the same action; ``"tie"``: another action optimal for ``Q_true`` by the one
+    tie rule :func:`~mdpkit.planning.kernels.policy_optimal`; ``"no"``: neither.
 
     Parameters
     ----------
@@ -75,8 +77,9 @@ def match_policies(
     orig = np.asarray(original)
     rec = np.asarray(recovered)
     optimal = policy_optimal(np.asarray(Q_true, dtype=np.float64), rec, tol)
-    return ["yes" if rec[x] == orig[x] else "tie" if optimal[x] else "no"
-            for x in range(rec.shape[0])]
+    return [
+        "yes" if rec[x] == orig[x] else "tie" if optimal[x] else "no" for x in range(rec.shape[0])
+    ]
 
 
 @dataclass(frozen=True)
@@ -115,6 +118,7 @@ class IRLComparison:
     seconds: float = 0.0
 
     def __post_init__(self) -> None:
+        """Check the fields (or make the arrays read-only) once, at construction."""
         freeze(self)
 
     @property
@@ -132,12 +136,18 @@ def _recover(
     mdp: MDP, method: str, true: Solution, options: dict[str, Any]
 ) -> tuple[FloatArray, dict[str, Any]]:
     if method == "lp":
-        res = lp_irl_result(mdp, true.policy, l1=options["l1"], r_max=options["r_max"],
-                            r_min=options["r_min"])
+        res = lp_irl_result(
+            mdp, true.policy, l1=options["l1"], r_max=options["r_max"], r_min=options["r_min"]
+        )
         return res.r, {
-            "l1": res.l1, "r_max": res.r_max, "r_min": res.r_min,
-            "objective": res.objective, "F": res.F, "status": res.status,
-            "message": res.message, "n_constraints": res.n_constraints,
+            "l1": res.l1,
+            "r_max": res.r_max,
+            "r_min": res.r_min,
+            "objective": res.objective,
+            "F": res.F,
+            "status": res.status,
+            "message": res.message,
+            "n_constraints": res.n_constraints,
             "min_margin": float(res.margins.min()),
         }
     n_demos, eta, seed = options["n_demos"], options["eta"], options["rng"]
@@ -148,8 +158,13 @@ def _recover(
         info["alpha"] = DEFAULT_PSEUDO_COUNT
         return ml_irl(mdp, demos, eta), info
     fit = maxent_irl_result(mdp, demos, eta)
-    info.update(theta=fit.theta, log_likelihood=fit.log_likelihood,
-                iterations=fit.iterations, converged=fit.converged, message=fit.message)
+    info.update(
+        theta=fit.theta,
+        log_likelihood=fit.log_likelihood,
+        iterations=fit.iterations,
+        converged=fit.converged,
+        message=fit.message,
+    )
     return fit.r, info
 
 
@@ -206,8 +221,7 @@ def compare_irl(
     require_mdp(mdp)
     choice(method, "method", IRL_METHODS)
     true = solve(mdp)
-    options = {"l1": l1, "r_max": r_max, "r_min": r_min, "eta": eta, "n_demos": n_demos,
-               "rng": rng}
+    options = {"l1": l1, "r_max": r_max, "r_min": r_min, "eta": eta, "n_demos": n_demos, "rng": rng}
     r, details = _recover(mdp, method, true, options)
     recovered = solve(mdp.with_reward(r))
     return IRLComparison(

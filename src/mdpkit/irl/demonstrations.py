@@ -16,7 +16,7 @@ __all__ = ["boltzmann_policy", "sample_demonstrations", "as_demonstrations", "de
 
 
 def boltzmann_policy(Q: Any, eta: float) -> FloatArray:
-    r"""The softmax policy :math:`\pi(a \mid x) \propto \exp(\eta Q(x, a))`, shape ``(S, A)``.
+    r"""Return the softmax policy :math:`\pi(a \mid x) \propto \exp(\eta Q(x, a))`, ``(S, A)``.
 
     Computed as :math:`\exp(\eta (Q(x, a) - \max_b Q(x, b)))` normalised per row, so no
     exponent is positive and the largest term is 1: no overflow for any finite ``eta``, and
@@ -30,7 +30,7 @@ def boltzmann_policy(Q: Any, eta: float) -> FloatArray:
     if q.ndim != 2 or q.shape[1] == 0:
         raise ValidationError(f"Q must have shape (S, A), got {q.shape}")
     z = e * (q - q.max(axis=1, keepdims=True))
-    p = np.exp(z)
+    p: FloatArray = np.exp(z)
     p /= p.sum(axis=1, keepdims=True)
     return p
 

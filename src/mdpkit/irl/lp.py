@@ -113,6 +113,7 @@ class LPIRLResult:
     converged: bool = True
 
     def __post_init__(self) -> None:
+        """Check the fields (or make the arrays read-only) once, at construction."""
         freeze(self)
 
 
@@ -237,7 +238,9 @@ def lp_irl_result(
         warnings.warn(
             f"lp_irl returned the constant reward r = {r[0]:g}, under which every policy is "
             f"optimal: l1 = {lam:g} outweighs the margins (largest objective coefficient "
-            f"{float(f.max(initial=0.0)):.4g}); lower l1", ZeroRewardWarning, stacklevel=2,
+            f"{float(f.max(initial=0.0)):.4g}); lower l1",
+            ZeroRewardWarning,
+            stacklevel=2,
         )
     margins = np.zeros(S * A)
     margins[keep] = G @ r
@@ -268,7 +271,7 @@ def lp_irl(
     r_min: float = 0.0,
     max_entries: int = MAX_CONSTRAINT_ENTRIES,
 ) -> FloatArray:
-    r"""A state reward ``(S,)`` under which ``policy`` is optimal, by LP IRL (problem 13).
+    r"""Return a state reward ``(S,)`` under which ``policy`` is optimal, by LP IRL (problem 13).
 
     The reward of :func:`lp_irl_result` (see there for the LP, its cost and the parameters);
     plug it back with ``mdp.with_reward(r)``, which broadcasts it to every action.
@@ -284,6 +287,4 @@ def lp_irl(
     >>> r.shape, int(r.argmax())
     ((16,), 15)
     """
-    return lp_irl_result(
-        mdp, policy, l1=l1, r_max=r_max, r_min=r_min, max_entries=max_entries
-    ).r
+    return lp_irl_result(mdp, policy, l1=l1, r_max=r_max, r_min=r_min, max_entries=max_entries).r

@@ -111,6 +111,7 @@ class MaxEntIRLResult:
     method: str = "maxent_irl"
 
     def __post_init__(self) -> None:
+        """Check the fields (or make the arrays read-only) once, at construction."""
         freeze(self)
 
 
@@ -154,8 +155,9 @@ def _solve_soft(
         if residual < tol:
             converged = True
             break
-        info = Progress("soft_bellman", k, max_iter, residual,
-                        seconds=time.perf_counter() - begin, value=V_new)
+        info = Progress(
+            "soft_bellman", k, max_iter, residual, seconds=time.perf_counter() - begin, value=V_new
+        )
         if notify(callback, info):
             break
         pi = np.exp(log_pi)
@@ -237,12 +239,20 @@ def soft_bellman(
     start = None if V0 is None else finite_array(V0, "V0", (S,))
     steps = integer(max_iter, "max_iter")
     V, Q, log_pi, converged = _solve_soft(
-        mdp, R, e, start, tol=positive(tol, "tol"), max_iter=steps,
+        mdp,
+        R,
+        e,
+        start,
+        tol=positive(tol, "tol"),
+        max_iter=steps,
         callback=check_callback(callback),
     )
     if not converged:
-        warn_not_converged("soft_bellman", f"stopped after at most max_iter={steps} steps "
-                           f"before the change of V fell below tol={tol:g}")
+        warn_not_converged(
+            "soft_bellman",
+            f"stopped after at most max_iter={steps} steps "
+            f"before the change of V fell below tol={tol:g}",
+        )
     pi = np.exp(log_pi)
     return V, Q, pi / pi.sum(axis=1, keepdims=True)
 
@@ -369,37 +379,47 @@ def maxent_irl_result(
     state: dict[str, Any] = {"V": None, "evals": 0, "unconverged": 0, "iterations": 0}
 
     def fun(theta: FloatArray) -> tuple[float, FloatArray]:
-        value, grad, state["V"], ok = _objective(mdp, theta, Phi=Phi, N=N, eta=e, l2=weight,
-                                                 V0=state["V"])
+        value, grad, state["V"], ok = _objective(
+            mdp, theta, Phi=Phi, N=N, eta=e, l2=weight, V0=state["V"]
+        )
         state["evals"] += 1
         state["unconverged"] += not ok
         return value, grad
 
     def progress(intermediate_result: OptimizeResult) -> None:
         state["iterations"] += 1
-        info = Progress("maxent_irl", state["iterations"], steps,
-                        float(intermediate_result.fun), seconds=time.perf_counter() - start,
-                        value=np.asarray(intermediate_result.x))
+        info = Progress(
+            "maxent_irl",
+            state["iterations"],
+            steps,
+            float(intermediate_result.fun),
+            seconds=time.perf_counter() - start,
+            value=np.asarray(intermediate_result.x),
+        )
         if notify(callback, info):
             raise StopIteration
 
     opt = minimize(
-        fun, np.zeros(Phi.shape[1]), jac=True, method="L-BFGS-B",
+        fun,
+        np.zeros(Phi.shape[1]),
+        jac=True,
+        method="L-BFGS-B",
         options={"gtol": gtol, "maxiter": steps},
         callback=None if callback is None else progress,
     )
     theta = np.asarray(opt.x, dtype=np.float64)
     R = (Phi @ theta).reshape(mdp.n_states, mdp.n_actions)
-    V, _, log_pi, ok = _solve_soft(mdp, R, e, state["V"], tol=_SOFT_TOL,
-                                   max_iter=_SOFT_MAX_ITER)
+    V, _, log_pi, ok = _solve_soft(mdp, R, e, state["V"], tol=_SOFT_TOL, max_iter=_SOFT_MAX_ITER)
     state["unconverged"] += not ok
     pi = np.exp(log_pi)
     pi /= pi.sum(axis=1, keepdims=True)
     message = str(opt.message)
     if state["unconverged"]:
-        message += (f"; the inner soft Bellman solve stopped at its step limit "
-                    f"({_SOFT_MAX_ITER}) in {state['unconverged']} of "
-                    f"{state['evals'] + 1} solves")
+        message += (
+            f"; the inner soft Bellman solve stopped at its step limit "
+            f"({_SOFT_MAX_ITER}) in {state['unconverged']} of "
+            f"{state['evals'] + 1} solves"
+        )
     converged = bool(opt.success) and not state["unconverged"]
     if not converged:
         warn_not_converged("maxent_irl", f"L-BFGS-B stopped: {message}")
@@ -428,7 +448,7 @@ def maxent_irl(
     max_iter: int = 500,
     callback: Callable[[Progress], Any] | None = None,
 ) -> FloatArray:
-    r"""The maximum-entropy IRL reward ``(S, A)`` (see :func:`maxent_irl_result`).
+    r"""Return the maximum-entropy IRL reward ``(S, A)`` (see :func:`maxent_irl_result`).
 
     Examples
     --------
@@ -439,6 +459,12 @@ def maxent_irl(
     ((16, 5), 15)
     """
     return maxent_irl_result(
-        mdp, demos, eta, features=features, l2=l2, tol=tol, max_iter=max_iter,
+        mdp,
+        demos,
+        eta,
+        features=features,
+        l2=l2,
+        tol=tol,
+        max_iter=max_iter,
         callback=callback,
     ).r

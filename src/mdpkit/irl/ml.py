@@ -19,7 +19,7 @@ DEFAULT_PSEUDO_COUNT = 1.0
 
 
 def ml_q(mdp: MDP, demos: Any, eta: float, *, alpha: float = DEFAULT_PSEUDO_COUNT) -> FloatArray:
-    r"""The handout's :math:`Q_{ML}(x, a) = \log(N(x, a) + \alpha) / \eta`, shape ``(S, A)``.
+    r"""Return the handout's :math:`Q_{ML}(x, a) = \log(N(x, a) + \alpha) / \eta`, shape ``(S, A)``.
 
     The softmax of :math:`\eta Q_{ML}` is the smoothed empirical policy
     :math:`(N(x, a) + \alpha) / (N(x) + A\alpha)`, the posterior mean of the demonstrator's
@@ -34,9 +34,7 @@ def ml_q(mdp: MDP, demos: Any, eta: float, *, alpha: float = DEFAULT_PSEUDO_COUN
     return np.log(demo_counts(mdp, demos) + a) / e
 
 
-def ml_irl(
-    mdp: MDP, demos: Any, eta: float, *, alpha: float = DEFAULT_PSEUDO_COUNT
-) -> FloatArray:
+def ml_irl(mdp: MDP, demos: Any, eta: float, *, alpha: float = DEFAULT_PSEUDO_COUNT) -> FloatArray:
     r"""Maximum-likelihood reward ``(S, A)`` from demonstrations, in closed form.
 
     .. math::
@@ -78,4 +76,5 @@ def ml_irl(
     require_mdp(mdp)
     Q = ml_q(mdp, demos, eta, alpha=alpha)
     future = (mdp.P @ Q.max(axis=1)).reshape(mdp.n_states, mdp.n_actions)
-    return Q - mdp.gamma * future
+    r: FloatArray = Q - mdp.gamma * future
+    return r

@@ -52,7 +52,7 @@ _NEVER = np.iinfo(np.int64).max
 
 
 def kernels() -> ModuleType:
-    """The numba kernels; importing them (and numba) waits until a learner first runs."""
+    """Return the numba kernels; importing them (and numba) waits until a learner first runs."""
     from mdpkit.learning import _kernels
 
     return _kernels
@@ -101,7 +101,7 @@ class Run:
         return self.state_visits, self.pair_visits
 
     def walker(self, mode: int, eps: float, pol_cdf: FloatArray) -> tuple[Any, ...]:
-        """The kernels' ``walker = (cur, episode, start_cdf, mode, eps, pol_cdf)``."""
+        """Return the kernels' ``walker = (cur, episode, start_cdf, mode, eps, pol_cdf)``."""
         return self.cur, self.episode, self.start_cdf, mode, eps, pol_cdf
 
 
@@ -140,7 +140,7 @@ def prepare(
 
 
 def episode(value: Any) -> int:
-    """The episode length as an int (``None``: never restart)."""
+    """Return the episode length as an int (``None``: never restart)."""
     if value is None:
         return int(_NEVER)
     return integer(value, "episode_length")
@@ -151,7 +151,8 @@ def start_cdf(mdp: MDP, start: Any) -> FloatArray:
     if start is None:
         return np.zeros(0)
     p = probability_vector(start, "start", mdp.n_states)
-    return _cdf_rows(p[None, :])[0]
+    out: FloatArray = _cdf_rows(p[None, :])[0]
+    return out
 
 
 def _cdf_rows(p: FloatArray) -> FloatArray:
@@ -230,14 +231,14 @@ def checkpoint_counts(spec: Any, n_steps: int) -> IntArray:
 
 
 def initial(value: Any, shape: tuple[int, ...], name: str) -> FloatArray:
-    """The initial estimate: zeros, or a finite float64 copy of ``value`` of ``shape``."""
+    """Return the initial estimate: zeros, or a finite float64 copy of ``value`` of ``shape``."""
     if value is None:
         return np.zeros(shape)
     return np.ascontiguousarray(finite_array(value, name, shape))
 
 
 def reference(value: Any, shapes: tuple[tuple[int, ...], ...]) -> FloatArray | None:
-    """The exact answer the history compares with, of one of ``shapes``, or None."""
+    """Return the exact answer the history compares with, of one of ``shapes``, or None."""
     if value is None:
         return None
     arr = finite_array(value, "reference")
@@ -326,7 +327,7 @@ def estimate(
     P: sp.csr_array | None = None,
     r: FloatArray | None = None,
 ) -> Estimate:
-    """The :class:`Estimate` of a finished run.
+    """Return the :class:`Estimate` of a finished run.
 
     ``curve`` is ``(errors, snapshots, p_row_error)`` as recorded at the checkpoints and
     ``timing`` is what :func:`run_blocks` returned. With ``Q``, ``V = max_a Q`` and the
@@ -334,8 +335,6 @@ def estimate(
     ``n_steps`` samples keeps the checkpoints it reached, has ``converged=False`` and warns.
     """
     seconds, done = timing
-    if V is None and Q is None:
-        raise TypeError("estimate() needs V or Q")
     m = run.model
     points = run.points
     kept = int(np.searchsorted(points, done, side="right"))
@@ -344,6 +343,8 @@ def estimate(
     if Q is not None:
         V = Q.max(axis=1)
         policy = greedy(Q)
+    if V is None:
+        raise TypeError("estimate() needs V or Q")
     finished = done >= run.n_steps
     if finished:
         message = f"processed all {done} samples"

@@ -1,3 +1,4 @@
+# mypy: allow-untyped-defs
 """Numba kernels: the per-sample loops of every learner, compiled once and cached on disk.
 
 Each kernel advances one walker over a block of pre-drawn uniforms ``u`` of shape ``(n, 3)``
@@ -97,8 +98,10 @@ def _row_max(Q, y):
 
 @njit(cache=True, inline="always")
 def _walk(model, walker, Q, u, i, x, left):
-    """One walker step on uniforms ``u[i]``: restart when the episode is over, choose the
-    action, and find the CSR position ``p`` of the sampled successor.
+    """Take one walker step on uniforms ``u[i]``.
+
+    Restart when the episode is over, choose the action, and find the CSR position ``p`` of
+    the sampled successor.
 
     Returns ``(x, a, k, p, left, fresh)`` with ``k = x*A + a`` and ``left`` already counted down.
     """
@@ -144,8 +147,11 @@ def sample_block(model, block, walker, out):
 
 @njit(cache=True)
 def td0_block(model, V, counters, block, walker, step):
-    """TD(0), eq. 7, over one block; ``step = (by, scale, omega, offset)`` with ``by`` 0 =
-    global count, 1 = per state; ``counters = (state_visits, pair_visits)``."""
+    """TD(0), eq. 7, over one block.
+
+    ``step = (by, scale, omega, offset)`` with ``by`` 0 = global count, 1 = per state;
+    ``counters = (state_visits, pair_visits)``.
+    """
     _, indices, _, r, gamma = model
     state_visits, pair_visits = counters
     u, t0 = block

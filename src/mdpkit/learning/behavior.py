@@ -28,4 +28,5 @@ class EpsilonGreedy:
     epsilon: float = 0.1
 
     def __post_init__(self) -> None:
+        """Check the fields (or make the arrays read-only) once, at construction."""
         object.__setattr__(self, "epsilon", probability(self.epsilon, "epsilon"))

@@ -1,4 +1,4 @@
-"""A learner judged against the exact answer: the errors and policy agreement of ``mdpkit learn``."""
+"""A learner judged against the exact answer: errors and policy agreement (``mdpkit learn``)."""
 
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ _TD = ("td0", "td_lambda")
 
 @dataclass(frozen=True)
 class LearningComparison:
-    """A learner's estimate beside the exact answer. Arrays are read-only.
+    r"""A learner's estimate beside the exact answer. Arrays are read-only.
 
     Attributes
     ----------
@@ -70,6 +70,7 @@ class LearningComparison:
     tie_tol: float = TIE_TOL
 
     def __post_init__(self) -> None:
+        """Check the fields (or make the arrays read-only) once, at construction."""
         freeze(self)
 
     @property
@@ -132,8 +133,14 @@ def compare_with_exact(
     is_td = method in _TD
     V_exact = evaluate_policy(mdp, exact.policy) if is_td else exact.V
     head = (mdp, exact.policy) if is_td else (mdp,)
-    est = LEARNERS[method](*head, n_steps=n_steps, rng=rng, callback=callback,
-                           reference=V_exact if is_td else exact.Q, **options)
+    est = LEARNERS[method](
+        *head,
+        n_steps=n_steps,
+        rng=rng,
+        callback=callback,
+        reference=V_exact if is_td else exact.Q,
+        **options,
+    )
     Q_learned = q_from_v(mdp, est.V) if est.Q is None else est.Q
     policy = greedy(Q_learned)
     return LearningComparison(

@@ -101,8 +101,14 @@ def q_learning(
     >>> bool(abs(est.Q - policy_iteration(m).Q).max() < 0.05)
     True
     """
-    run = prepare(mdp, "q_learning", n_steps=n_steps, episode_length=episode_length,
-                  start=start, checkpoints=checkpoints)
+    run = prepare(
+        mdp,
+        "q_learning",
+        n_steps=n_steps,
+        episode_length=episode_length,
+        start=start,
+        checkpoints=checkpoints,
+    )
     m, kern = run.model, run.kernels
     mode, eps, pol_cdf = check_behavior(mdp, behavior)
     by, sched = check_step_size(step_size, rescaled_linear(mdp.gamma, by="pair"), COUNTERS)

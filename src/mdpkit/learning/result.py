@@ -35,15 +35,17 @@ class History:
     p_row_error: FloatArray | None = None
 
     def __post_init__(self) -> None:
+        """Check the fields (or make the arrays read-only) once, at construction."""
         freeze(self)
 
     def __len__(self) -> int:
+        """Return the number of entries."""
         return int(self.steps.shape[0])
 
 
 @dataclass(frozen=True)
 class Estimate:
-    """What a learner returns. Fields that do not apply to an algorithm are ``None``.
+    r"""What a learner returns. Fields that do not apply to an algorithm are ``None``.
 
     It follows the result protocol (:class:`mdpkit.Result`): ``method``, ``converged``,
     ``message``, ``iterations``, ``seconds``. Every array is read-only.
@@ -97,6 +99,7 @@ class Estimate:
     iterations: int = 0
 
     def __post_init__(self) -> None:
+        """Check the fields (or make the arrays read-only) once, at construction."""
         freeze(self)
         if self.P is not None:
             for a in (self.P.data, self.P.indices, self.P.indptr):
@@ -135,7 +138,9 @@ class Transitions:
     restart: BoolArray
 
     def __post_init__(self) -> None:
+        """Check the fields (or make the arrays read-only) once, at construction."""
         freeze(self)
 
     def __len__(self) -> int:
+        """Return the number of entries."""
         return int(self.x.shape[0])

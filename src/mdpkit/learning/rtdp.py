@@ -92,8 +92,14 @@ def rtdp(
     True
     >>> learned = MDP(est.P, est.r, m.gamma)   # the estimated model is a valid MDP
     """
-    run = prepare(mdp, "rtdp", n_steps=n_steps, episode_length=episode_length, start=start,
-                  checkpoints=checkpoints)
+    run = prepare(
+        mdp,
+        "rtdp",
+        n_steps=n_steps,
+        episode_length=episode_length,
+        start=start,
+        checkpoints=checkpoints,
+    )
     m, kern = run.model, run.kernels
     mode, eps, pol_cdf = check_behavior(mdp, behavior)
     Q = initial(Q0, (m.S, m.A), "Q0")
@@ -120,7 +126,7 @@ def rtdp(
 
 
 def estimated_P(model: Model, counts: FloatArray, pair_visits: np.ndarray) -> sp.csr_array:
-    """:math:`\\hat P` as CSR ``(S*A, S)``: ``C / N`` on visited rows, a self-loop elsewhere."""
+    r"""Return :math:`\hat P` as CSR ``(S*A, S)``: ``C / N`` on visited rows, else a self-loop."""
     S, A = model.S, model.A
     n_rows = S * A
     row_of = np.repeat(np.arange(n_rows), np.diff(model.indptr))

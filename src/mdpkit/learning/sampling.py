@@ -40,8 +40,15 @@ def sample_transitions(
     >>> tr.restart.tolist()
     [True, False, True, False, True]
     """
-    run = prepare(mdp, "sample_transitions", n_steps=n_steps, episode_length=episode_length,
-                  start=start, checkpoints=1, discounted=False)
+    run = prepare(
+        mdp,
+        "sample_transitions",
+        n_steps=n_steps,
+        episode_length=episode_length,
+        start=start,
+        checkpoints=1,
+        discounted=False,
+    )
     kern, n = run.kernels, run.n_steps
     mode, _, pol_cdf = check_behavior(mdp, policy)
     model, walker = run.arrays, run.walker(mode, 1.0, pol_cdf)

@@ -61,6 +61,7 @@ class StepSize:
     by: str = "pair"
 
     def __post_init__(self) -> None:
+        """Check the fields (or make the arrays read-only) once, at construction."""
         scale = real(self.scale, "step size scale", low=0.0, high=1.0, low_open=True)
         object.__setattr__(self, "scale", scale)
         object.__setattr__(self, "omega", probability(self.omega, "step size omega"))
@@ -68,35 +69,38 @@ class StepSize:
         choice(self.by, "step size by", COUNTERS)
 
     def __call__(self, n: ArrayLike) -> FloatArray:
-        """:math:`\\alpha(n)` for visit counts ``n >= 1`` (array in, array out)."""
+        r"""Return :math:`\alpha(n)` for visit counts ``n >= 1`` (array in, array out)."""
         counts = np.asarray(n, dtype=np.float64)
         if np.any(counts < 1):
             raise ValidationError("step size is defined for visit counts n >= 1")
         return self.scale * ((1.0 + self.offset) / (counts + self.offset)) ** self.omega
 
     def with_counter(self, by: str) -> StepSize:
-        """The same schedule counting ``by`` instead."""
+        """Return the same schedule counting ``by`` instead."""
         return StepSize(self.scale, self.omega, self.offset, by)
 
 
 def constant(alpha: float, *, by: str = "global") -> StepSize:
-    """The constant step ``alpha`` in ``(0, 1]``."""
+    """Return the constant step ``alpha`` in ``(0, 1]``."""
     return StepSize(scale=alpha, omega=0.0, offset=0.0, by=by)
 
 
 def harmonic(*, by: str = "pair") -> StepSize:
-    """:math:`\\alpha = 1/n`: the running sample mean (eq. 6)."""
+    r"""Return :math:`\alpha = 1/n`: the running sample mean (eq. 6)."""
     return StepSize(scale=1.0, omega=1.0, offset=0.0, by=by)
 
 
 def polynomial(
     omega: float, *, scale: float = 1.0, offset: float = 0.0, by: str = "pair"
 ) -> StepSize:
-    """:math:`\\alpha = c\\,((1 + n_0)/(n + n_0))^{\\omega}`; converges for ``1/2 < omega <= 1``."""
+    r"""Return :math:`\alpha = c\,((1 + n_0)/(n + n_0))^{\omega}`.
+
+    It converges for ``1/2 < omega <= 1``.
+    """
     return StepSize(scale=scale, omega=omega, offset=offset, by=by)
 
 
 def rescaled_linear(gamma: float, *, by: str = "pair") -> StepSize:
-    r""":math:`\alpha = 1 / (1 + (1 - \gamma)(n - 1))`, the default for discount ``gamma``."""
+    r"""Return :math:`\alpha = 1 / (1 + (1 - \gamma)(n - 1))`, the default for ``gamma``."""
     g = real(gamma, "gamma", low=0.0, high=1.0, high_open=True)
     return StepSize(scale=1.0, omega=1.0, offset=g / (1.0 - g), by=by)

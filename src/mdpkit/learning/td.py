@@ -100,9 +100,21 @@ def td0(
     >>> bool(abs(est.V - sol.V).max() < 0.1)
     True
     """
-    return _td(mdp, policy, lam=None, trace_tol=0.0, n_steps=n_steps, rng=rng,
-               step_size=step_size, episode_length=episode_length, start=start, V0=V0,
-               reference=reference, checkpoints=checkpoints, callback=callback)
+    return _td(
+        mdp,
+        policy,
+        lam=None,
+        trace_tol=0.0,
+        n_steps=n_steps,
+        rng=rng,
+        step_size=step_size,
+        episode_length=episode_length,
+        start=start,
+        V0=V0,
+        reference=reference,
+        checkpoints=checkpoints,
+        callback=callback,
+    )
 
 
 def td_lambda(
@@ -157,9 +169,21 @@ def td_lambda(
     """
     lam_v = probability(lam, "lam")
     tol = probability(trace_tol, "trace_tol")
-    return _td(mdp, policy, lam=lam_v, trace_tol=tol, n_steps=n_steps, rng=rng,
-               step_size=step_size, episode_length=episode_length, start=start, V0=V0,
-               reference=reference, checkpoints=checkpoints, callback=callback)
+    return _td(
+        mdp,
+        policy,
+        lam=lam_v,
+        trace_tol=tol,
+        n_steps=n_steps,
+        rng=rng,
+        step_size=step_size,
+        episode_length=episode_length,
+        start=start,
+        V0=V0,
+        reference=reference,
+        checkpoints=checkpoints,
+        callback=callback,
+    )
 
 
 def _td(
@@ -179,8 +203,14 @@ def _td(
     callback: Callable[[Progress], Any] | None,
 ) -> Estimate:
     """TD(0) (``lam=None``) or TD(lambda): the shared set-up, the compiled loop, the result."""
-    run = prepare(mdp, "td0" if lam is None else "td_lambda", n_steps=n_steps,
-                  episode_length=episode_length, start=start, checkpoints=checkpoints)
+    run = prepare(
+        mdp,
+        "td0" if lam is None else "td_lambda",
+        n_steps=n_steps,
+        episode_length=episode_length,
+        start=start,
+        checkpoints=checkpoints,
+    )
     kern = run.kernels
     S = run.model.S
     pol_cdf = policy_cdf(mdp, policy)
@@ -191,11 +221,19 @@ def _td(
     walker = run.walker(1, 1.0, pol_cdf)
     step = (by, sched.scale, sched.omega, sched.offset)
     if lam is None:
+
         def advance(u: FloatArray, t0: int) -> None:
             kern.td0_block(model, V, counters, (u, t0), walker, step)
     else:
-        trace = (lam, trace_tol, np.zeros(S), np.zeros(S, dtype=np.int64),
-                 np.zeros(S, dtype=np.bool_), np.zeros(1, dtype=np.int64), np.zeros(S))
+        trace = (
+            lam,
+            trace_tol,
+            np.zeros(S),
+            np.zeros(S, dtype=np.int64),
+            np.zeros(S, dtype=np.bool_),
+            np.zeros(1, dtype=np.int64),
+            np.zeros(S),
+        )
 
         def advance(u: FloatArray, t0: int) -> None:
             kern.td_lambda_block(model, V, trace, counters, (u, t0), walker, step)
