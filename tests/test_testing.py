@@ -55,9 +55,9 @@ def test_a_broken_pomdp_is_caught():
     with pytest.raises(AssertionError, match="1 observation labels for 2 observations"):
         check_pomdp(p)
     q = worlds.lab_pomdp()
-    O = np.array(q.O)
-    O[0, 0] = [0.5, 0.6]
-    object.__setattr__(q, "O", O)
+    obs = np.array(q.O)
+    obs[0, 0] = [0.5, 0.6]
+    object.__setattr__(q, "O", obs)
     with pytest.raises(AssertionError, match="a row of O does not sum to 1"):
         check_pomdp(q)
 

@@ -7,7 +7,7 @@ import pytest
 from scipy.optimize import OptimizeResult, linprog
 
 import mdpkit
-from mdpkit import MDPKitError, SolverError, lp_irl, lp_irl_result, worlds
+from mdpkit import MDPKitError, SolverError, lp_irl, lp_irl_result, policy_iteration, worlds
 from mdpkit.irl import ZeroRewardWarning
 from mdpkit.irl import lp as lp_module
 from mdpkit.irl.lp import DEFAULT_L1
@@ -220,3 +220,28 @@ def test_bad_model():
         lp_irl("deterministic", np.zeros(16, dtype=int))
     with pytest.raises(MDPKitError, match="gamma = 1 is not supported by lp_irl"):
         lp_irl(worlds.lab("deterministic").with_gamma(1.0), np.zeros(16, dtype=int))
+
+
+def test_result_protocol_and_read_only_arrays():
+    m = worlds.lab("deterministic")
+    res = lp_irl_result(m, policy_iteration(m).policy)
+    assert isinstance(res, mdpkit.Result)
+    assert (res.method, res.converged, res.status) == ("lp_irl", True, 0)
+    assert res.iterations >= 0 and res.seconds > 0 and res.message
+    for arr in (res.r, res.margins, res.V):
+        assert not arr.flags.writeable
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"l1": "0.1"}, "l1 must be a real number, got '0.1'"),
+        ({"r_max": 0.0}, "r_max must be a finite number > 0, got 0.0"),
+        ({"r_min": float("nan")}, "r_min must be a finite number < 1, got nan"),
+        ({"max_entries": 1.5}, "max_entries must be an integer >= 1, got 1.5"),
+    ],
+)
+def test_options_go_through_the_validation_module(kwargs, match):
+    m = worlds.lab("deterministic")
+    with pytest.raises(MDPKitError, match=match):
+        lp_irl_result(m, np.zeros(16, dtype=int), **kwargs)

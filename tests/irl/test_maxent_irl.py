@@ -9,6 +9,7 @@ from scipy.special import logsumexp
 import mdpkit
 from mdpkit import ConvergenceWarning, MDPKitError, maxent_irl, maxent_irl_result, worlds
 from mdpkit import sample_demonstrations as demos_of
+from mdpkit.irl import maxent as maxent_module
 from mdpkit.irl import soft_bellman
 from mdpkit.irl.maxent import _features, _objective
 
@@ -167,3 +168,63 @@ def test_bad_soft_bellman_input(solved):
         soft_bellman(mdp.with_gamma(1.0), mdp.r, 1.0)
     with pytest.raises(MDPKitError, match="mdp must be an mdpkit.MDP"):
         maxent_irl(None, ([0], [0]), 1.0)
+
+
+def test_result_protocol_and_read_only_arrays(solved, fits):
+    _, res = fits["deterministic", 10.0]
+    assert isinstance(res, mdpkit.Result) and res.method == "maxent_irl" and res.converged
+    for arr in (res.r, res.theta, res.policy, res.V):
+        assert not arr.flags.writeable
+
+
+def test_a_soft_bellman_step_limit_inside_maxent_is_visible(solved, monkeypatch):
+    """Issue 12: the inner soft-Bellman solve stopped at its step limit silently."""
+    mdp, sol = solved["stochastic"]
+    demos = demos_of(mdp, 160, 10.0, 1, Q=sol.Q)
+    monkeypatch.setattr(maxent_module, "_SOFT_MAX_ITER", 1)
+    with pytest.warns(ConvergenceWarning) as record:
+        res = maxent_irl_result(mdp, demos, 10.0, max_iter=5)
+    assert len(record) == 1
+    assert "inner soft Bellman solve stopped at its step limit (1)" in str(record[0].message)
+    assert res.converged is False and "step limit" in res.message
+
+
+def test_soft_bellman_callback_and_its_stop(solved):
+    mdp, _ = solved["soft_obstacle"]
+    seen = []
+    soft_bellman(mdp, mdp.r, 5.0, callback=seen.append)
+    assert seen and all(info.method == "soft_bellman" for info in seen)
+    residuals = [info.residual for info in seen]
+    assert all(r >= 1e-10 for r in residuals) and residuals[-1] < residuals[0]
+    assert [info.iteration for info in seen] == list(range(1, len(seen) + 1))
+    with pytest.warns(ConvergenceWarning, match="soft_bellman: stopped"):
+        soft_bellman(mdp, mdp.r, 5.0, callback=lambda info: True)
+    with pytest.warns(ConvergenceWarning, match="soft_bellman: stopped"):
+        soft_bellman(mdp, mdp.r, 5.0, max_iter=1)
+
+
+def test_maxent_callback_sees_every_iteration_and_can_stop(solved):
+    mdp, sol = solved["deterministic"]
+    demos = demos_of(mdp, 160, 10.0, 1, Q=sol.Q)
+    seen = []
+    res = maxent_irl_result(mdp, demos, 10.0, callback=seen.append)
+    assert [info.iteration for info in seen] == list(range(1, res.iterations + 1))
+    assert all(info.value.shape == (16,) and info.total == 500 for info in seen)
+    with pytest.warns(ConvergenceWarning, match="maxent_irl"):
+        stopped = maxent_irl_result(mdp, demos, 10.0, callback=lambda info: info.iteration == 2)
+    assert not stopped.converged and stopped.iterations == 2
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"V0": np.full(16, np.nan)}, r"V0\[0\] is nan"),
+        ({"tol": 0.0}, "tol must be a finite number > 0"),
+        ({"max_iter": 0}, "max_iter must be an integer >= 1"),
+        ({"callback": 1}, "callback must be callable"),
+    ],
+)
+def test_bad_soft_bellman_options(solved, kwargs, match):
+    mdp, _ = solved["deterministic"]
+    with pytest.raises(MDPKitError, match=match):
+        soft_bellman(mdp, mdp.r, 1.0, **kwargs)
