@@ -99,7 +99,7 @@ def test_mdp_env_follows_the_model_and_the_seed():
         env3.reset()
         counts[env3.step(0)[0]] += 1
     np.testing.assert_allclose(counts / 20_000, m.dense_P()[5, 0], atol=0.01)
-    with pytest.raises(MDPKitError, match="action 7 out of range"):
+    with pytest.raises(MDPKitError, match="action must be an integer in 0..4, got 7"):
         env.step(7)
     with pytest.raises(MDPKitError, match="start sums to 16, expected 1"):
         MDPEnv(m, start=np.ones(16))

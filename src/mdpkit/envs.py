@@ -91,9 +91,8 @@ class MDPEnv(_Base):  # type: ignore[misc]  # gymnasium.Env, or object without i
 
     def step(self, action: Any) -> tuple[int, float, bool, bool, dict[str, Any]]:
         """Sample ``y ~ P[x, action, :]``; return ``(y, reward, terminated, truncated, {})``."""
-        if not self.action_space.contains(action):
-            raise ValidationError(f"action {action!r} out of range 0..{self.mdp.n_actions - 1}")
-        y, reward = self.mdp.step(self._state, int(action), self.np_random)
+        a = integer(action, "action", minimum=0, maximum=self.mdp.n_actions - 1)
+        y, reward = self.mdp.step(self._state, a, self.np_random)
         self._state = y
         self._t += 1
         terminated = bool(self._terminal[y])
