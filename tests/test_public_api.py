@@ -45,6 +45,8 @@ NOT_WALKED = {
     "ExactSolution": "a result solve_pomdp_exact builds",
     "PomdpEvaluation": "a result evaluate_pomdp_policy builds",
     "PomdpSolution": "a result solve_pomdp builds",
+    "POMDPEvaluation": "a result evaluate_pomdp_policy builds",
+    "POMDPSolution": "a result solve_pomdp builds",
     "AlphaVectorPolicy": "a rule the POMDP solvers build",
     "Grid": "geometry the world builders attach",
     "MDPKitError": "an exception",
@@ -169,6 +171,8 @@ RECIPES: dict[str, Recipe] = {
     "value_iteration": Recipe(lambda: ((_world(),), {})),
     "policy_iteration": Recipe(lambda: ((_world(),), {})),
     "solve": Recipe(lambda: ((_world(),), {})),
+    "relative_value_iteration": Recipe(lambda: ((_world(),), {})),
+    "finite_horizon": Recipe(lambda: ((_world(), 3), {})),
     # learning
     "td0": Recipe(lambda: ((_world(), _policy()), {"n_steps": 100, "rng": 0})),
     "td_lambda": Recipe(lambda: ((_world(), _policy()), {"lam": 0.5, "n_steps": 100, "rng": 0})),
@@ -199,6 +203,8 @@ RECIPES: dict[str, Recipe] = {
     "grid": Recipe(lambda: ((["..G"],), {}), model="layout"),
     "sequential": Recipe(lambda: ((_world(), [3]), {})),
     "goal_sensor_pomdp": Recipe(lambda: ((_world(),), {})),
+    "tag": Recipe(lambda: ((), {})),
+    "rocksample": Recipe(lambda: ((4, 2), {})),
     # io
     "format_mdp": Recipe(lambda: ((_world(),), {})),
     "format_pomdp": Recipe(lambda: ((_pomdp(),), {})),
@@ -210,6 +216,10 @@ RECIPES: dict[str, Recipe] = {
     "parse_mdp": Recipe(lambda: ((io.format_mdp(_world()),), {}), model="text"),
     "parse_pomdp": Recipe(lambda: ((io.format_pomdp(_pomdp()),), {}), model="text"),
     "save": Recipe(lambda: ((_world(), "out.npz"), {})),
+    "save_sharded": Recipe(lambda: ((_world(), "shards", 2), {})),
+    "from_mdptoolbox": Recipe(
+        lambda: ((np.stack([np.eye(2), np.eye(2)[::-1]]), np.zeros((2, 2)), 0.9), {}), model="P"
+    ),
     "write_mdp": Recipe(lambda: ((_world(), "out.MDP"), {})),
     "write_pomdp": Recipe(lambda: ((_pomdp(), "out.POMDP"), {})),
     # plot
@@ -268,13 +278,39 @@ def _key(ns: str, name: str) -> str:
     return "save_figure" if (ns, name) == ("plot", "save") else name
 
 
+def _skipped(obj: Any) -> bool:
+    """Exceptions and warnings take a message, not user input: nothing to walk."""
+    return inspect.isclass(obj) and issubclass(obj, BaseException)
+
+
+def _recipe(ns: str, name: str, obj: Any) -> Recipe | None:
+    """The recipe of a public callable; a function whose only required argument is the model
+    gets one built from its signature (so new planners are walked without a new entry)."""
+    key = _key(ns, name)
+    if key in RECIPES:
+        return RECIPES[key]
+    try:
+        params = list(inspect.signature(obj).parameters.values())
+    except (TypeError, ValueError):
+        return None
+    required = [
+        p
+        for p in params
+        if p.default is inspect.Parameter.empty and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+    ]
+    models = {"mdp": _world, "pomdp": _pomdp}
+    if len(required) == 1 and required[0].name in models:
+        make = models[required[0].name]
+        return Recipe(lambda: ((make(),), {}))
+    return None
+
+
 def _cases() -> list[Any]:
     cases = []
     for ns, name, obj in _public():
-        key = _key(ns, name)
-        if key in NOT_WALKED or key not in RECIPES:
+        recipe = _recipe(ns, name, obj)
+        if _key(ns, name) in NOT_WALKED or _skipped(obj) or recipe is None:
             continue
-        recipe = RECIPES[key]
         try:
             params = inspect.signature(obj).parameters
         except (TypeError, ValueError):
@@ -323,7 +359,9 @@ def _obj(ns: str, name: str) -> Any:
 
 def _call(ns: str, name: str, arg: str, value: Any) -> Any:
     obj = _obj(ns, name)
-    args, kwargs = RECIPES[_key(ns, name)].make()
+    recipe = _recipe(ns, name, obj)
+    assert recipe is not None
+    args, kwargs = recipe.make()
     bound = inspect.signature(obj).bind_partial(*args, **kwargs)
     bound.arguments[arg] = value
     return obj(*bound.args, **bound.kwargs)
@@ -347,7 +385,9 @@ def test_recipes_are_valid_calls(ns, name, tmp_path, monkeypatch):
         pytest.skip("the recipe names a missing file; the garbage is the path itself")
     monkeypatch.chdir(tmp_path)
     obj = _obj(ns, name)
-    args, kwargs = RECIPES[_key(ns, name)].make()
+    recipe = _recipe(ns, name, obj)
+    assert recipe is not None
+    args, kwargs = recipe.make()
     obj(*args, **kwargs)
 
 
