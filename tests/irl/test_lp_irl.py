@@ -7,7 +7,7 @@ import pytest
 from scipy.optimize import OptimizeResult, linprog
 
 import mdpkit
-from mdpkit import MDPKitError, SolverError, lp_irl, lp_irl_result, worlds
+from mdpkit import MDPKitError, SolverError, lp_irl, lp_irl_result, policy_iteration, worlds
 from mdpkit.irl import ZeroRewardWarning
 from mdpkit.irl import lp as lp_module
 from mdpkit.irl.lp import DEFAULT_L1
@@ -84,8 +84,9 @@ def test_constraints_hold_and_objective_is_recomputed(solved, lab_world, l1):
     F = float(margins.sum())
     assert res.F == pytest.approx(F, abs=1e-8)
     assert res.objective == pytest.approx(F - l1 * np.abs(res.r).sum(), abs=1e-7)
-    V = np.linalg.solve(np.eye(mdp.n_states) - mdp.gamma * mdp.dense_P()[
-        np.arange(mdp.n_states), sol.policy], res.r)
+    V = np.linalg.solve(
+        np.eye(mdp.n_states) - mdp.gamma * mdp.dense_P()[np.arange(mdp.n_states), sol.policy], res.r
+    )
     np.testing.assert_allclose(res.V, V, atol=1e-10)
 
 
@@ -117,8 +118,13 @@ def test_objective_is_optimal(solved, lab_world):
     mdp, sol = solved[name]
     G = dense_G(mdp, sol.policy).reshape(-1, mdp.n_states)
     l1 = DEFAULT_L1
-    ref = linprog(-(G.sum(axis=0) - l1), A_ub=-G, b_ub=np.zeros(len(G)),
-                  bounds=[(0, 1)] * mdp.n_states, method="highs-ipm")
+    ref = linprog(
+        -(G.sum(axis=0) - l1),
+        A_ub=-G,
+        b_ub=np.zeros(len(G)),
+        bounds=[(0, 1)] * mdp.n_states,
+        method="highs-ipm",
+    )
     assert ref.status == 0
     assert lp_irl_result(mdp, sol.policy, l1=l1).objective == pytest.approx(-ref.fun, abs=1e-6)
 
@@ -142,8 +148,18 @@ def test_stochastic_policy_makes_every_mixed_action_optimal(solved, optimal_sets
 
 
 def test_larger_noisy_grid(optimal_sets):
-    layout = ["......#...", "..~...#...", "......#...", "...~......", "..........",
-              "####.###..", "..........", ".~......~.", "..........", ".........G"]
+    layout = [
+        "......#...",
+        "..~...#...",
+        "......#...",
+        "...~......",
+        "..........",
+        "####.###..",
+        "..........",
+        ".~......~.",
+        "..........",
+        ".........G",
+    ]
     mdp = worlds.grid(layout)
     sol = mdpkit.policy_iteration(mdp)
     res = lp_irl_result(mdp, sol.policy)
@@ -163,8 +179,14 @@ def test_solver_failure_raises_solver_error(solved, monkeypatch):
     mdp, sol = solved["deterministic"]
 
     def failing(*args, **kwargs):
-        return OptimizeResult(x=None, fun=None, status=4, success=False, nit=3,
-                              message="Numerical difficulties encountered.")
+        return OptimizeResult(
+            x=None,
+            fun=None,
+            status=4,
+            success=False,
+            nit=3,
+            message="Numerical difficulties encountered.",
+        )
 
     monkeypatch.setattr(lp_module, "linprog", failing)
     with pytest.raises(SolverError, match=r"status 4: Numerical difficulties"):
@@ -184,8 +206,8 @@ def test_solver_failure_raises_solver_error(solved, monkeypatch):
         (np.zeros(16, dtype=int), {"r_max": 0.0}, r"r_max must be a finite number > 0, got 0.0"),
         (np.zeros(16, dtype=int), {"r_max": "big"}, r"r_max must be a real number"),
         (np.zeros(16, dtype=int), {"max_entries": 100}, r"would be dense .* max_entries = 100"),
-        (np.zeros(16, dtype=int), {"r_min": 1.0}, r"r_min is 1.0, expected a finite number < r_m"),
-        (np.zeros(16, dtype=int), {"r_min": None}, r"r_min must be a number"),
+        (np.zeros(16, dtype=int), {"r_min": 1.0}, r"r_min must be a finite number < 1, got 1.0"),
+        (np.zeros(16, dtype=int), {"r_min": None}, r"r_min must be a real number, got None"),
     ],
 )
 def test_bad_input(policy, kwargs, match):
@@ -198,3 +220,28 @@ def test_bad_model():
         lp_irl("deterministic", np.zeros(16, dtype=int))
     with pytest.raises(MDPKitError, match="gamma = 1 is not supported by lp_irl"):
         lp_irl(worlds.lab("deterministic").with_gamma(1.0), np.zeros(16, dtype=int))
+
+
+def test_result_protocol_and_read_only_arrays():
+    m = worlds.lab("deterministic")
+    res = lp_irl_result(m, policy_iteration(m).policy)
+    assert isinstance(res, mdpkit.Result)
+    assert (res.method, res.converged, res.status) == ("lp_irl", True, 0)
+    assert res.iterations >= 0 and res.seconds > 0 and res.message
+    for arr in (res.r, res.margins, res.V):
+        assert not arr.flags.writeable
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"l1": "0.1"}, "l1 must be a real number, got '0.1'"),
+        ({"r_max": 0.0}, "r_max must be a finite number > 0, got 0.0"),
+        ({"r_min": float("nan")}, "r_min must be a finite number < 1, got nan"),
+        ({"max_entries": 1.5}, "max_entries must be an integer >= 1, got 1.5"),
+    ],
+)
+def test_options_go_through_the_validation_module(kwargs, match):
+    m = worlds.lab("deterministic")
+    with pytest.raises(MDPKitError, match=match):
+        lp_irl_result(m, np.zeros(16, dtype=int), **kwargs)
