@@ -7,9 +7,11 @@ and HTML, so the two formats always agree.
 
 from __future__ import annotations
 
+import gc
 import struct
+import time
 import zlib
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,6 +35,8 @@ __all__ = [
     "Text",
     "fmt",
     "labels",
+    "time_calls",
+    "TIMING_METHOD",
 ]
 
 #: Widest an image is drawn in the HTML page, in CSS pixels.
@@ -133,9 +137,11 @@ class LabSettings:
     learn_steps : int
         Samples per learning run (assignments 3.1, 3.2, 3.4).
     lambda_steps : int
-        Samples per TD(λ) run (assignment 3.3, one run per λ, world and policy).
+        Samples per TD(λ) run (assignment 3.3, one run per λ, world, policy and seed).
     lambdas : tuple of float
         The trace decays of TD(λ) (assignment 3.3).
+    lambda_seeds : int
+        Independent TD(λ) runs per λ, world and policy (the error bars of 3.3).
     scaling_goals : int
         Longest task of the scaling study (assignment 1.3 f).
     scaling_repeats : int
@@ -144,6 +150,8 @@ class LabSettings:
         Episodes per POMDP rule (assignment 1.4).
     pomdp_horizon : int
         Steps per POMDP episode.
+    pomdp_horizons : tuple of int
+        Shorter horizons at which the success rates of 1.4 are also measured.
     pomdp_rtol : float
         Target relative gap of the point-based POMDP solver.
     pomdp_beliefs : int
@@ -152,36 +160,49 @@ class LabSettings:
         Demonstrated pairs per state for ML IRL (assignment 4.2).
     eta : float
         Confidence of the softmax demonstrator.
+    demo_sweep : tuple of int
+        Demonstrations per state of the 4.2 sweep (policy errors against demonstrations).
+    demo_seeds : int
+        Seeds per point of the 4.2 sweep.
     timing_repeats : int
-        Planner runs per world; the report shows the median time.
+        Interleaved timing rounds (:func:`time_calls`); the report shows the median.
     """
 
     learn_steps: int
     lambda_steps: int
     lambdas: tuple[float, ...]
+    lambda_seeds: int
     scaling_goals: int
     scaling_repeats: int
     pomdp_episodes: int
     pomdp_horizon: int
+    pomdp_horizons: tuple[int, ...]
     pomdp_rtol: float
     pomdp_beliefs: int
     demos_per_state: int
     eta: float
+    demo_sweep: tuple[int, ...]
+    demo_seeds: int
     timing_repeats: int
 
     @classmethod
     def default(cls) -> LabSettings:
-        return cls(learn_steps=8_000_000, lambda_steps=3_000_000,
-                   lambdas=(0.0, 0.5, 0.8, 0.9, 1.0), scaling_goals=60, scaling_repeats=3,
-                   pomdp_episodes=1000, pomdp_horizon=50, pomdp_rtol=3e-3, pomdp_beliefs=200,
-                   demos_per_state=200, eta=10.0, timing_repeats=5)
+        """The full report (about a minute on a quiet two-core machine)."""
+        return cls(learn_steps=8_000_000, lambda_steps=1_000_000,
+                   lambdas=(0.0, 0.5, 0.8, 0.9, 1.0), lambda_seeds=5, scaling_goals=60,
+                   scaling_repeats=3, pomdp_episodes=1000, pomdp_horizon=50,
+                   pomdp_horizons=(6, 8, 12, 20), pomdp_rtol=3e-3, pomdp_beliefs=200,
+                   demos_per_state=200, eta=10.0, demo_sweep=(20, 200, 1000, 5000, 50_000),
+                   demo_seeds=20, timing_repeats=21)
 
     @classmethod
     def quick(cls) -> LabSettings:
-        return cls(learn_steps=400_000, lambda_steps=400_000, lambdas=(0.0, 0.5, 0.9, 1.0),
-                   scaling_goals=8, scaling_repeats=2, pomdp_episodes=300, pomdp_horizon=50,
-                   pomdp_rtol=2e-2, pomdp_beliefs=100, demos_per_state=200, eta=10.0,
-                   timing_repeats=1)
+        """Smaller experiments for tests and a first look (every section and figure)."""
+        return cls(learn_steps=400_000, lambda_steps=200_000, lambdas=(0.0, 0.5, 0.9, 1.0),
+                   lambda_seeds=3, scaling_goals=8, scaling_repeats=2, pomdp_episodes=300,
+                   pomdp_horizon=50, pomdp_horizons=(6, 8, 12, 20), pomdp_rtol=2e-2,
+                   pomdp_beliefs=100, demos_per_state=200, eta=10.0,
+                   demo_sweep=(200, 5000, 50_000), demo_seeds=5, timing_repeats=11)
 
 
 def png_size(data: bytes) -> tuple[int, int]:
@@ -205,6 +226,9 @@ class Context:
         The run's seed; :meth:`rng` derives every generator from it.
     advance : callable
         ``advance(n)`` moves the section's progress bar by ``n`` units.
+    cache : dict
+        Results shared between sections (e.g. the planner timings of 2.2 and 2.3), so that
+        one measurement is shown everywhere it appears.
     """
 
     out_dir: Path
@@ -213,6 +237,7 @@ class Context:
     advance: Callable[[float], None] = field(default=lambda n: None)
     _worlds: dict[str, MDP] = field(default_factory=dict)
     _optimal: dict[str, Solution] = field(default_factory=dict)
+    cache: dict[str, Any] = field(default_factory=dict)
 
     def rng(self, *key: Any) -> np.random.Generator:
         """A generator for ``key`` (e.g. ``("3.2", "stochastic", 1)``), derived from the seed."""
@@ -238,6 +263,78 @@ class Context:
         path = plot.save(fig, self.out_dir / file)
         width, height = png_size(path.read_bytes()[:24])
         return Image(file=file, alt=alt, caption=caption, width=width, height=height)
+
+
+#: How :func:`time_calls` measures, in words the report prints beside every timing.
+TIMING_METHOD = (
+    "Timing: every call is run once to warm up; then {repeats} rounds, in each of which the "
+    "{n} calls of this table run in a freshly shuffled order, each repeated enough times "
+    "(at least once) to last about 5 ms, with Python's garbage collector off; the figure is "
+    "the median over the rounds of the time per call (wall clock, `time.perf_counter`)."
+)
+
+#: Least wall-clock time of one timed batch of calls (see :func:`time_calls`).
+TIMING_BATCH = 5e-3
+
+
+def time_calls(
+    calls: Mapping[Hashable, Callable[[], Any]], repeats: int, rng: np.random.Generator
+) -> tuple[dict[Hashable, Any], dict[Hashable, float]]:
+    """The one timing rule of the report: warm-up, interleaved shuffled rounds, median.
+
+    Each call is first run once (warm-up, which also measures it); in every round it is run
+    ``k`` times in a row, ``k`` chosen so that the batch lasts about :data:`TIMING_BATCH`,
+    with the garbage collector disabled as :mod:`timeit` does. The time per call is the
+    median over the rounds of the batch time divided by ``k``.
+
+    Parameters
+    ----------
+    calls : mapping of key to a callable without arguments
+        What to time; every call of one table goes in one mapping so that all share the
+        same conditions.
+    repeats : int
+        Rounds; each runs every call once, in an order drawn from ``rng``.
+    rng : numpy.random.Generator
+        Draws the order of each round.
+
+    Returns
+    -------
+    results : dict
+        The return value of each call's last run.
+    seconds : dict
+        The median wall-clock seconds of each call over the rounds.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> out, sec = time_calls({"a": lambda: 1, "b": lambda: 2}, 3, np.random.default_rng(0))
+    >>> out, sorted(sec)
+    ({'a': 1, 'b': 2}, ['a', 'b'])
+    """
+    keys = list(calls)
+    results: dict[Hashable, Any] = {}
+    batch: dict[Hashable, int] = {}
+    for k in keys:
+        start = time.perf_counter()
+        results[k] = calls[k]()
+        once = time.perf_counter() - start
+        batch[k] = max(1, int(np.ceil(TIMING_BATCH / max(once, 1e-9))))
+    times: dict[Hashable, list[float]] = {k: [] for k in keys}
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(max(1, int(repeats))):
+            for i in rng.permutation(len(keys)):
+                k = keys[int(i)]
+                f, n = calls[k], batch[k]
+                start = time.perf_counter()
+                for _ in range(n):
+                    results[k] = f()
+                times[k].append((time.perf_counter() - start) / n)
+    finally:
+        if enabled:
+            gc.enable()
+    return results, {k: float(np.median(v)) for k, v in times.items()}
 
 
 def _one_unit(settings: LabSettings) -> int:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -10,9 +9,21 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from mdpkit import plot, worlds
-from mdpkit.lab._core import Block, Context, Pre, SectionSpec, Table, Text, fmt, labels
-from mdpkit.model import MDP
 from mdpkit._result import Progress
+from mdpkit.lab._core import (
+    TIMING_METHOD,
+    Block,
+    Context,
+    Image,
+    Pre,
+    SectionSpec,
+    Table,
+    Text,
+    fmt,
+    labels,
+    time_calls,
+)
+from mdpkit.model import MDP
 from mdpkit.planning import (
     Solution,
     evaluate_policy,
@@ -21,28 +32,11 @@ from mdpkit.planning import (
     q_from_v,
     value_iteration,
 )
+from mdpkit.planning.kernels import TIE_TOL, optimal_actions, policy_optimal
 
-__all__ = ["SPECS", "optimal_in", "TIE_TOL"]
+__all__ = ["SPECS", "planner_timings", "policy_figure"]
 
-#: Two actions whose ``Q`` differ by less than this count as tied.
-TIE_TOL = 1e-9
 WORLDS = worlds.LAB_WORLDS
-
-
-def optimal_in(Q_star: np.ndarray, policy: np.ndarray, tol: float = TIE_TOL) -> np.ndarray:
-    """Per state, whether ``policy``'s action is optimal: ``Q*(x, pi(x)) >= V*(x) - tol``."""
-    S = Q_star.shape[0]
-    return Q_star[np.arange(S), policy] >= Q_star.max(axis=1) - tol
-
-
-def timed(f: Callable[..., Any], repeats: int, *args: Any, **kwargs: Any) -> tuple[Any, float]:
-    """``(result of the last call f(*args, **kwargs), median wall-clock seconds over repeats)``."""
-    times, out = [], None
-    for _ in range(max(1, repeats)):
-        start = time.perf_counter()
-        out = f(*args, **kwargs)
-        times.append(time.perf_counter() - start)
-    return out, float(np.median(times))
 
 
 def collect(store: list[Any], field: str) -> Callable[[Progress], None]:
@@ -57,23 +51,61 @@ def uniform_policy(mdp: MDP) -> np.ndarray:
     return np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
 
 
+def policy_figure(
+    ctx: Context, policies: dict[str, np.ndarray], file: str, what: str, caption: str
+) -> Image:
+    """One panel per world: ``policies[world]`` with its differences from the optimum marked."""
+    fig = Figure(figsize=(3.4 * len(policies) + 0.4, 4.1), layout="constrained")
+    axes = fig.subplots(1, len(policies), squeeze=False)[0]
+    for ax, (name, pol) in zip(axes, policies.items(), strict=True):
+        star = ctx.optimal(name)
+        plot.policy_differences(ctx.world(name), pol, star.policy, star.Q, ax=ax,
+                                title=f"{what}: {name}")
+    return ctx.save(fig, file, f"{what} policies of every world",
+                    caption + " Solid orange frame: the action is not optimal; dashed blue "
+                    "frame: it differs from the optimal policy of 2.3 but is tied optimal "
+                    "(the tie rule `optimal_actions`, tolerance 1e-9).")
+
+
+def planner_timings(ctx: Context) -> tuple[dict[tuple[str, str], Solution],
+                                           dict[tuple[str, str], float]]:
+    """VI and PI on every world, timed together once per run (shared by 2.2 and 2.3)."""
+    if "planners" not in ctx.cache:
+        calls: dict[Any, Callable[[], Any]] = {}
+        for name in WORLDS:
+            m = ctx.world(name)
+            calls[(name, "vi")] = lambda m=m: value_iteration(m)
+            calls[(name, "pi")] = lambda m=m: policy_iteration(m)
+        ctx.cache["planners"] = time_calls(calls, ctx.settings.timing_repeats,
+                                           ctx.rng("timing", "planners"))
+    sols, secs = ctx.cache["planners"]
+    return sols, secs
+
+
 def build_2_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     reps = ctx.settings.timing_repeats
     fig = Figure(figsize=(14.8, 7.6), layout="constrained")
     axes = fig.subplots(2, len(WORLDS))
     rows, check_rows, out = [], [], {}
+    calls: dict[Any, Callable[[], Any]] = {}
+    for name in WORLDS:
+        m = ctx.world(name)
+        for key, pol in (("random", uniform_policy(m)), ("optimal", ctx.optimal(name).policy)):
+            calls[(name, key, "exact")] = lambda m=m, pol=pol: evaluate_policy(m, pol)
+            calls[(name, key, "iterative")] = (
+                lambda m=m, pol=pol: evaluate_policy(m, pol, method="iterative"))
+    values, secs = time_calls(calls, reps, ctx.rng("timing", "2.1"))
     for j, name in enumerate(WORLDS):
         m = ctx.world(name)
         star = ctx.optimal(name)
         entry: dict[str, Any] = {}
-        for key, pol, title in (("random", uniform_policy(m), "random policy"),
-                                ("optimal", star.policy, "optimal policy")):
-            V, exact_s = timed(evaluate_policy, reps, m, pol)
-            V_it, iter_s = timed(evaluate_policy, reps, m, pol, method="iterative")
+        for key, title in (("random", "random policy"), ("optimal", "optimal policy")):
+            V, exact_s = values[(name, key, "exact")], secs[(name, key, "exact")]
+            V_it, iter_s = values[(name, key, "iterative")], secs[(name, key, "iterative")]
             diff = float(np.max(np.abs(V - V_it)))
             Q = q_from_v(m, V)
             improved = greedy(Q, TIE_TOL)
-            good = optimal_in(star.Q, improved)
+            good = policy_optimal(star.Q, improved)
             entry[key] = {"V_exact": V, "V_iterative": V_it, "max_diff": diff,
                           "greedy_policy": improved, "greedy_optimal_states": int(good.sum()),
                           "exact_seconds": exact_s, "iterative_seconds": iter_s}
@@ -86,9 +118,9 @@ def build_2_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
                         title=f"{name}: {title}")
         opt = entry["optimal"]
         Q = q_from_v(m, opt["V_exact"])
-        best = Q >= Q.max(axis=1, keepdims=True) - TIE_TOL
-        own = bool(np.all(best[np.arange(m.n_states), star.policy]))
-        all_opt = bool(np.all((star.Q >= star.V[:, None] - TIE_TOL)[best]))
+        best = optimal_actions(Q)
+        own = bool(np.all(policy_optimal(Q, star.policy)))
+        all_opt = bool(np.all(optimal_actions(star.Q)[best]))
         V_greedy = evaluate_policy(m, greedy(Q, TIE_TOL))
         ties = np.flatnonzero(best.sum(axis=1) > 1)
         opt.update(own_action_greedy=own, greedy_actions_optimal=all_opt,
@@ -110,7 +142,8 @@ def build_2_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         Table(("world", "policy", "V(1)", "max V", "max |V_iter − V_exact|", "exact ms",
                "iterative ms", "greedy in Q optimal"), tuple(rows),
               caption="The last column counts the states where the greedy action of "
-                      "Q = r + γPV is optimal.",
+                      "Q = r + γPV is optimal. " + TIMING_METHOD.format(repeats=reps,
+                                                                        n=len(calls)),
               align=("l", "l", "r", "r", "r", "r", "r", "r")),
         img,
         Text(_evaluation_text(out)),
@@ -135,56 +168,95 @@ def _evaluation_text(out: dict[str, Any]) -> str:
             f"of the {total} states of the four worlds.")
 
 
-def runs(n: int) -> str:
-    """``"median of 5 runs"`` or ``"one run"``."""
-    return "one run" if n == 1 else f"median of {n} runs"
-
-
 def _vi_numbers(sol: Solution, seconds: float, star: Solution) -> dict[str, Any]:
     return {"iterations": sol.iterations, "residual": sol.residual, "converged": sol.converged,
             "V": sol.V, "policy": sol.policy,
             "V_error": float(np.max(np.abs(sol.V - star.V))),
+            "optimal_states": int(policy_optimal(star.Q, sol.policy).sum()),
             "seconds": seconds, "iteration_seconds": seconds / max(sol.iterations, 1)}
+
+
+def curve_spread(curves: list[list[float]]) -> float:
+    """Largest ratio, over the sweeps all curves share, between the highest and lowest curve."""
+    n = min(len(c) for c in curves)
+    arr = np.array([c[:n] for c in curves])
+    arr = arr[:, np.all(arr > 0, axis=0)]
+    return float(np.max(arr.max(axis=0) / arr.min(axis=0))) if arr.size else 1.0
+
+
+STYLES = (("-", "o"), ("--", "s"), (":", "^"), ("-.", "x"))
 
 
 def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     reps = ctx.settings.timing_repeats
     fig = Figure(figsize=(6.4, 4.2), layout="constrained")
     ax = fig.add_subplot()
-    rows, out, summary = [], {}, ""
-    for name in WORLDS:
+    sols, secs = planner_timings(ctx)
+    rows, out, summary, curves = [], {}, "", []
+    for (ls, marker), name in zip(STYLES, WORLDS, strict=True):
         m = ctx.world(name)
         star = ctx.optimal(name)
         deltas: list[float] = []
         value_iteration(m, callback=collect(deltas, "residual"))
-        sol, seconds = timed(value_iteration, reps, m)
-        ax.semilogy(np.arange(1, len(deltas) + 1), deltas, lw=1.6, label=name)
+        curves.append(deltas)
+        sol, seconds = sols[(name, "vi")], secs[(name, "vi")]
+        ax.semilogy(np.arange(1, len(deltas) + 1), deltas, lw=1.6, ls=ls, marker=marker,
+                    markevery=(10 * len(curves), 60), label=name)
         out[name] = {**_vi_numbers(sol, seconds, star), "deltas_every_10": deltas[::10]}
-        rows.append((f"`{name}`", str(sol.iterations), f"{seconds * 1e3:.2f}",
+        rows.append((f"`{name}`", str(m.nnz), str(sol.iterations), f"{seconds * 1e3:.2f}",
                      f"{seconds / sol.iterations * 1e6:.1f}", f"{sol.residual:.1e}",
                      f"{out[name]['V_error']:.1e}"))
         if name == "stochastic":
             summary = sol.summary()
         ctx.advance(1)
+    spread = curve_spread(curves)
     ax.set_xlabel("sweep k")
     ax.set_ylabel("max |V(k) − V(k−1)|")
-    ax.set_title("Value iteration: change per sweep", fontsize=10)
+    ax.set_title("Value iteration: change per sweep (the four curves coincide)", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=9)
     img = ctx.save(fig, "fig-2-2-convergence.png", "Value iteration change per sweep",
-                   "The sup-norm change per sweep shrinks geometrically, at rate γ = 0.95.")
+                   "The sup-norm change per sweep, one line style per world: the four curves "
+                   f"lie on top of each other (they differ by a factor of at most {spread:.6g} "
+                   "at any sweep), so only the last one drawn is visible.")
+    img2 = policy_figure(ctx, {n: sols[(n, "vi")].policy for n in WORLDS},
+                         "fig-2-2-policies.png", "VI",
+                         "The policy value iteration returns on each world (assignment 2.2 e).")
+    n_opt = [out[n]["optimal_states"] for n in WORLDS]
     blocks: list[Block] = [
         Text("Value iteration on Q (eq. 5): `Q(x, a) ← r(x, a) + γ Σ_y P(x, a, y) max_b Q(y, b)`, "
              "stopped when (γ / (1 − γ)) · max |V(k) − V(k−1)| < 1e-8, which bounds the error of "
              "the returned values by 1e-8."),
         Pre(summary, title="stochastic"),
-        Table(("world", "iterations", "total ms", "per iteration µs", "Bellman residual",
+        Table(("world", "nnz(P)", "iterations", "total ms", "per sweep µs", "Bellman residual",
                "max |V − V*|"), tuple(rows),
-              caption=f"Times: {runs(reps)}.", align=("l",) + ("r",) * 5),
+              caption=TIMING_METHOD.format(repeats=reps, n=2 * len(WORLDS))
+              + " The same measurement is shown in 2.3.", align=("l",) + ("r",) * 6),
+        Text(_cost_text(out, "per sweep", ctx)),
         img,
-        Text(_sweeps_text(out)),
+        Text(_sweeps_text(out) + f" The four curves of the figure coincide: at every sweep the "
+             f"largest change of one world is at most {spread:.6g} times that of another. In "
+             "every world the largest change sits at the goal, whose value grows by exactly "
+             "γᵏ per sweep, so only one curve is visible."),
+        img2,
+        Text("The policy of value iteration is optimal in "
+             + ", ".join(f"{k}/{ctx.world(n).n_states}" for k, n in zip(n_opt, WORLDS,
+                                                                     strict=True))
+             + " states of the four worlds (judged by the exact Q* of 2.3, with the tie rule); "
+             "where it differs from the policy of 2.3 the two actions are tied."),
     ]
-    return blocks, {"tol": 1e-8, "worlds": out}
+    return blocks, {"tol": 1e-8, "curve_spread": spread, "timing_repeats": reps,
+                    "policy_figure": {"file": img2.file, "worlds": list(WORLDS)},
+                    "worlds": out}
+
+
+def _cost_text(out: dict[str, Any], unit: str, ctx: Context) -> str:
+    per = {n: out[n]["iteration_seconds"] for n in WORLDS}
+    lo, hi = min(per.values()), max(per.values())
+    return (f"Cost {unit}: between {lo * 1e6:.1f} and {hi * 1e6:.1f} µs over the four worlds "
+            f"(ratio {hi / lo:.2f}). The worlds have 15 or 16 states and 80 to 272 stored "
+            "transitions; at this size the fixed cost of each numpy/scipy call dominates the "
+            "O(nnz(P)) arithmetic, so the four figures are close.")
 
 
 def _sweeps_text(out: dict[str, Any]) -> str:
@@ -198,17 +270,17 @@ def _sweeps_text(out: dict[str, Any]) -> str:
 
 def build_2_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     reps = ctx.settings.timing_repeats
+    sols, secs = planner_timings(ctx)
     rows, out = [], {}
-    fig = Figure(figsize=(6.4, 4.0), layout="constrained")
-    ax = fig.add_subplot()
-    vi_ms, pi_ms = [], []
+    fig = Figure(figsize=(10.4, 4.0), layout="constrained")
+    ax_total, ax_iter = fig.subplots(1, 2)
     for name in WORLDS:
         m = ctx.world(name)
         steps: list[np.ndarray] = []
         policy_iteration(m, callback=collect(steps, "policy"))
         changes = [int(np.count_nonzero(a != b)) for a, b in zip(steps, steps[1:], strict=False)]
-        pi, pi_s = timed(policy_iteration, reps, m)
-        vi, vi_s = timed(value_iteration, reps, m)
+        pi, pi_s = sols[(name, "pi")], secs[(name, "pi")]
+        vi, vi_s = sols[(name, "vi")], secs[(name, "vi")]
         same = bool(np.array_equal(vi.policy, pi.policy))
         diff = float(np.max(np.abs(vi.V - pi.V)))
         out[name] = {
@@ -216,39 +288,56 @@ def build_2_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             "residual": pi.residual, "converged": pi.converged, "actions_changed": changes,
             "vi_iterations": vi.iterations, "vi_V_max_diff": diff, "same_policy_as_vi": same,
             "seconds": pi_s, "iteration_seconds": pi_s / max(pi.iterations, 1),
-            "vi_seconds": vi_s,
+            "vi_seconds": vi_s, "vi_iteration_seconds": vi_s / max(vi.iterations, 1),
         }
         rows.append((f"`{name}`", str(vi.iterations), f"{vi_s * 1e3:.2f}",
-                     f"{vi_s / vi.iterations * 1e3:.4f}", str(pi.iterations),
+                     f"{vi_s / vi.iterations * 1e6:.1f}", str(pi.iterations),
                      f"{pi_s * 1e3:.2f}", f"{pi_s / pi.iterations * 1e3:.3f}",
                      ", ".join(map(str, changes)) or "none", f"{diff:.1e}",
                      "yes" if same else "no"))
-        vi_ms.append(vi_s * 1e3)
-        pi_ms.append(pi_s * 1e3)
         ctx.advance(1)
     x = np.arange(len(WORLDS))
-    ax.bar(x - 0.2, vi_ms, 0.4, label="value iteration", color="#1f3b73")
-    ax.bar(x + 0.2, pi_ms, 0.4, label="policy iteration", color="#c0602a")
-    ax.set_xticks(x, list(WORLDS), fontsize=9)
-    ax.set_ylabel("total solve time (ms)")
-    ax.set_title("Value iteration against policy iteration", fontsize=10)
-    ax.legend(fontsize=9)
-    ax.grid(True, axis="y", alpha=0.3)
+    for ax, key_vi, key_pi, label in (
+            (ax_total, "vi_seconds", "seconds", "total solve time (ms)"),
+            (ax_iter, "vi_iteration_seconds", "iteration_seconds",
+             "time per sweep / per improvement step (ms)")):
+        ax.bar(x - 0.2, [out[n][key_vi] * 1e3 for n in WORLDS], 0.4, label="value iteration",
+               color="#1f3b73")
+        ax.bar(x + 0.2, [out[n][key_pi] * 1e3 for n in WORLDS], 0.4, label="policy iteration",
+               color="#c0602a")
+        ax.set_xticks(x, list(WORLDS), fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(True, axis="y", alpha=0.3)
+        ax.legend(fontsize=8)
+    ax_iter.set_yscale("log")
+    fig.suptitle("Value iteration against policy iteration (median of interleaved runs)",
+                 fontsize=10)
     img = ctx.save(fig, "fig-2-3-times.png", "Solve times of value and policy iteration",
-                   f"Total solve time per world ({runs(reps)}).")
+                   "Left: total solve time per world; right: time per VI sweep and per PI "
+                   "step (log scale). Same measurement as the 2.2 table.")
+    img2 = policy_figure(ctx, {n: sols[(n, "pi")].policy for n in WORLDS},
+                         "fig-2-3-policies.png", "PI",
+                         "The policy of policy iteration on each world (assignment 2.3 e); "
+                         "it is the reference the other policy figures are compared with.")
+    pi_out = {n: {"iteration_seconds": out[n]["iteration_seconds"]} for n in WORLDS}
     blocks: list[Block] = [
         Text("Policy iteration: evaluate the current policy exactly, `v = (I − γ P_π)⁻¹ r_π` "
              "(a sparse LU solve), then act greedily in its Q; stop when no action improves by "
              "more than 1e-8. It starts from the policy greedy in the immediate reward."),
-        Table(("world", "VI iterations", "VI ms", "VI ms / it", "PI iterations", "PI ms",
-               "PI ms / it", "actions changed per PI step", "max |V_VI − V_PI|",
+        Table(("world", "VI iterations", "VI ms", "VI µs / sweep", "PI iterations", "PI ms",
+               "PI ms / step", "actions changed per PI step", "max |V_VI − V_PI|",
                "same policy"), tuple(rows),
-              caption=f"Times: {runs(reps)}.",
+              caption=TIMING_METHOD.format(repeats=reps, n=2 * len(WORLDS))
+              + " The VI columns are the measurement of 2.2.",
               align=("l", "r", "r", "r", "r", "r", "r", "l", "r", "l")),
+        Text(_cost_text(pi_out, "per PI step", ctx)),
         img,
         Text(_pi_text(out)),
+        img2,
     ]
-    return blocks, {"worlds": out}
+    return blocks, {"timing_repeats": reps,
+                    "policy_figure": {"file": img2.file, "worlds": list(WORLDS)},
+                    "worlds": out}
 
 
 def _pi_text(out: dict[str, Any]) -> str:
@@ -257,10 +346,13 @@ def _pi_text(out: dict[str, Any]) -> str:
     diff = max(e["vi_V_max_diff"] for e in out.values())
     agree = ("the same policy on every world" if len(same) == len(out) else
              f"the same policy on {', '.join(same) or 'no world'}")
+    ratio = [e["iteration_seconds"] / e["vi_iteration_seconds"] for e in out.values()]
+    total = [e["vi_seconds"] / e["seconds"] for e in out.values()]
     return (f"Policy iteration needs {min(its)} to {max(its)} improvement steps where value "
-            "iteration needs hundreds of sweeps; each step costs a sparse linear solve instead "
-            f"of a mat-vec. Both return the same values (largest difference {diff:.1e}) and "
-            f"{agree}.")
+            "iteration needs hundreds of sweeps; each step costs a sparse linear solve, "
+            f"{min(ratio):.0f} to {max(ratio):.0f} times a sweep here, so PI is "
+            f"{min(total):.1f} to {max(total):.1f} times faster in total. Both return the same "
+            f"values (largest difference {diff:.1e}) and {agree}.")
 
 
 SPECS = (

@@ -7,18 +7,21 @@ Every function draws with matplotlib's object API (no pyplot state), takes an op
 from __future__ import annotations
 
 from mdpkit.plot.belief import belief_episode
-from mdpkit.plot.grid import policy, save, values
-from mdpkit.plot.irl import irl_comparison
-from mdpkit.plot.learning import learning_curve
+from mdpkit.plot.grid import policy, policy_differences, save, values
+from mdpkit.plot.irl import irl_comparison, reward_per_action
+from mdpkit.plot.learning import error_bar_curves, learning_curve
 from mdpkit.plot.scaling import scaling_curve
 from mdpkit.plot.text import policy_text, values_text
 
 __all__ = [
     "belief_episode",
+    "error_bar_curves",
     "irl_comparison",
     "learning_curve",
     "policy",
+    "policy_differences",
     "policy_text",
+    "reward_per_action",
     "save",
     "scaling_curve",
     "values",

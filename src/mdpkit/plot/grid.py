@@ -19,17 +19,22 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, FancyArrow, Rectangle
 
 from mdpkit._util import atomic_write
+from mdpkit._validate import as_policy
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, Grid
-from mdpkit._validate import as_policy
+from mdpkit.planning.kernels import TIE_TOL, optimal_actions
 
-__all__ = ["policy", "values", "save", "grid_axes"]
+__all__ = ["grid_axes", "policy", "policy_differences", "save", "values"]
 
 OBSTACLE = "#111111"
 PUDDLE = "#e05555"
 GOAL = "#b9dfb4"
 FREE = "#ffffff"
 ARROW = "#1f3b73"
+#: Frame of a state whose action is not optimal.
+WRONG = "#f08c00"
+#: Frame of a state whose action differs from the reference but is tied optimal.
+TIED_FRAME = "#3a7dd8"
 _DIRS = {0: (0.0, -1.0), 1: (0.0, 1.0), 2: (1.0, 0.0), 3: (-1.0, 0.0)}  # (dx, dy), y down
 
 
@@ -149,6 +154,92 @@ def policy(mdp: MDP, policy: Any, ax: Any = None, *, title: str | None = None) -
         t = _stage_title(geo, stage, title)
         if t:
             a_x.set_title(t, fontsize=10)
+    return fig
+
+
+_draw_policy = policy
+
+
+def policy_differences(
+    mdp: MDP,
+    policy: Any,
+    reference: Any,
+    Q_star: Any,
+    ax: Any = None,
+    *,
+    title: str | None = None,
+    tol: float = TIE_TOL,
+) -> Figure:
+    """Draw ``policy`` and frame every state where it differs from ``reference``.
+
+    A state whose action is not among :func:`mdpkit.planning.kernels.optimal_actions` of
+    ``Q_star`` (the tie rule) gets a solid orange frame; a state whose action differs from
+    ``reference`` but is tied optimal gets a dashed blue frame. The x-label counts both.
+    Cost ``O(S*A)`` plus the drawing.
+
+    Parameters
+    ----------
+    mdp : MDP
+        A grid world (one stage or several).
+    policy, reference : (S,) int array
+        The policy drawn and the optimal policy it is compared with.
+    Q_star : (S, A) array
+        The optimal action values that decide optimality and ties.
+    ax : Axes or sequence of Axes, optional
+        One per stage; default a new figure.
+    title : str, optional
+        Panel title.
+    tol : float
+        Tie tolerance (default :data:`~mdpkit.planning.kernels.TIE_TOL`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValidationError
+        If the model has no grid, a policy is not ``(S,)`` actions or ``Q_star`` is not
+        ``(S, A)``.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds, policy_iteration
+    >>> m = worlds.lab("deterministic")
+    >>> sol = policy_iteration(m)
+    >>> other = sol.policy.copy(); other[0] = 2   # E at state 1: tied with S
+    >>> fig = policy_differences(m, other, sol.policy, sol.Q)
+    >>> fig.axes[0].get_xlabel()
+    'not optimal: 0 · other tied optimal action: 1'
+    """
+    geo = _geometry(mdp)
+    pol = np.asarray(as_policy(mdp, policy, "policy"))
+    ref = np.asarray(as_policy(mdp, reference, "reference"))
+    if pol.ndim != 1 or ref.ndim != 1:
+        raise ValidationError("policy and reference must be (S,) arrays of actions")
+    Q = np.asarray(Q_star, dtype=np.float64)
+    if Q.shape != (mdp.n_states, mdp.n_actions):
+        raise ValidationError(
+            f"Q_star must have shape ({mdp.n_states}, {mdp.n_actions}), got {Q.shape}"
+        )
+    fig = _draw_policy(mdp, pol, ax, title=title)
+    axes = grid_axes(geo.n_stages, ax)[1] if ax is not None else fig.axes[: geo.n_stages]
+    good = optimal_actions(Q, tol)[np.arange(mdp.n_states), pol]
+    differ = pol != ref
+    S = geo.n_cells
+    for x in np.flatnonzero(differ | ~good):
+        stage, cell = divmod(int(x), S)
+        i, j = (int(v) for v in geo.cells[cell])
+        wrong = not good[x]
+        axes[stage].add_patch(
+            Rectangle((j + 0.05, i + 0.05), 0.9, 0.9, fill=False, lw=3.0,
+                      edgecolor=WRONG if wrong else TIED_FRAME, ls="-" if wrong else "--")
+        )
+    n_wrong = int(np.count_nonzero(~good))
+    n_tied = int(np.count_nonzero(differ & good))
+    for a_x in axes:
+        a_x.set_xlabel(f"not optimal: {n_wrong} · other tied optimal action: {n_tied}",
+                       fontsize=8)
     return fig
 
 

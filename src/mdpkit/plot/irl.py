@@ -11,10 +11,11 @@ from matplotlib.patches import Circle, FancyArrow, Rectangle
 from mdpkit._typing import FloatArray
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
+from mdpkit.planning.kernels import TIE_TOL, optimal_actions, policy_optimal
 from mdpkit.planning.solve import solve
 from mdpkit.plot.grid import grid_axes, policy, values
 
-__all__ = ["irl_comparison", "optimal_action_sets"]
+__all__ = ["irl_comparison", "optimal_action_sets", "reward_per_action"]
 
 #: Colour of the tied alternatives drawn beside the chosen action.
 TIED = "#7f9fd4"
@@ -25,13 +26,72 @@ _DIRECTIONS = ((0.0, -1.0), (0.0, 1.0), (1.0, 0.0), (-1.0, 0.0))
 MISMATCH = "#f08c00"
 
 
-def optimal_action_sets(Q: FloatArray, tol: float = 1e-9) -> FloatArray:
+def optimal_action_sets(Q: FloatArray, tol: float = TIE_TOL) -> FloatArray:
     """``(S, A)`` policy spreading each state's probability evenly over its tied best actions.
 
-    An action is "tied best" when its ``Q`` is within ``tol`` of the row maximum.
+    The tied best actions are :func:`mdpkit.planning.kernels.optimal_actions` of ``Q``.
     """
-    best = Q >= Q.max(axis=1, keepdims=True) - tol
-    return best / best.sum(axis=1, keepdims=True)
+    best = optimal_actions(np.asarray(Q, dtype=np.float64), tol)
+    return np.asarray(best / best.sum(axis=1, keepdims=True), dtype=np.float64)
+
+
+def reward_per_action(
+    mdp: MDP,
+    r: Any,
+    *,
+    title: str | None = None,
+    panel_size: float = 2.7,
+) -> Figure:
+    """One grid panel per action: the heat map of ``r(x, a)`` on a common colour scale.
+
+    Shows what a maximum over actions hides, e.g. that the ML IRL reward at the goal is high
+    for NoOp only. Each panel is titled with the action and its largest entry.
+
+    Parameters
+    ----------
+    mdp : MDP
+        A single-stage grid world.
+    r : (S, A) array
+        A reward depending on the action (e.g. from :func:`mdpkit.ml_irl`).
+    title : str, optional
+        Figure title.
+    panel_size : float
+        Inches per panel.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValidationError
+        If the model has no single-stage grid or ``r`` is not a finite ``(S, A)`` array.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> m = worlds.lab("deterministic")
+    >>> fig = reward_per_action(m, m.r)
+    >>> [ax.get_title() for ax in fig.axes[:5]][-1]
+    'NoOp (max 1)'
+    """
+    geo = mdp.geometry
+    if geo is None or geo.n_stages != 1:
+        raise ValidationError("reward_per_action draws single-stage grid worlds")
+    arr = np.asarray(r, dtype=np.float64)
+    if arr.shape != (mdp.n_states, mdp.n_actions) or not np.all(np.isfinite(arr)):
+        raise ValidationError(
+            f"r must be a finite array of shape (S, A) = ({mdp.n_states}, {mdp.n_actions}), "
+            f"got shape {arr.shape}"
+        )
+    fig, axes = grid_axes(mdp.n_actions, panel_size=panel_size)
+    lo, hi = float(arr.min()), float(arr.max())
+    for a, ax in enumerate(axes):
+        values(mdp, arr[:, a], ax=ax, vmin=lo, vmax=hi, colorbar=a == mdp.n_actions - 1,
+               fmt="{:.2f}", title=f"{mdp.action_labels[a]} (max {arr[:, a].max():.3g})")
+    if title:
+        fig.suptitle(title, fontsize=11)
+    return fig
 
 
 def _tied_glyph(ax: Any, a: int, cx: float, cy: float) -> None:
@@ -67,7 +127,7 @@ def irl_comparison(
     ax: Any = None,
     *,
     title: str | None = None,
-    tol: float = 1e-9,
+    tol: float = TIE_TOL,
 ) -> Figure:
     """Three grid panels: the true reward, the recovered reward, and the policy it induces.
 
@@ -115,8 +175,7 @@ def irl_comparison(
         for a in np.flatnonzero(sets[x] > 0):
             if a != sol.policy[x]:
                 _tied_glyph(axes[2], int(a), float(j) + 0.5, float(i) + 0.5)
-    taken = Q_true[np.arange(mdp.n_states), sol.policy]
-    differ = np.flatnonzero(taken < Q_true.max(axis=1) - tol)
+    differ = np.flatnonzero(~policy_optimal(Q_true, sol.policy, tol))
     for state in differ:
         row, col = (int(v) for v in geo.cells[state])
         axes[2].add_patch(Rectangle((col + 0.05, row + 0.05), 0.9, 0.9, fill=False,

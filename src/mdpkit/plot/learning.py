@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 from mdpkit.errors import ValidationError
 from mdpkit.learning.result import Estimate, History
 
-__all__ = ["learning_curve"]
+__all__ = ["error_bar_curves", "learning_curve"]
 
 NAMES = {"td0": "TD(0)", "td_lambda": "TD(λ)", "q_learning": "Q-learning", "rtdp": "RTDP"}
 
@@ -90,4 +90,83 @@ def learning_curve(
     if title is None:
         title = f"Learning curve: {curves[0][0]}" if len(curves) == 1 else "Learning curves"
     ax.set_title(title, fontsize=10)
+    return fig
+
+
+def error_bar_curves(
+    x: Sequence[float],
+    series: Mapping[str, Any],
+    ax: Axes | None = None,
+    *,
+    xlabel: str = "",
+    ylabel: str = "",
+    title: str | None = None,
+    logx: bool = False,
+    logy: bool = False,
+) -> Figure:
+    r"""Mean over repeats with error bars of one standard error, one curve per series.
+
+    Each series is an array ``(R, len(x))``: ``R`` repeats (seeds) of a quantity measured at
+    every ``x``. The curve is the mean over repeats; the bars are
+    :math:`\pm s / \sqrt{R}` with ``s`` the sample standard deviation (no bar for ``R = 1``).
+
+    Parameters
+    ----------
+    x : sequence of float
+        The common abscissae.
+    series : mapping of label to (R, len(x)) array
+        The measurements.
+    ax : matplotlib Axes, optional
+        Draw into these axes; default a new figure.
+    xlabel, ylabel, title : str
+        Axis labels and the title.
+    logx, logy : bool
+        Logarithmic axes.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValidationError
+        If ``series`` is empty or an entry does not have ``len(x)`` columns.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> fig = error_bar_curves([1, 2, 3], {"a": np.array([[1.0, 2, 3], [3, 2, 1]])})
+    >>> [round(float(v), 1) for v in fig.axes[0].lines[0].get_ydata()]
+    [2.0, 2.0, 2.0]
+    """
+    xs = np.asarray(x, dtype=np.float64)
+    if not series:
+        raise ValidationError("series is empty: nothing to draw")
+    if ax is None:
+        fig = Figure(figsize=(6.4, 4.2), layout="constrained")
+        ax = fig.add_subplot()
+    else:
+        parent = ax.figure
+        fig = parent if isinstance(parent, Figure) else parent.figure
+    for label, data in series.items():
+        arr = np.atleast_2d(np.asarray(data, dtype=np.float64))
+        if arr.shape[1] != xs.size:
+            raise ValidationError(
+                f"series[{label!r}] has {arr.shape[1]} columns, expected len(x) = {xs.size}"
+            )
+        mean = arr.mean(axis=0)
+        err = arr.std(axis=0, ddof=1) / np.sqrt(arr.shape[0]) if arr.shape[0] > 1 else None
+        ax.errorbar(xs, mean, yerr=err, marker="o", ms=4, lw=1.6, capsize=3,
+                    label=f"{label}")
+    if logx:
+        ax.set_xscale("log")
+    if logy:
+        ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, which="both", alpha=0.3)
+    if len(series) > 1:
+        ax.legend(fontsize=9)
+    if title:
+        ax.set_title(title, fontsize=10)
     return fig
