@@ -22,10 +22,10 @@ from mdpkit.lab._core import (
 )
 from mdpkit.model import MDP, POMDP
 from mdpkit.planning import Solution, policy_iteration, value_iteration
+from mdpkit.planning.kernels import optimal_actions
 from mdpkit.plot.grid import grid_axes
 from mdpkit.plot.text import policy_text
-from mdpkit.pomdp.belief import belief_update
-from mdpkit.pomdp.evaluate import evaluate_pomdp_policy
+from mdpkit.pomdp.evaluate import evaluate_pomdp_policy, simulate_episode
 from mdpkit.pomdp.pointbased import solve_pomdp
 from mdpkit.pomdp.rules import mls_policy, qmdp_policy
 from mdpkit.scaling import scaling_study
@@ -54,6 +54,42 @@ def model_row(name: str, mdp: MDP) -> tuple[str, ...]:
 
 MODEL_HEADER = ("model", "states", "actions", "P shape", "nnz(P)", "γ", "max |row sum − 1|")
 
+#: Grid cells (row, column) whose rows of P are shown: a corner, an edge and an interior cell.
+SAMPLE_CELLS = (("corner", (0, 0)), ("edge", (1, 0)), ("interior", (1, 1)))
+
+
+def p_row(mdp: MDP, x: int, a: int) -> str:
+    """``P[x, a, :]`` as ``"label: p"`` pairs of the next states with nonzero probability."""
+    row = mdp.P[[x * mdp.n_actions + a]]
+    ys, ps = row.indices, row.data
+    order = np.argsort(ys)
+    return ", ".join(f"{mdp.state_labels[int(ys[k])]}: {ps[k]:.4g}" for k in order if ps[k] > 0)
+
+
+def p_rows_table(names: tuple[str, ...], models: dict[str, MDP]) -> tuple[Table, dict[str, Any]]:
+    """The rows ``P[x, a, :]`` of a corner, an edge and an interior cell, one column per world."""
+    first = models[names[0]]
+    assert first.geometry is not None
+    rows, numbers = [], {}
+    for kind, (i, j) in SAMPLE_CELLS:
+        for a, act in enumerate(first.action_labels):
+            cells = []
+            for name in names:
+                m = models[name]
+                geo = m.geometry
+                x = geo.state_at(i, j) if geo is not None else None
+                if x is None:
+                    raise ValueError(f"cell {(i, j)} is not a state of {name}")
+                cells.append(p_row(m, x, a))
+                numbers.setdefault(name, {}).setdefault(kind, {"state": x + 1})[act] = cells[-1]
+            x0 = first.geometry.state_at(i, j)
+            rows.append((f"{kind}, state {first.state_labels[int(x0 or 0)]}", act, *cells))
+    table = Table(("cell", "action", *(f"`{n}`: next state: probability" for n in names)),
+                  tuple(rows), align=("l", "l") + ("l",) * len(names),
+                  caption="Rows P[x, a, :] (lab labels of the next states); a move into the "
+                          "border or the obstacle leaves the robot in place.")
+    return table, numbers
+
 
 def size_numbers(mdp: MDP) -> dict[str, Any]:
     return {"n_states": mdp.n_states, "n_actions": mdp.n_actions, "nnz": mdp.nnz,
@@ -68,6 +104,7 @@ def solution_numbers(sol: Solution) -> dict[str, Any]:
 def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     m = ctx.world("deterministic")
     sol = ctx.optimal("deterministic")
+    rows_table, p_rows = p_rows_table(("deterministic",), {"deterministic": m})
     ctx.advance(1)
     S, A = m.n_states, m.n_actions
     step_cost = np.full((S, A), -0.1)
@@ -105,7 +142,10 @@ def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
               caption="Model size and the stochastic-matrix check of assignment 1.1 (d).",
               align=("l", "r", "r", "r", "r", "r", "r")),
         Text(f"Every one of the {S * A} rows `P[x, a, :]` sums to 1 (largest deviation "
-             f"{row_sum_error(m):.1e})."),
+             f"{row_sum_error(m):.1e}). Three of them per action, for a corner, an edge and an "
+             "interior cell (assignment 1.1 b): every move goes where it points, or stays in "
+             "place at the border."),
+        rows_table,
         img,
         Pre(policy_text(m, sol.policy), title=f"Optimal policy {ARROWS}"),
         Text(("As expected, the robot heads for state 16 by a shortest path, takes NoOp there "
@@ -120,7 +160,7 @@ def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         Text(_alternatives_text(m, alt)),
     ]
     numbers = {**size_numbers(m), **solution_numbers(sol), "goal_noop": goal_noop,
-               "other_rewards": alt}
+               "other_rewards": alt, "p_rows": p_rows}
     return blocks, numbers
 
 
@@ -140,26 +180,28 @@ def _alternatives_text(m: MDP, alt: dict[str, Any]) -> str:
     return f"{first} {second}"
 
 
-def tied_states(sol: Solution, tol: float = 1e-9) -> np.ndarray:
-    """States (0-based) where more than one action attains ``max_a Q*(x, a)``."""
-    best = sol.Q >= sol.Q.max(axis=1, keepdims=True) - tol
-    return np.flatnonzero(best.sum(axis=1) > 1)
+def tied_states(sol: Solution) -> np.ndarray:
+    """States (0-based) where more than one action is optimal (the tie rule)."""
+    return np.flatnonzero(optimal_actions(sol.Q).sum(axis=1) > 1)
 
 
-def smallest_gap(sol: Solution, tol: float = 1e-9) -> float:
+def smallest_gap(sol: Solution) -> float:
     """Least gap between the best and the second-best action over states without a tie."""
     top2 = np.sort(sol.Q, axis=1)[:, -2:]
-    gap = top2[:, 1] - top2[:, 0]
-    gap = gap[gap > tol]
+    gap = (top2[:, 1] - top2[:, 0])[optimal_actions(sol.Q).sum(axis=1) == 1]
     return float(gap.min()) if gap.size else 0.0
 
 
 def _noise_text(noise_out: dict[str, Any]) -> str:
-    entries = list(noise_out.values())
+    entries = sorted(noise_out.values(), key=lambda e: -e["success"])
     v1 = [e["V"][0] for e in entries]
     changed = [k for k, e in noise_out.items() if len(e["changed_states"])]
-    lead = (f"Noise lowers the values (V*(1) from {fmt(min(v1))} to {fmt(max(v1))} over these "
-            "settings): the goal is reached later on average. ")
+    steps = ", ".join(f"{fmt(e['V'][0])} at success {e['success']:g}" for e in entries)
+    falling = all(a > b for a, b in zip(v1, v1[1:], strict=False))
+    lead = ((f"More noise lowers the values: V*(1) = {steps}; the less likely a move "
+             "succeeds, the later the goal is reached on average. ") if falling else
+            f"V*(1) over these settings, from the least noisy: {steps}; it does not fall "
+            "steadily with the noise. ")
     if not changed:
         return lead + ("The arrows do not change: on this open grid the best direction "
                        "toward the goal is the same whatever the noise, and only the margins "
@@ -218,13 +260,32 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         ctx.advance(1)
     img2 = ctx.save(fig2, "fig-1-2-noise.png", "Optimal policies for three noise settings",
                     "The stochastic world under three noise settings (assignment 1.2 f).")
+    hard = ctx.world("hard_obstacle")
+    labels_ = _obstacle_labels(ctx.world("stochastic"), hard)
+    rows_table, p_rows = p_rows_table(names, {n: ctx.world(n) for n in names})
     blocks: list[Block] = [
         Text("Each move succeeds with probability 0.65, fails (the robot stays) with 0.15, and "
              "with 0.20 puts the robot in a uniformly chosen free neighbouring cell. The "
-             "obstacle world has 15 states (state 10 is solid); the puddle world penalises "
-             "every action in state 10 by −1."),
+             f"obstacle sits in the cell that is state {labels_['solid_cell_16']} of the "
+             "16-cell worlds. It is not a state, so the obstacle world numbers its "
+             f"{hard.n_states} free cells column by column and skips it: in that world (and in "
+             f"the figure below) state {labels_['below_obstacle']} is the free cell below the "
+             f"black one and the goal is state {labels_['goal']}. The puddle world penalises "
+             f"every action in state {labels_['puddle']} (the red cell) by −1."),
+        Text(f"The handout's 1.2 (g) asks for the reward \"go to state 16 and stop\" in the "
+             f"obstacle world too, but that world has no state 16: its goal, the bottom-right "
+             f"cell, is state {labels_['goal']}, and the report uses r[{labels_['goal']}, NoOp] "
+             f"= {fmt(labels_['goal_reward'])}."),
         Table(MODEL_HEADER, tuple(rows), caption="The noisy worlds and their row-sum checks "
               "(assignment 1.2 d, h, k).", align=("l", "r", "r", "r", "r", "r", "r")),
+        Text("The rows of P for a corner, an edge and an interior cell of each world (1.2 b, "
+             "g, j). The robot's own cell gets the 0.15 of failing; the intended cell gets "
+             "0.65 plus its share of the slip; a move into the border or the obstacle keeps "
+             "the robot in place with 0.65 + 0.15 = 0.80. The 0.20 slip is split evenly over "
+             "the free neighbours, the intended one included: 0.1 each for the 2 of a corner, "
+             "0.0667 for the 3 on an edge or beside the obstacle (state 6 of the obstacle "
+             "world), 0.05 for the 4 of an interior cell."),
+        rows_table,
         img,
         *texts,
         Text("The policies go to the goal and stop there. With the obstacle, the robot goes "
@@ -240,7 +301,21 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         img2,
         Text(_noise_text(noise_out)),
     ]
-    return blocks, {"worlds": out, "noise": noise_out}
+    return blocks, {"worlds": out, "noise": noise_out, "labels": labels_, "p_rows": p_rows}
+
+
+def _obstacle_labels(open_world: MDP, hard: MDP) -> dict[str, Any]:
+    """Lab labels around the obstacle, read from the grids the figures are drawn from."""
+    geo16, geo15 = open_world.geometry, hard.geometry
+    assert geo16 is not None and geo15 is not None
+    (i, j), = geo15.cells_of("#")
+    solid = geo16.state_at(i, j)
+    below = geo15.state_at(i + 1, j)
+    goal = cell_state(hard, "G")
+    puddle = cell_state(worlds.lab("soft_obstacle"), "~")
+    return {"solid_cell_16": int(solid or 0) + 1, "below_obstacle": int(below or 0) + 1,
+            "obstacle_row_col": [i, j], "goal": goal + 1,
+            "goal_reward": float(hard.r[goal, NOOP]), "puddle": puddle + 1}
 
 
 def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
@@ -323,40 +398,132 @@ def _scaling_text(result: Any) -> str:
             "smallest tasks the fixed cost of each sweep dominates.")
 
 
-def _belief_episode(
-    ctx: Context, pomdp: POMDP, rule: Any, steps: int
-) -> list[tuple[int, Any, int]]:
-    """One MLS episode from state 1: ``(hidden state, belief, action)`` at each step."""
-    gen = ctx.rng("1.4", "episode")
-    mdp = pomdp.mdp
-    x, b = 0, np.array(pomdp.start)
-    out = []
-    for _ in range(steps):
-        a = int(rule(b))
-        out.append((x, b, a))
-        y, _ = mdp.step(x, a, gen)
-        z = int(gen.choice(pomdp.n_observations, p=pomdp.O[y, a]))
-        b = belief_update(pomdp, b, a, z)
-        x = y
-    return out
-
-
 def _stats_numbers(stats: Any) -> dict[str, Any]:
     return {"mean": stats.mean, "std": stats.std, "success_rate": stats.success_rate}
 
 
-def _pomdp_text(below: bool, mls: dict[str, Any], same: bool) -> str:
-    text = (f"MLS comes out {'below' if below else 'not below'} the fully observed policy, "
-            "as in the handout (there 5.075 ± 1.514 against 5.793 ± 1.170, with episode "
-            f"settings it does not give): it loses {fmt(mls['gap_to_mdp'], 3)} ± "
-            f"{fmt(mls['gap_standard_error'], 2)} per episode, the price of not knowing where "
-            "the robot is. The sensor says nothing until the goal is reached, so the belief "
-            "only drifts toward the bottom-right corner as the robot moves without seeing the "
-            "goal (the belief panels below).")
-    if same:
-        text += (" In this simple world MLS, QMDP and the point-based policy take the same "
-                 "actions in every episode: their returns are identical, episode by episode.")
-    return text
+#: The map of the MLS failure variant: the goal above a puddle at the east end.
+COLUMN_LAYOUT = ("....G", "....~")
+
+
+def column_sensor_pomdp() -> POMDP:
+    """A two-row corridor whose sensor reports the column only: the rows look the same.
+
+    The goal ends the top row and a puddle (reward −1 per step) the bottom row; moves are
+    deterministic; the robot starts anywhere else with a uniform belief. The observation ``O[y, a, z] = 1`` for
+    ``z`` the column of ``y``, so the sensor cannot tell the top row from the bottom one,
+    and the goal from the puddle.
+    """
+    mdp = worlds.grid(COLUMN_LAYOUT, 1.0, 0.0, 0.0)
+    geo = mdp.geometry
+    assert geo is not None
+    S, A = mdp.n_states, mdp.n_actions
+    cols = np.array([int(j) for _, j in geo.cells])
+    O = np.zeros((S, A, geo.n_cols))
+    O[np.arange(S), :, cols] = 1.0
+    start = np.ones(S)
+    start[[cell_state(mdp, "G"), cell_state(mdp, "~")]] = 0.0
+    return POMDP(mdp, O, start=start / start.sum(),
+                 observation_labels=tuple(f"column {j + 1}" for j in range(geo.n_cols)))
+
+
+def _row(name: str, stats: Any) -> tuple[str, ...]:
+    rate = "n/a" if stats.success_rate is None else f"{100 * stats.success_rate:.1f} %"
+    return (name, f"{stats.mean:.3f} ± {stats.std:.3f}", rate)
+
+
+def _qmdp_check(pomdp: POMDP, rules: dict[str, Any], ctx: Context, n: int, horizon: int
+                ) -> dict[str, Any]:
+    """On the beliefs of ``n`` MLS episodes: where QMDP strictly prefers another action."""
+    mls, qmdp = rules["mls"], rules["qmdp"]
+    gen = ctx.rng("1.4", "belief-check")
+    B = np.concatenate([simulate_episode(pomdp, mls, horizon=horizon, rng=gen).beliefs
+                        for _ in range(n)])
+    a_mls = np.asarray(mls(B))
+    best = optimal_actions(B @ qmdp.alphas.T)
+    strict = ~best[np.arange(B.shape[0]), a_mls]
+    return {"episodes": n, "beliefs": int(B.shape[0]),
+            "qmdp_strictly_prefers_other": int(strict.sum()),
+            "qmdp_ties_with_mls_action": int(np.count_nonzero(best.sum(axis=1) > 1)),
+            "actions_differ": int(np.count_nonzero(np.asarray(qmdp(B)) != a_mls))}
+
+
+def _variant(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
+    """The MLS failure: a sensor that cannot tell the two rows apart."""
+    st = ctx.settings
+    pomdp = column_sensor_pomdp()
+    mdp = pomdp.mdp
+    rules = {"mls": ("MLS", mls_policy(pomdp)), "qmdp": ("QMDP", qmdp_policy(pomdp))}
+    evals = {k: evaluate_pomdp_policy(pomdp, r, n_episodes=st.pomdp_episodes,
+                                      horizon=st.pomdp_horizon, rng=ctx.rng("1.4", "variant"))
+             for k, (_, r) in rules.items()}
+    rows = [_row("MDP optimal policy, full observation", evals["mls"].mdp)]
+    rows += [_row(name, evals[k].rule) for k, (name, _) in rules.items()]
+    start = 1  # the bottom-left cell
+    traces = {k: simulate_episode(pomdp, r, horizon=10, rng=ctx.rng("1.4", "trace"),
+                                  start_state=start) for k, (_, r) in rules.items()}
+    trace = traces["mls"]
+
+    def steps(tr: Any) -> str:
+        return "\n".join(
+            f"t = {t:2d}: robot at {mdp.state_labels[int(tr.states[t])]:>2}, most likely "
+            f"state {mdp.state_labels[int(np.argmax(tr.beliefs[t]))]:>2}, action "
+            f"{mdp.action_labels[int(tr.actions[t])]}"
+            for t in range(len(tr.actions)))
+
+    puddle, goal = cell_state(mdp, "~"), cell_state(mdp, "G")
+    stuck = bool(trace.states[-1] == puddle and trace.actions[-1] == NOOP)
+    mls_rate = evals["mls"].rule.success_rate or 0.0
+    qmdp_rate = evals["qmdp"].rule.success_rate or 0.0
+    text = (f"MLS reaches the goal in {100 * mls_rate:.1f} % of the episodes, QMDP in "
+            f"{100 * qmdp_rate:.1f} % and the fully observed policy in "
+            f"{100 * (evals['mls'].mdp.success_rate or 0):.1f} %. ")
+    if stuck:
+        text += (f"The first episode above starts in the bottom row (state {start + 1}). The two rows "
+                 "are equally likely, and MLS breaks the tie toward the lower index, the top "
+                 "row, so it drives east as if it were there, straight into the puddle "
+                 f"(state {puddle + 1}); the sensor then reports the goal's column, MLS takes "
+                 f"itself to be at the goal (state {goal + 1}) and takes NoOp in the puddle "
+                 "for ever. QMDP weighs both rows" + _divergence(mdp, traces) + ", and from "
+                 "the same start it reaches the goal (the second trace, which ends in state "
+                 f"{mdp.state_labels[int(traces['qmdp'].states[-1])]}). MLS works on the "
+                 "lab's POMDP only because there every likely state wants about the same "
+                 "action.")
+    else:
+        text += "In the episode above MLS does not end stuck in the puddle."
+    blocks: list[Block] = [
+        Text("**Where MLS fails.** The handout warns that MLS does well here only because the "
+             "problem is simple. A variant shows it: a two-row corridor "
+             f"(`{' / '.join(COLUMN_LAYOUT)}`, moves that always succeed) whose sensor reports the "
+             "column and nothing else, so it cannot tell the top row from the bottom row, nor "
+             "the goal (top right) from the puddle below it (−1 per step). Start belief: "
+             "uniform over the 8 other cells."),
+        Table(("controller", "discounted return (mean ± std)", "success"), tuple(rows),
+              align=("l", "r", "r"),
+              caption=f"{st.pomdp_episodes} episodes of {st.pomdp_horizon} steps each."),
+        Pre(steps(trace), title=f"One MLS episode from state {start + 1} (bottom left)"),
+        Pre(steps(traces["qmdp"]), title=f"One QMDP episode from state {start + 1}"),
+        Text(text),
+    ]
+    numbers = {"layout": list(COLUMN_LAYOUT),
+               "rules": {k: _stats_numbers(evals[k].rule) for k in rules},
+               "mdp": _stats_numbers(evals["mls"].mdp),
+               "trace_states": trace.states + 1, "trace_actions": trace.actions,
+               "qmdp_trace_states": traces["qmdp"].states + 1,
+               "mls_stuck_in_puddle": stuck}
+    return blocks, numbers
+
+
+def _divergence(mdp: MDP, traces: dict[str, Any]) -> str:
+    """Where the QMDP trace first acts differently from the MLS trace, in words."""
+    a, b = traces["mls"], traces["qmdp"]
+    differ = np.flatnonzero(a.actions != b.actions)
+    if differ.size == 0:
+        return " (yet acts as MLS along this start)"
+    t = int(differ[0])
+    return (f": at t = {t}, in state {mdp.state_labels[int(b.states[t])]}, it takes "
+            f"{mdp.action_labels[int(b.actions[t])]} where MLS takes "
+            f"{mdp.action_labels[int(a.actions[t])]}, a move that is safe in either row")
 
 
 def build_1_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
@@ -369,34 +536,46 @@ def build_1_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     rules = {"mls": ("MLS (most likely state)", mls_policy(pomdp)),
              "qmdp": ("QMDP", qmdp_policy(pomdp)),
              "pbvi": ("point-based solution (PBVI)", sol.policy)}
-    evals = {}
+    horizons = tuple(sorted({*st.pomdp_horizons, st.pomdp_horizon}))
+    runs: dict[str, dict[int, Any]] = {}
     for key, (_, rule) in rules.items():
-        evals[key] = evaluate_pomdp_policy(pomdp, rule, n_episodes=st.pomdp_episodes,
-                                           horizon=st.pomdp_horizon, rng=ctx.rng("1.4", "runs"))
+        runs[key] = {h: evaluate_pomdp_policy(pomdp, rule, n_episodes=st.pomdp_episodes,
+                                              horizon=h, rng=ctx.rng("1.4", "runs"))
+                     for h in horizons}
         ctx.advance(1)
+    evals = {key: runs[key][st.pomdp_horizon] for key in rules}
     full = evals["mls"].mdp
 
-    def row(name: str, stats: Any) -> tuple[str, ...]:
-        rate = "n/a" if stats.success_rate is None else f"{100 * stats.success_rate:.1f} %"
-        return (name, f"{stats.mean:.3f} ± {stats.std:.3f}", rate)
-
-    rows = [row("MDP optimal policy, full observation", full)]
+    rows = [_row("MDP optimal policy, full observation", full)]
     numbers: dict[str, Any] = {"episodes": st.pomdp_episodes, "horizon": st.pomdp_horizon,
                                "rules": {"mdp": _stats_numbers(full)}}
     diffs = []
     for key, (name, _) in rules.items():
         stats = evals[key].rule
-        rows.append(row(name, stats))
+        rows.append(_row(name, stats))
         d = full.returns - stats.returns
         se = float(d.std(ddof=1) / np.sqrt(d.size))
         numbers["rules"][key] = {**_stats_numbers(stats), "gap_to_mdp": float(d.mean()),
                                  "gap_standard_error": se}
         diffs.append((name, float(d.mean()), se))
+    success = {h: {"mdp": runs["mls"][h].mdp.success_rate,
+                   **{k: runs[k][h].rule.success_rate for k in rules}} for h in horizons}
+    numbers["success_by_horizon"] = {str(h): v for h, v in success.items()}
+    differ = [h for h in horizons if len({round(v or 0.0, 12) for v in success[h].values()}) > 1]
+    numbers["horizons_where_success_differs"] = differ
+    names = {"mdp": "MDP optimal policy, full observation",
+             **{k: name for k, (name, _) in rules.items()}}
+    success_rows = tuple(
+        (names[k], *(f"{100 * (success[h][k] or 0.0):.1f} %" for h in horizons))
+        for k in ("mdp", *rules))
     V_full = float(pomdp.start @ value_iteration(mdp).V)
     numbers["bounds"] = {"pbvi_lower": sol.value, "pbvi_upper": sol.upper, "qmdp": sol.qmdp,
                          "fib": sol.fib, "full_observation": V_full, "converged": sol.converged,
                          "vectors": int(sol.alphas.shape[0]),
                          "beliefs": int(sol.beliefs.shape[0]), "solve_seconds": sol.seconds}
+    check = _qmdp_check(pomdp, {k: r for k, (_, r) in rules.items()}, ctx, 100,
+                        st.pomdp_horizon)
+    numbers["qmdp_check"] = check
 
     fig = Figure(figsize=(6.4, 4.0), layout="constrained")
     ax = fig.add_subplot()
@@ -413,20 +592,19 @@ def build_1_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     img = ctx.save(fig, "fig-1-4-returns.png", "Histogram of discounted returns, MLS and MDP",
                    "Discounted returns of the MLS rule and of the fully observed optimal policy "
                    "on the same start states and transition noise.")
-    episode = _belief_episode(ctx, pomdp, rules["mls"][1], 6)
-    fig2, axes = grid_axes(len(episode), panel_size=2.6)
-    for t, (ax2, (x, b, a)) in enumerate(zip(axes, episode, strict=True)):
-        plot.values(mdp, b, ax=ax2, vmin=0.0, vmax=float(max(e[1].max() for e in episode)),
-                    fmt="{:.2f}", colorbar=False,
-                    title=f"t = {t}: robot at {mdp.state_labels[x]}, {mdp.action_labels[a]}")
-    img2 = ctx.save(fig2, "fig-1-4-belief.png", "Belief over six steps of one MLS episode",
+    trace = simulate_episode(pomdp, rules["mls"][1], horizon=st.pomdp_horizon,
+                             rng=ctx.rng("1.4", "episode"), start_state=0)
+    img2 = ctx.save(plot.belief_episode(pomdp, trace, max_panels=6, columns=3),
+                    "fig-1-4-belief.png", "Belief over one MLS episode from state 1",
                     "Belief tracking (eq. 1) in one MLS episode started in state 1: the belief "
-                    "at each step, the true state and the action MLS takes.")
+                    "b(x) printed in each cell, the orange ring on the robot's true (hidden) "
+                    "cell, and in each title the action taken and the observation seen.")
     ctx.advance(1)
     mls = numbers["rules"]["mls"]
     below = mls["mean"] < full.mean
-    same = all(np.array_equal(e.rule.returns, evals["mls"].rule.returns) for e in evals.values())
-    numbers["same_returns_for_all_rules"] = same
+    same = bool(np.array_equal(evals["qmdp"].rule.returns, evals["mls"].rule.returns))
+    numbers["qmdp_same_returns_as_mls"] = same
+    variant_blocks, numbers["variant"] = _variant(ctx)
     blocks: list[Block] = [
         Text("The stochastic world seen through a goal sensor (`mdpkit.worlds.lab_pomdp()`): "
              "the observation is `Goal` exactly when the robot is in state 16 and `None` "
@@ -435,25 +613,61 @@ def build_1_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
              "MLS acts as the optimal MDP policy would in the most probable state; QMDP picks "
              "the action maximising the expected Q* under the belief; the point-based solver "
              "plans on beliefs directly."),
-        Text(f"Each controller runs {st.pomdp_episodes} episodes of {st.pomdp_horizon} steps, "
-             "from a start state drawn uniformly among the 15 non-goal states, with the start "
-             "belief uniform over them; every controller sees the same start states and "
-             "transition noise. Success: the robot reaches state 16."),
-        Table(("controller", "discounted return (mean ± std)", "success"), tuple(rows),
+        Text(f"Each controller runs {st.pomdp_episodes} episodes from a start state drawn "
+             "uniformly among the 15 non-goal states, with the start belief uniform over them; "
+             "every controller sees the same start states and transition noise. Success: the "
+             "robot is in state 16 at some step."),
+        Table(("controller", f"discounted return over {st.pomdp_horizon} steps (mean ± std)",
+               f"success within {st.pomdp_horizon} steps"), tuple(rows),
               align=("l", "r", "r")),
+        Text(f"Within {st.pomdp_horizon} steps every controller gets there "
+             + ("in every episode, so that column says nothing; " if all(
+                 (v or 0) >= 1 for v in success[st.pomdp_horizon].values()) else "almost always; ")
+             + "the success within fewer steps (the same episodes, cut short) tells them "
+             "apart:"),
+        Table(("controller", *(f"within {h} steps" for h in horizons)), success_rows,
+              align=("l",) + ("r",) * len(horizons),
+              caption="The fraction of episodes that reach state 16 within H steps, i.e. the "
+                      "distribution of the time to the goal. The controllers differ at H = "
+                      + (", ".join(map(str, differ)) or "no horizon") + "."),
         Table(("controller", "return below the MDP policy", "standard error"),
               tuple((name, f"{d:.3f}", f"{se:.3f}") for name, d, se in diffs),
               caption="Paired differences over the same episodes."),
         img,
-        Text(_pomdp_text(below, mls, same)),
+        Text(_pomdp_text(below, mls)),
+        Text(_qmdp_text(check, same)),
         img2,
         Text(f"Values at the start belief (infinite horizon): the point-based solver brackets "
              f"the optimal POMDP value in [{fmt(sol.value, 5)}, {fmt(sol.upper, 5)}]; the QMDP "
              f"bound is {fmt(sol.qmdp, 5)} and the fully observed MDP gets {fmt(V_full, 5)}. "
              "The simulated returns are lower because they stop after "
              f"{st.pomdp_horizon} steps."),
+        *variant_blocks,
     ]
     return blocks, numbers
+
+
+def _pomdp_text(below: bool, mls: dict[str, Any]) -> str:
+    return (f"MLS comes out {'below' if below else 'not below'} the fully observed policy, "
+            "as in the handout (there 5.075 ± 1.514 against 5.793 ± 1.170, with episode "
+            f"settings it does not give): it loses {fmt(mls['gap_to_mdp'], 3)} ± "
+            f"{fmt(mls['gap_standard_error'], 2)} per episode, the price of not knowing where "
+            "the robot is. The sensor says nothing until the goal is reached, so the belief "
+            "only drifts toward the bottom-right corner as the robot moves without seeing the "
+            "goal (the belief panels below).")
+
+
+def _qmdp_text(check: dict[str, Any], same: bool) -> str:
+    head = ("QMDP and MLS give identical returns, episode by episode. " if same else
+            "QMDP and MLS do not give identical returns. ")
+    return head + (
+        f"On the {check['beliefs']:,} beliefs of {check['episodes']} simulated MLS episodes, "
+        f"QMDP strictly prefers an action other than MLS's at {check['qmdp_strictly_prefers_other']} "
+        f"of them, and the two rules choose different actions at {check['actions_differ']}. "
+        + ("So QMDP never wants anything else: the belief stays spread over cells whose "
+           "optimal moves agree (S or E toward the goal), and the expected Q* under it is "
+           "largest for the action of the most likely cell." if check["actions_differ"] == 0
+           else "So the two rules do part at some beliefs."))
 
 
 SPECS = (
@@ -462,5 +676,5 @@ SPECS = (
     SectionSpec("1.3", "Tasks requiring a sequence of steps", build_1_3,
                 lambda s: 1 + s.scaling_goals * s.scaling_repeats),
     SectionSpec("1.4", "Robots with sensor noise: the goal-sensor POMDP", build_1_4,
-                lambda s: 5),
+                lambda s: 5),  # solver, three rules, figures
 )
