@@ -10,16 +10,60 @@ from matplotlib.figure import Figure
 from mdpkit import plot, worlds
 from mdpkit.errors import ValidationError
 from mdpkit.lab._core import Block, Context, Pre, SectionSpec, Table, Text, fmt, labels
-from mdpkit.lab.planning import TIE_TOL, uniform_policy
+from mdpkit.lab.planning import policy_figure, uniform_policy
 from mdpkit.learning import Estimate, q_learning, rtdp, td0, td_lambda
+from mdpkit.learning.schedules import StepSize, rescaled_linear
 from mdpkit.model import MDP
 from mdpkit.planning import Solution, evaluate_policy, greedy, q_from_v
+from mdpkit.planning.kernels import TIE_TOL, optimal_actions, policy_optimal
 from mdpkit.plot.grid import grid_axes
 from mdpkit.plot.text import policy_text
 
-__all__ = ["SPECS", "policy_check"]
+__all__ = ["SPECS", "policy_check", "schedules_table"]
 
 WORLDS = worlds.LAB_WORLDS
+#: Transitions between restarts from a uniformly random state, for every learner of the lab.
+EPISODE = 10
+
+
+def td_step(mdp: MDP) -> StepSize:
+    """The step size of TD(0) and TD(λ) in the lab: rescaled linear, per state visit."""
+    return rescaled_linear(mdp.gamma, by="state")
+
+
+def q_step(mdp: MDP) -> StepSize:
+    """The step size of Q-learning in the lab: rescaled linear, per state-action visit."""
+    return rescaled_linear(mdp.gamma, by="pair")
+
+
+def step_formula(step: StepSize) -> str:
+    """``α(n)`` of a schedule written out, e.g. ``20 / (n + 19)``."""
+    c, w, n0 = step.scale, step.omega, step.offset
+    if w == 0:
+        return f"{c:g} (constant)"
+    core = f"{1 + n0:.4g} / (n + {n0:.4g})" if n0 else "1 / n"
+    core = core if w == 1 else f"({core})^{w:g}"
+    return core if c == 1 else f"{c:g} · {core}"
+
+
+COUNTS = {"state": "visits to the state", "pair": "visits to the state-action pair",
+          "global": "all samples so far"}
+
+
+def schedules_table(mdp: MDP) -> Table:
+    """Every learner's step size, what its ``n`` counts, its behaviour and its restarts."""
+    td, q = td_step(mdp), q_step(mdp)
+    rows = (
+        ("TD(0) (3.1), TD(λ) (3.3)", step_formula(td), COUNTS[td.by], "the policy evaluated"),
+        ("Q-learning (3.2)", step_formula(q), COUNTS[q.by], "uniformly random actions"),
+        ("RTDP (3.4)", "1 / n in eq. 11 (empirical frequencies); r by assignment",
+         COUNTS["pair"], "uniformly random actions"),
+    )
+    return Table(("learner", "step size α(n)", "n counts", "actions"), rows,
+                 align=("l", "l", "l", "l"),
+                 caption=f"Every learner restarts from a uniformly random state every {EPISODE} "
+                         "transitions. The TD and Q-learning schedule is the rescaled linear "
+                         f"rule α = 1 / (1 + (1 − γ)(n − 1)) at γ = {mdp.gamma:g}.")
 
 
 def final_error(est: Estimate) -> float:
@@ -51,7 +95,7 @@ def policy_check(mdp: MDP, star: Solution, policy: np.ndarray, bound: float) -> 
     """
     S = mdp.n_states
     gap = star.V - star.Q[np.arange(S), policy]
-    optimal = gap <= TIE_TOL
+    optimal = policy_optimal(star.Q, policy)
     gap[optimal] = 0.0
     loss = float(np.max(star.V - evaluate_policy(mdp, policy)))
     loss = loss if loss > TIE_TOL else 0.0
@@ -103,10 +147,11 @@ def build_3_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         m, star = ctx.world(name), ctx.optimal(name)
         unif = uniform_policy(m)
         V_unif = evaluate_policy(m, unif)
-        est_r = td0(m, unif, n_steps=n, rng=ctx.rng("3.1", name, "random"), reference=V_unif)
+        est_r = td0(m, unif, n_steps=n, rng=ctx.rng("3.1", name, "random"), reference=V_unif,
+                    step_size=td_step(m), episode_length=EPISODE)
         ctx.advance(1)
         est = td0(m, star.policy, n_steps=n, rng=ctx.rng("3.1", name, "optimal"),
-                  reference=star.V)
+                  reference=star.V, step_size=td_step(m), episode_length=EPISODE)
         ctx.advance(1)
         err_r = final_error(est_r)
         err = final_error(est)
@@ -126,11 +171,15 @@ def build_3_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
                    "fig-3-1-td0.png", "TD(0) learning curves",
                    "TD(0): max |V − V^π| against the number of samples, for the random and the "
                    "optimal policy on each world.")
+    det = ctx.world("deterministic")
     blocks: list[Block] = [
         Text(f"TD(0) (eq. 7) from {n:,} samples per run: one walker follows the policy and "
-             "restarts from a uniformly random state every 10 steps, so every state is sampled; "
-             "the step size of state x after its n-th visit is 1 / (1 + (1 − γ)(n − 1)). The "
-             "exact answer is the sparse linear solve of assignment 2.1."),
+             f"restarts from a uniformly random state every {EPISODE} steps, so every state is "
+             f"sampled; the step size of state x after its n-th visit is "
+             f"{step_formula(td_step(det))} = 1 / (1 + (1 − γ)(n − 1)). The exact answer is "
+             "the sparse linear solve of assignment 2.1. The step sizes and restarts of every "
+             "learner of section 3:"),
+        schedules_table(det),
         img,
         Text("Final errors, and the greedy policy of Q = r + γPV from the learned values of the "
              "optimal policy (assignment 3.1 h), judged by the exact Q*: how many of its actions "
@@ -154,7 +203,8 @@ def build_3_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         runs = []
         entry: dict[str, Any] = {}
         for k in (1, 2):
-            est = q_learning(m, n_steps=n, rng=ctx.rng("3.2", name, k), reference=star.Q)
+            est = q_learning(m, n_steps=n, rng=ctx.rng("3.2", name, k), reference=star.Q,
+                             step_size=q_step(m), episode_length=EPISODE)
             ctx.advance(1)
             err = final_error(est)
             Q, pol = learned(est)
@@ -174,7 +224,7 @@ def build_3_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             e = entry[f"run_{k}"]
             rows.append((f"`{name}`", str(k), fmt(e["final_error"], 3), fmt(e["V_error"], 3),
                          *_check_cells(m, e)))
-        tied = tied_optimal(star)
+        tied = np.flatnonzero(optimal_actions(star.Q).sum(axis=1) > 1)
         entry["differ_only_where_tied"] = bool(np.all(np.isin(differ, tied)))
         bound = entry["run_1"]["V_error"] + entry["run_2"]["V_error"]
         pair_rows.append((f"`{name}`", labels(m, differ), labels(m, tied), fmt(v_diff, 3),
@@ -188,16 +238,22 @@ def build_3_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         plot.policy(det, learned(est)[1], ax=ax, title=f"deterministic, run {k}")
     img2 = ctx.save(fig, "fig-3-2-policies.png", "Greedy policies of two Q-learning runs",
                     "Greedy policies of two Q-learning runs on the deterministic world.")
+    img3 = policy_figure(ctx, {name: learned(first[name])[1] for name in WORLDS},
+                         "fig-3-2-all-policies.png", "Q-learning",
+                         "The greedy policy of the first Q-learning run on every world "
+                         "(assignment 3.2 f).")
     d = out["deterministic"]
     blocks: list[Block] = [
         Text(f"Q-learning (eq. 8) from {n:,} samples per run, with uniformly random actions "
-             "(any behaviour that tries every action will do) and restarts every 10 steps; each "
+             f"(any behaviour that tries every action will do) and restarts every {EPISODE} "
+             f"steps; step size {step_formula(q_step(det))} with n the visits to the pair. Each "
              "world is learned twice, from two different seeds."),
         img,
         Table(("world", "run", "max |Q − Q*|", "max |V − V*|", *CHECK_HEADER), tuple(rows),
               caption="The bound on the gap of a greedy action is 2·max|Q − Q*|.",
               align=("l", "l", "r", "r", "r", "r", "r", "l", "r")),
         Text(suboptimal_text([out[name][f"run_{k}"] for name in WORLDS for k in (1, 2)])),
+        img3,
         Text("Assignment 3.2 (g), the two runs side by side: where their greedy policies "
              "differ, where Q* itself has tied optimal actions, and how far apart their values "
              "are (at most the sum of their errors):"),
@@ -210,13 +266,8 @@ def build_3_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             title="deterministic, run 1 then run 2"),
         Text(_two_runs_text(det, d)),
     ]
-    return blocks, {"n_steps": n, "worlds": out}
-
-
-def tied_optimal(star: Solution) -> np.ndarray:
-    """States (0-based) where ``Q*`` has more than one optimal action."""
-    best = star.Q >= star.V[:, None] - TIE_TOL
-    return np.flatnonzero(best.sum(axis=1) > 1)
+    return blocks, {"n_steps": n, "worlds": out,
+                    "policy_figure": {"file": img3.file, "worlds": list(WORLDS)}}
 
 
 def _two_runs_text(det: MDP, d: dict[str, Any]) -> str:
@@ -234,71 +285,170 @@ def _two_runs_text(det: MDP, d: dict[str, Any]) -> str:
             f"{fmt(d['V_max_diff'], 2)}. {why}")
 
 
+def _mean_se(a: np.ndarray) -> tuple[float, float]:
+    """Mean and standard error of a sample (no error for one value)."""
+    return float(a.mean()), float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else 0.0
+
+
 def build_3_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     n = ctx.settings.lambda_steps
     lambdas = ctx.settings.lambdas
+    seeds = ctx.settings.lambda_seeds
     out: dict[str, Any] = {}
+    errs: dict[str, dict[str, np.ndarray]] = {"random": {}, "optimal": {}}
+    good: dict[str, np.ndarray] = {}
+    misses: dict[str, dict[int, int]] = {}
     rows_opt, rows_rand = [], []
-    panels: dict[str, dict[str, Estimate]] = {"random": {}, "optimal": {}}
     for name in WORLDS:
         m, star = ctx.world(name), ctx.optimal(name)
         unif = uniform_policy(m)
         V_unif = evaluate_policy(m, unif)
+        e_r = np.zeros((seeds, len(lambdas)))
+        e_o = np.zeros((seeds, len(lambdas)))
+        g_o = np.zeros((seeds, len(lambdas)))
         entry: dict[str, Any] = {}
-        cells_opt, cells_rand = [], []
-        for lam in lambdas:
-            key = f"{lam:g}"
-            est_r = td_lambda(m, unif, lam=lam, n_steps=n, rng=ctx.rng("3.3", name, "random"),
-                              reference=V_unif)
-            ctx.advance(1)
-            est = td_lambda(m, star.policy, lam=lam, n_steps=n,
-                            rng=ctx.rng("3.3", name, "optimal"), reference=star.V)
-            ctx.advance(1)
-            err = final_error(est)
-            chk = policy_check(m, star, greedy(q_from_v(m, est.V), TIE_TOL),
-                               2 * m.gamma * err)
-            entry[key] = {
-                "lambda": lam,
-                "random": {"final_error": final_error(est_r), "curve": curve(est_r),
-                           "seconds": est_r.seconds},
-                "optimal": {"final_error": err, "V": est.V, "curve": curve(est), **chk,
-                            "seconds": est.seconds},
-            }
-            cells_opt.append(f"{fmt(err, 3)} ({chk['optimal_states']}/{m.n_states})")
-            cells_rand.append(fmt(final_error(est_r), 3))
-            if name == "stochastic":
-                panels["random"][f"λ = {lam:g}"] = est_r
-                panels["optimal"][f"λ = {lam:g}"] = est
-        out[name] = entry
-        rows_opt.append((f"`{name}`", *cells_opt))
-        rows_rand.append((f"`{name}`", *cells_rand))
-    img = ctx.save(_curves_figure([("TD(λ), stochastic world, random policy", panels["random"]),
-                                   ("TD(λ), stochastic world, optimal policy",
-                                    panels["optimal"])]),
-                   "fig-3-3-td-lambda.png", "TD(lambda) learning curves for several lambda",
-                   "TD(λ) on the stochastic world, one curve per λ (same samples for every λ).")
+        missed: dict[int, int] = {}
+        for j, lam in enumerate(lambdas):
+            runs = []
+            for i in range(seeds):
+                est_r = td_lambda(m, unif, lam=lam, n_steps=n, step_size=td_step(m),
+                                  episode_length=EPISODE, reference=V_unif,
+                                  rng=ctx.rng("3.3", name, "random", i))
+                est = td_lambda(m, star.policy, lam=lam, n_steps=n, step_size=td_step(m),
+                                episode_length=EPISODE, reference=star.V,
+                                rng=ctx.rng("3.3", name, "optimal", i))
+                ctx.advance(1)
+                err = final_error(est)
+                chk = policy_check(m, star, greedy(q_from_v(m, est.V), TIE_TOL),
+                                   2 * m.gamma * err)
+                e_r[i, j], e_o[i, j], g_o[i, j] = final_error(est_r), err, chk["optimal_states"]
+                for x in chk["suboptimal_states"]:
+                    missed[int(x)] = missed.get(int(x), 0) + 1
+                runs.append({"final_error": err, "random_final_error": final_error(est_r),
+                             **chk})
+            entry[f"{lam:g}"] = {"lambda": lam, "runs": runs}
+        errs["random"][name], errs["optimal"][name], good[name] = e_r, e_o, g_o
+        misses[name] = missed
+        out[name] = {"lambdas": entry, "optimal_errors": e_o, "random_errors": e_r,
+                     "greedy_optimal_states": g_o, "missed_states": missed,
+                     "smallest_gap": _smallest_gap(star)}
+        rows_rand.append((f"`{name}`", *(_cell(e_r[:, j]) for j in range(len(lambdas)))))
+        rows_opt.append((f"`{name}`", *(
+            f"{_cell(e_o[:, j])} ({fmt(g_o[:, j].mean(), 3)}/{m.n_states})"
+            for j in range(len(lambdas)))))
+    fig = Figure(figsize=(12.4, 4.2), layout="constrained")
+    axes = fig.subplots(1, 2)
+    for ax, key, title in ((axes[0], "random", "random policy: max |V − V^π|"),
+                           (axes[1], "optimal", "optimal policy: max |V − V*|")):
+        plot.error_bar_curves(lambdas, errs[key], ax=ax, xlabel="λ", logy=True,
+                              ylabel="final max-norm error",
+                              title=f"TD(λ), {title}, mean ± s.e. over {seeds} seeds")
+    img = ctx.save(fig, "fig-3-3-td-lambda.png", "TD(lambda) final errors against lambda",
+                   f"Final error of TD(λ) after {n:,} samples against λ, one curve per world: "
+                   f"mean over {seeds} seeds with one standard error (within a seed every λ "
+                   "sees the same samples).")
     head = ("world", *(f"λ = {lam:g}" for lam in lambdas))
-    best = {name: min(lambdas, key=lambda lam: out[name][f"{lam:g}"]["optimal"]["final_error"])
-            for name in WORLDS}
+    verdict = {name: _lambda_verdict(errs["optimal"][name], lambdas) for name in WORLDS}
     blocks: list[Block] = [
-        Text(f"TD(λ) with accumulating eligibility traces (eq. 10), {n:,} samples per run; the "
-             "traces are cleared at every restart (every 10 steps). For each world all λ see "
-             "the same samples, and λ = 0 reproduces TD(0) exactly."),
+        Text(f"TD(λ) with accumulating eligibility traces (eq. 10), {n:,} samples per run, "
+             f"step size {step_formula(td_step(ctx.world('deterministic')))} per state visit "
+             f"(the schedule of 3.1), {seeds} seeds per λ. Within a seed all λ see the same "
+             "samples, and λ = 0 reproduces TD(0) exactly."),
+        Text(f"**The traces are cut.** The walker restarts from a random state every {EPISODE} "
+             "transitions and the traces are cleared there, so a reward is carried back at "
+             f"most {EPISODE} steps and the last update before the cut bootstraps on V: "
+             f"λ = 1 here is TD(1) on {EPISODE}-step pieces, not a Monte-Carlo return of the "
+             "whole discounted sum."),
         img,
-        Table(head, tuple(rows_rand), caption="Final max |V − V^π| for the random policy.",
-              align=("l",) + ("r",) * len(lambdas)),
+        Table(head, tuple(rows_rand),
+              caption=f"Final max |V − V^π| for the random policy, mean ± s.e. over {seeds} "
+                      "seeds.", align=("l",) + ("r",) * len(lambdas)),
         Table(head, tuple(rows_opt),
-              caption="Final max |V − V*| for the optimal policy; in brackets, the states where "
-                      "the greedy action of Q = r + γPV is optimal.",
+              caption=f"Final max |V − V*| for the optimal policy, mean ± s.e. over {seeds} "
+                      "seeds; in brackets, the mean number of states where the greedy action "
+                      "of Q = r + γPV is optimal.",
               align=("l",) + ("r",) * len(lambdas)),
-        Text("Smallest final error for the optimal policy: " + "; ".join(
-            f"`{name}` at λ = {best[name]:g}" for name in WORLDS) + ". A larger λ carries each "
-             "reward further back along the trajectory at once; on the deterministic world, "
-             "whose returns under a deterministic policy carry no noise, that is pure gain. On "
-             "the noisy worlds a larger λ also adds the variance of longer sampled returns, "
-             "which shows in the final errors."),
+        Text("**Which λ.** " + " ".join(verdict[name]["text"].format(world=f"`{name}`")
+                                         for name in WORLDS)),
+        Text(_greedy_text(out, ctx)),
     ]
-    return blocks, {"n_steps": n, "lambdas": list(lambdas), "best_lambda": best, "worlds": out}
+    return blocks, {"n_steps": n, "lambdas": list(lambdas), "seeds": seeds,
+                    "best_lambda": {n_: v["best"] for n_, v in verdict.items()},
+                    "verdict": {n_: {k: v for k, v in d.items() if k != "text"}
+                                for n_, d in verdict.items()},
+                    "worlds": out}
+
+
+def _cell(a: np.ndarray) -> str:
+    mean, se = _mean_se(a)
+    return f"{fmt(mean, 3)} ± {fmt(se, 2)}"
+
+
+def _smallest_gap(star: Solution) -> dict[str, Any]:
+    """Per state the gap between the best and the second-best action of ``Q*`` (ties: 0)."""
+    top2 = np.sort(star.Q, axis=1)[:, -2:]
+    gap = top2[:, 1] - top2[:, 0]
+    gap[optimal_actions(star.Q).sum(axis=1) > 1] = 0.0
+    return {"gaps": gap, "smallest_untied": float(gap[gap > 0].min()) if np.any(gap > 0)
+            else 0.0}
+
+
+def _lambda_verdict(err: np.ndarray, lambdas: tuple[float, ...]) -> dict[str, Any]:
+    """Best λ by mean error, and whether it beats λ = 0 by more than two paired s.e."""
+    mean = err.mean(axis=0)
+    best = int(np.argmin(mean))
+    d = err[:, best] - err[:, 0]
+    dm, dse = _mean_se(d)
+    sig = best != 0 and dm < -2 * dse
+    worst = int(np.argmax(mean))
+    dw = err[:, worst] - err[:, 0]
+    wm, wse = _mean_se(dw)
+    worse = worst != 0 and wm > 2 * wse
+    lam_b, lam_w = lambdas[best], lambdas[worst]
+    if best == 0:
+        head = "On {world} λ = 0 has the smallest mean error"
+    elif sig:
+        head = (f"On {{world}} λ = {lam_b:g} beats λ = 0 (error {fmt(mean[best], 3)} against "
+                f"{fmt(mean[0], 3)}, a paired difference of {fmt(-dm, 3)} ± {fmt(dse, 2)})")
+    else:
+        head = (f"On {{world}} the best mean, at λ = {lam_b:g}, is within two standard errors "
+                f"of λ = 0 ({fmt(mean[best], 3)} against {fmt(mean[0], 3)})")
+    tail = (f"; λ = {lam_w:g} is worse than λ = 0 by {fmt(wm, 3)} ± {fmt(wse, 2)}."
+            if worse else ".")
+    return {"best": lam_b, "best_beats_lambda0": bool(sig), "worst": lam_w,
+            "worst_loses_to_lambda0": bool(worse), "text": head + tail}
+
+
+def _greedy_text(out: dict[str, Any], ctx: Context) -> str:
+    parts = []
+    for name in WORLDS:
+        m = ctx.world(name)
+        missed = out[name]["missed_states"]
+        if not missed:
+            continue
+        gaps = out[name]["smallest_gap"]["gaps"]
+        errs = out[name]["optimal_errors"]
+        runs = errs.size
+        states = sorted(missed)
+        parts.append(
+            f"`{name}`: state(s) " + ", ".join(
+                f"{x} (gap {fmt(gaps[x - 1], 2)}, missed in {missed[x]} of {runs} runs)"
+                for x in states)
+            + f", against errors of {fmt(errs.min(), 2)} to {fmt(errs.max(), 2)}")
+    if not parts:
+        return ("**Greedy policies.** The greedy policy of every learned V is optimal in every "
+                "state, for every λ and seed.")
+    inside = all(r["within_bound"] for name in WORLDS
+                 for e in out[name]["lambdas"].values() for r in e["runs"])
+    return ("**Greedy policies.** The greedy policy of Q = r + γPV from a learned V misses "
+            "some optimal actions. A greedy action's gap V*(x) − Q*(x, π(x)) is at most "
+            "2γ·max|V − V*|, and "
+            + ("in every run every miss is within that bound: " if inside else
+               "not every miss is within that bound: ")
+            + "the states missed are those whose best two actions are closer (gap below) "
+            "than the error can resolve — " + "; ".join(parts)
+            + ". They are near-ties that the estimation error hides; a smaller error (more "
+            "samples) is needed to resolve them.")
 
 
 def build_3_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
@@ -307,7 +457,8 @@ def build_3_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     runs: dict[str, Estimate] = {}
     for name in WORLDS:
         m, star = ctx.world(name), ctx.optimal(name)
-        est = rtdp(m, n_steps=n, rng=ctx.rng("3.4", name), reference=star.Q)
+        est = rtdp(m, n_steps=n, rng=ctx.rng("3.4", name), reference=star.Q,
+                   episode_length=EPISODE)
         ctx.advance(1)
         err = final_error(est)
         Q, pol = learned(est)
@@ -328,20 +479,26 @@ def build_3_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     img = ctx.save(_curves_figure([("RTDP", runs)]), "fig-3-4-rtdp.png",
                    "RTDP learning curves",
                    "RTDP: max |Q − Q*| against the number of samples, one curve per world.")
+    img2 = policy_figure(ctx, {name: out[name]["policy"] for name in WORLDS},
+                         "fig-3-4-policies.png", "RTDP",
+                         "The greedy policy of RTDP's Q on every world (assignment 3.4 f).")
     blocks: list[Block] = [
-        Text(f"RTDP (eqs. 11 - 12) from {n:,} uniformly random samples: the model is estimated "
-             "by visit counts (P starts as a self-loop, a stochastic matrix, and stays one) and "
-             "the reward by assignment; after each sample the visited Q(x, a) is backed up "
-             "through the estimated model."),
+        Text(f"RTDP (eqs. 11 - 12) from {n:,} uniformly random samples, restarting every "
+             f"{EPISODE} steps: the model is estimated by visit counts (P starts as a self-loop, "
+             "a stochastic matrix, and stays one; the step of eq. 11 is 1/N(x, a), so the "
+             "estimate is the empirical frequency) and the reward by assignment; after each "
+             "sample the visited Q(x, a) is backed up through the estimated model."),
         img,
         Table(("world", "max |Q − Q*|", "max |P̂ − P|", "max |r̂ − r|", "max |row sum − 1|",
                *CHECK_HEADER), tuple(rows),
               caption="The row-sum column is the largest deviation over all checkpoints.",
               align=("l",) + ("r",) * 7 + ("l", "r")),
         Text(_rtdp_text(out)),
+        img2,
         Text(suboptimal_text([out[name] for name in WORLDS])),
     ]
-    return blocks, {"n_steps": n, "worlds": out}
+    return blocks, {"n_steps": n, "worlds": out,
+                    "policy_figure": {"file": img2.file, "worlds": list(WORLDS)}}
 
 
 def _rtdp_text(out: dict[str, Any]) -> str:
@@ -359,6 +516,7 @@ def _rtdp_text(out: dict[str, Any]) -> str:
 SPECS = (
     SectionSpec("3.1", "TD(0)", build_3_1, lambda s: 2 * len(WORLDS)),
     SectionSpec("3.2", "Q-learning", build_3_2, lambda s: 2 * len(WORLDS)),
-    SectionSpec("3.3", "TD(λ)", build_3_3, lambda s: 2 * len(WORLDS) * len(s.lambdas)),
+    SectionSpec("3.3", "TD(λ)", build_3_3,
+                lambda s: len(WORLDS) * len(s.lambdas) * s.lambda_seeds),
     SectionSpec("3.4", "Model-based learning: RTDP", build_3_4, lambda s: len(WORLDS)),
 )
