@@ -142,9 +142,39 @@ def test_models(quick_run):
 def test_pomdp_table(quick_run):
     p = numbers(quick_run, "1.4")
     rules = p["rules"]
-    for key in ("mls", "qmdp", "mdp"):
-        assert 0 <= rules[key]["success_rate"] <= 1 and rules[key]["std"] >= 0
     assert rules["mls"]["mean"] < rules["mdp"]["mean"]
+    # the same episodes cut short: reaching the goal within H steps can only grow with H
+    horizons = sorted(int(h) for h in p["success_by_horizon"])
+    for key in ("mdp", "mls", "qmdp", "pbvi"):
+        rates = [p["success_by_horizon"][str(h)][key] for h in horizons]
+        assert rates == sorted(rates), key
+        assert rates[-1] == rules[key]["success_rate"]
+    assert p["qmdp_same_returns_as_mls"] == (p["qmdp_check"]["actions_differ"] == 0)
+
+
+def test_pomdp_success_table_has_a_column_where_controllers_differ(quick_run):
+    p = numbers(quick_run, "1.4")
+    differ = [h for h, rates in p["success_by_horizon"].items()
+              if len(set(rates.values())) > 1]
+    assert differ and sorted(map(int, differ)) == p["horizons_where_success_differs"]
+    md = (quick_run.out / "report.md").read_text(encoding="utf-8")
+    assert "| controller | within " in md
+
+
+def test_qmdp_never_strictly_prefers_another_action_on_the_lab_pomdp(quick_run):
+    check = numbers(quick_run, "1.4")["qmdp_check"]
+    assert check["beliefs"] >= 100 * 50
+    assert check["qmdp_strictly_prefers_other"] == 0 and check["actions_differ"] == 0
+    md = (quick_run.out / "report.md").read_text(encoding="utf-8")
+    assert f"strictly prefers an action other than MLS's at 0 of them" in md
+
+
+def test_mls_fails_where_the_sensor_cannot_tell_the_rows_apart(quick_run):
+    v = numbers(quick_run, "1.4")["variant"]
+    assert v["mls_stuck_in_puddle"]
+    assert v["rules"]["mls"]["success_rate"] < 0.6 <= 0.95 <= v["rules"]["qmdp"]["success_rate"]
+    assert v["rules"]["mls"]["mean"] < v["rules"]["qmdp"]["mean"] - 5
+    assert v["trace_states"][-1] == 10 and v["trace_actions"][-1] == 4  # NoOp in the puddle
 
 
 def _within_bounds(check: dict[str, Any]) -> None:
@@ -159,8 +189,9 @@ def test_learned_policies_match_by_value(quick_run):
         for k in (1, 2):
             _within_bounds(q[f"run_{k}"])
         assert q["V_max_diff"] <= q["run_1"]["V_error"] + q["run_2"]["V_error"] + 1e-9
-        for entry in numbers(quick_run, "3.3")["worlds"][w].values():
-            _within_bounds(entry["optimal"])
+        for entry in numbers(quick_run, "3.3")["worlds"][w]["lambdas"].values():
+            for run in entry["runs"]:
+                _within_bounds(run)
         r = numbers(quick_run, "3.4")["worlds"][w]
         _within_bounds(r)
         assert r["max_row_sum_error"] <= 1e-9
@@ -196,7 +227,7 @@ def test_another_seed_other_samples(quick_run, tmp_path):
 def test_only_some_sections(tmp_path):
     report = run_lab(tmp_path, quick=True, only=["2.2", "1.1"])
     assert [s.id for s in report.sections] == ["1.1", "2.2"]
-    assert report.section("2.2").figures == ("fig-2-2-convergence.png",)
+    assert report.section("2.2").figures == ("fig-2-2-convergence.png", "fig-2-2-policies.png")
     page = report.index_html.read_text(encoding="utf-8")
     assert 'id="s1-1"' in page and 'id="s3-1"' not in page
 
@@ -251,3 +282,125 @@ def test_files_get_the_usual_permissions(quick_run):
     for path in Path(quick_run.out).iterdir():
         assert not path.name.endswith(".tmp")
         assert path.stat().st_mode & 0o777 == 0o666 & ~mask, path.name
+
+
+def test_ml_irl_errors_fall_with_more_demonstrations(quick_run):
+    sweep = numbers(quick_run, "4.2")["sweep"]
+    ks = sweep["demos_per_state"]
+    assert ks == sorted(ks) and sweep["seeds"] >= 3
+    for w in WORLDS:
+        errors = np.asarray(sweep["errors"][w])
+        assert errors.shape == (sweep["seeds"], len(ks))
+        assert errors[:, -1].mean() <= errors[:, 0].mean()
+    hard = np.asarray(sweep["errors"]["hard_obstacle"]).mean(axis=0)
+    assert hard[0] > 0 and hard[-1] == 0
+    md = (quick_run.out / "report.md").read_text(encoding="utf-8")
+    assert "no number of demonstrations" not in md
+
+
+def test_ml_irl_reward_per_action_at_the_goal(quick_run):
+    for w, e in numbers(quick_run, "4.2")["worlds"].items():
+        r = np.asarray(e["goal_r_ml"])
+        assert r[4] > 0 > r[:4].max(), w
+        assert abs(e["goal_scaled_q_ml_noop"] - r[4]) < 1e-12
+    assert "fig-4-2-per-action.png" in quick_run.results["sections"]["4.2"]["figures"]
+
+
+def test_lp_irl_soft_obstacle_ties_are_zero_margins(quick_run):
+    e = numbers(quick_run, "4.1")["worlds"]["soft_obstacle"]
+    margins = np.asarray(e["margins"])
+    pairs = {tuple(p) for p in e["zero_margin_pairs"]}
+    assert {(9, 1), (5, 2)} <= pairs  # S at state 9, E at state 5
+    for x, a in pairs:
+        assert abs(margins[x - 1, a]) <= 1e-9
+    assert 9 in e["no_states_off_goal"]
+
+
+def test_same_method_similar_worlds_time_within_2x(quick_run):
+    for sid, key in (("2.2", "iteration_seconds"), ("2.3", "iteration_seconds"),
+                     ("2.3", "vi_iteration_seconds")):
+        per = [numbers(quick_run, sid)["worlds"][w][key] for w in WORLDS]
+        assert max(per) < 2 * min(per), (sid, key, per)
+    vi22 = [numbers(quick_run, "2.2")["worlds"][w]["seconds"] for w in WORLDS]
+    vi23 = [numbers(quick_run, "2.3")["worlds"][w]["vi_seconds"] for w in WORLDS]
+    assert vi22 == vi23  # one measurement, shown in both tables
+
+
+def test_obstacle_text_labels_match_the_figure(quick_run):
+    from matplotlib.patches import Rectangle
+
+    from mdpkit import plot, policy_iteration, worlds
+
+    lab = numbers(quick_run, "1.2")["labels"]
+    hard = worlds.lab("hard_obstacle")
+    fig = plot.policy(hard, policy_iteration(hard).policy)
+    ax = fig.axes[0]
+    solid = [p for p in ax.patches if isinstance(p, Rectangle)
+             and tuple(round(c, 4) for c in p.get_facecolor()[:3]) == (0.0667, 0.0667, 0.0667)]
+    (col, row), = [p.get_xy() for p in solid]
+    below = [t.get_text() for t in ax.texts
+             if int(t.get_position()[0]) == int(col) and int(t.get_position()[1]) == int(row) + 1]
+    assert below == [str(lab["below_obstacle"])]
+    assert lab["solid_cell_16"] == 10 and lab["goal"] == 15
+    md = (quick_run.out / "report.md").read_text(encoding="utf-8")
+    assert f"state {lab['below_obstacle']} is the free cell below the black one" in md
+    assert "state 10 is solid" not in md
+    assert "that world has no state 16" in md
+
+
+def test_noise_text_reads_in_the_right_direction(quick_run):
+    noise = numbers(quick_run, "1.2")["noise"]
+    by_success = sorted(noise.values(), key=lambda e: -e["success"])
+    v1 = [e["V"][0] for e in by_success]
+    assert v1 == sorted(v1, reverse=True)
+    md = (quick_run.out / "report.md").read_text(encoding="utf-8")
+    expected = ", ".join(f"{v:.4g} at success {e['success']:g}" for v, e in zip(v1, by_success))
+    assert f"V*(1) = {expected}" in md
+
+
+def test_rows_of_p_shown_for_corner_edge_interior(quick_run):
+    rows = numbers(quick_run, "1.2")["p_rows"]
+    for w in WORLDS[1:]:
+        for kind in ("corner", "edge", "interior"):
+            for act in ("N", "S", "E", "W", "NoOp"):
+                text = rows[w][kind][act]
+                total = sum(float(pair.split(": ")[1]) for pair in text.split(", "))
+                assert abs(total - 1) < 1e-3, (w, kind, act, text)
+    assert rows["stochastic"]["corner"]["N"] == "1: 0.8, 2: 0.1, 5: 0.1"
+    assert rows["hard_obstacle"]["interior"]["E"].startswith("2: 0.06667, 5: 0.06667, 6: 0.8")
+    assert numbers(quick_run, "1.1")["p_rows"]["deterministic"]["corner"]["S"] == "2: 1"
+
+
+def test_every_world_has_a_policy_figure(quick_run):
+    for sid in ("2.2", "2.3", "3.2", "3.4"):
+        fig = numbers(quick_run, sid)["policy_figure"]
+        assert fig["worlds"] == list(WORLDS), sid
+        assert fig["file"] in quick_run.results["sections"][sid]["figures"]
+        assert (quick_run.out / fig["file"]).is_file()
+
+
+def test_td_lambda_over_seeds(quick_run):
+    n = numbers(quick_run, "3.3")
+    assert n["seeds"] >= 3
+    for w in WORLDS:
+        errs = np.asarray(n["worlds"][w]["optimal_errors"])
+        assert errs.shape == (n["seeds"], len(n["lambdas"]))
+        assert len({tuple(row) for row in errs}) == n["seeds"]  # the seeds differ
+    det = np.asarray(n["worlds"]["deterministic"]["optimal_errors"])
+    assert det[:, -1].max() < det[:, 0].min()  # noise-free returns: λ = 1 wins outright
+    assert n["verdict"]["deterministic"]["best_beats_lambda0"]
+    md = (quick_run.out / "report.md").read_text(encoding="utf-8")
+    assert "not a Monte-Carlo return" in md
+
+
+def test_step_sizes_are_stated(quick_run):
+    md = (quick_run.out / "report.md").read_text(encoding="utf-8")
+    assert "| learner | step size α(n) | n counts | actions |" in md
+    assert "20 / (n + 19)" in md
+
+
+def test_convergence_curves_said_to_coincide(quick_run):
+    n = numbers(quick_run, "2.2")
+    assert 1 <= n["curve_spread"] < 1.001
+    md = (quick_run.out / "report.md").read_text(encoding="utf-8")
+    assert "only one curve is visible" in md

@@ -133,3 +133,40 @@ def test_saved_files_get_the_usual_permissions(tmp_path):
     finally:
         os.umask(mask)
     assert out.stat().st_mode & 0o777 == 0o644
+
+
+def test_policy_differences_frames_ties_and_mistakes():
+    from mdpkit.plot.grid import TIED_FRAME, WRONG
+
+    m = worlds.lab("hard_obstacle")
+    sol = mdpkit.policy_iteration(m)
+    pol = sol.policy.copy()
+    # state 5 (index 4) has a near-tie; state 1 (index 0): N bumps the wall, not optimal
+    pol[0] = 0
+    tied = np.flatnonzero((sol.Q >= sol.V[:, None] - 1e-9).sum(axis=1) > 1)
+    fig = plot.policy_differences(m, pol, sol.policy, sol.Q)
+    ax = fig.axes[0]
+    frames = [p for p in ax.patches if isinstance(p, Rectangle) and not p.get_fill()]
+    wrong = [p for p in frames if p.get_edgecolor()[:3] == matplotlib_rgb(WRONG)]
+    blue = [p for p in frames if p.get_edgecolor()[:3] == matplotlib_rgb(TIED_FRAME)]
+    assert len(wrong) == 1 and not blue and tied.size == 0
+    assert wrong[0].get_xy() == (0.05, 0.05)
+    assert ax.get_xlabel() == "not optimal: 1 · other tied optimal action: 0"
+
+
+def test_policy_differences_marks_a_tied_alternative():
+    m = worlds.lab("deterministic")
+    sol = mdpkit.policy_iteration(m)
+    pol = sol.policy.copy()
+    pol[0] = 2  # E instead of S at state 1: both shortest paths
+    fig = plot.policy_differences(m, pol, sol.policy, sol.Q)
+    frames = [p for p in fig.axes[0].patches if isinstance(p, Rectangle) and not p.get_fill()]
+    assert len(frames) == 1 and frames[0].get_linestyle() == "--"
+    with pytest.raises(MDPKitError, match="Q_star must have shape"):
+        plot.policy_differences(m, pol, sol.policy, sol.Q[:, :4])
+
+
+def matplotlib_rgb(color: str) -> tuple[float, float, float]:
+    from matplotlib.colors import to_rgb
+
+    return to_rgb(color)
