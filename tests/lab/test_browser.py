@@ -22,8 +22,10 @@ from typing import Any
 import pytest
 
 TIMEOUT = 60.0
-IMAGES_JS = ("Array.from(document.images).map(i => "
-             "[i.getAttribute('src'), i.naturalWidth, i.naturalHeight, i.complete])")
+IMAGES_JS = (
+    "Array.from(document.images).map(i => "
+    "[i.getAttribute('src'), i.naturalWidth, i.naturalHeight, i.complete])"
+)
 
 
 @pytest.fixture
@@ -33,16 +35,20 @@ def chromium() -> str:
         path = shutil.which(name)
         if path:
             return path
-    pytest.skip("Chromium not found on PATH (Debian: apt-get install chromium); "
-                "the headless-browser check of the lab report is skipped")
+    pytest.skip(
+        "Chromium not found on PATH (Debian: apt-get install chromium); "
+        "the headless-browser check of the lab report is skipped"
+    )
 
 
 @pytest.fixture
 def websocket() -> Any:
     """The ``websocket-client`` module; skips the test where it is not installed."""
     return pytest.importorskip(
-        "websocket", reason="the websocket-client package is not installed (pip install "
-                            "websocket-client); the headless-browser check is skipped")
+        "websocket",
+        reason="the websocket-client package is not installed (pip install "
+        "websocket-client); the headless-browser check is skipped",
+    )
 
 
 def _devtools_port(proc: subprocess.Popen, deadline: float) -> int:
@@ -77,6 +83,7 @@ class Page:
         return json.loads(self.ws.recv())
 
     def send(self, method: str, **params: Any) -> dict[str, Any]:
+        """Send one DevTools command and return its result, keeping the events seen."""
         self.next_id += 1
         msg_id = self.next_id
         self.ws.send(json.dumps({"id": msg_id, "method": method, "params": params}))
@@ -91,6 +98,7 @@ class Page:
                 self.events.append(msg)
 
     def wait_for(self, method: str) -> dict[str, Any]:
+        """Wait for the DevTools event ``method`` (or take it from the events seen)."""
         deadline = time.monotonic() + TIMEOUT
         for msg in self.events:
             if msg["method"] == method:
@@ -134,11 +142,24 @@ def _stop(proc: subprocess.Popen) -> None:
 def load_in_chromium(binary: str, websocket: Any, page_path: Path, profile: Path) -> dict[str, Any]:
     """Open ``page_path`` in headless Chromium; return console errors, images and requests."""
     proc = subprocess.Popen(
-        [binary, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-         "--no-first-run", "--disable-background-networking", "--disable-component-update",
-         "--disable-sync", "--disable-dev-shm-usage", f"--user-data-dir={profile}",
-         "--remote-debugging-port=0", "about:blank"],
-        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        [
+            binary,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--disable-dev-shm-usage",
+            f"--user-data-dir={profile}",
+            "--remote-debugging-port=0",
+            "about:blank",
+        ],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
         start_new_session=True,
     )
     ws = None
@@ -152,8 +173,9 @@ def load_in_chromium(binary: str, websocket: Any, page_path: Path, profile: Path
             if not targets:
                 time.sleep(0.2)
         assert targets, "Chromium opened no page target"
-        ws = websocket.create_connection(targets[0]["webSocketDebuggerUrl"], timeout=TIMEOUT,
-                                         suppress_origin=True)
+        ws = websocket.create_connection(
+            targets[0]["webSocketDebuggerUrl"], timeout=TIMEOUT, suppress_origin=True
+        )
         page = Page(ws)
         for domain in ("Runtime", "Log", "Page", "Network"):
             page.send(f"{domain}.enable")
@@ -161,10 +183,17 @@ def load_in_chromium(binary: str, websocket: Any, page_path: Path, profile: Path
         page.wait_for("Page.loadEventFired")
         result = page.send("Runtime.evaluate", expression=IMAGES_JS, returnByValue=True)
         title = page.send("Runtime.evaluate", expression="document.title", returnByValue=True)
-        requests = [e["params"]["request"]["url"] for e in page.events
-                    if e["method"] == "Network.requestWillBeSent"]
-        return {"errors": _errors(page.events), "images": result["result"]["value"],
-                "title": title["result"]["value"], "requests": requests}
+        requests = [
+            e["params"]["request"]["url"]
+            for e in page.events
+            if e["method"] == "Network.requestWillBeSent"
+        ]
+        return {
+            "errors": _errors(page.events),
+            "images": result["result"]["value"],
+            "title": title["result"]["value"],
+            "requests": requests,
+        }
     finally:
         if ws is not None:
             ws.close()
@@ -172,8 +201,7 @@ def load_in_chromium(binary: str, websocket: Any, page_path: Path, profile: Path
 
 
 def test_report_loads_in_chromium(chromium, websocket, quick_run, tmp_path):
-    seen = load_in_chromium(chromium, websocket, quick_run.out / "index.html",
-                            tmp_path / "profile")
+    seen = load_in_chromium(chromium, websocket, quick_run.out / "index.html", tmp_path / "profile")
     assert seen["errors"] == []
     assert "lab report" in seen["title"]
     figures = [f for s in quick_run.results["sections"].values() for f in s["figures"]]

@@ -21,15 +21,29 @@ from mdpkit.cli import main
 from mdpkit.errors import ValidationError
 from mdpkit.lab import SECTION_IDS, run_lab
 
-HANDOUT_IDS = ("1.1", "1.2", "1.3", "1.4", "2.1", "2.2", "2.3",
-               "3.1", "3.2", "3.3", "3.4", "4.1", "4.2")
+HANDOUT_IDS = (
+    "1.1",
+    "1.2",
+    "1.3",
+    "1.4",
+    "2.1",
+    "2.2",
+    "2.3",
+    "3.1",
+    "3.2",
+    "3.3",
+    "3.4",
+    "4.1",
+    "4.2",
+)
 WORLDS = ("deterministic", "stochastic", "hard_obstacle", "soft_obstacle")
 
 
 def without_timings(obj: Any) -> Any:
-    """``obj`` with every entry whose key ends in ``seconds`` removed, recursively."""
+    """``obj`` without the entries whose key ends in ``seconds`` or is ``load``, recursively."""
     if isinstance(obj, dict):
-        return {k: without_timings(v) for k, v in obj.items() if not k.endswith("seconds")}
+        return {k: without_timings(v) for k, v in obj.items()
+                if not k.endswith("seconds") and k != "load"}
     if isinstance(obj, list):
         return [without_timings(v) for v in obj]
     return obj
@@ -106,8 +120,9 @@ def test_html_is_self_contained(quick_run):
     assert not re.search(r"https?://", page)
     assert "script" not in parser.tags and "link" not in parser.tags
     assert "@import" not in page and "url(" not in page
-    assert parser.images and all(i.get("alt") and i.get("width") and i.get("height")
-                                 for i in parser.images)
+    assert parser.images and all(
+        i.get("alt") and i.get("width") and i.get("height") for i in parser.images
+    )
 
 
 def test_planners_agree(quick_run):
@@ -154,8 +169,7 @@ def test_pomdp_table(quick_run):
 
 def test_pomdp_success_table_has_a_column_where_controllers_differ(quick_run):
     p = numbers(quick_run, "1.4")
-    differ = [h for h, rates in p["success_by_horizon"].items()
-              if len(set(rates.values())) > 1]
+    differ = [h for h, rates in p["success_by_horizon"].items() if len(set(rates.values())) > 1]
     assert differ and sorted(map(int, differ)) == p["horizons_where_success_differs"]
     md = (quick_run.out / "report.md").read_text(encoding="utf-8")
     assert "| controller | within " in md
@@ -166,7 +180,7 @@ def test_qmdp_never_strictly_prefers_another_action_on_the_lab_pomdp(quick_run):
     assert check["beliefs"] >= 100 * 50
     assert check["qmdp_strictly_prefers_other"] == 0 and check["actions_differ"] == 0
     md = (quick_run.out / "report.md").read_text(encoding="utf-8")
-    assert f"strictly prefers an action other than MLS's at 0 of them" in md
+    assert "strictly prefers an action other than MLS's at 0 of them" in md
 
 
 def test_mls_fails_where_the_sensor_cannot_tell_the_rows_apart(quick_run):
@@ -232,12 +246,15 @@ def test_only_some_sections(tmp_path):
     assert 'id="s1-1"' in page and 'id="s3-1"' not in page
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"seed": -1}, "seed must be an integer >= 0"),
-    ({"seed": 1.5}, "seed must be an integer >= 0"),
-    ({"only": ["9.9"]}, "unknown assignment '9.9'"),
-    ({"only": []}, "unknown assignment"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"seed": -1}, "seed must be an integer >= 0"),
+        ({"seed": 1.5}, "seed must be an integer >= 0"),
+        ({"only": ["9.9"]}, "unknown assignment '9.9'"),
+        ({"only": []}, "unknown assignment"),
+    ],
+)
 def test_bad_arguments(tmp_path, kwargs, match):
     with pytest.raises(ValidationError, match=match):
         run_lab(tmp_path, quick=True, **kwargs)
@@ -271,8 +288,10 @@ def test_progress_bars_on_a_terminal(tmp_path, monkeypatch):
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         assert main(["lab", "--out", str(tmp_path), "--quick", "--only", "1.1,2.3"]) == 0
-    assert [d for _, d in bars] == ["[1/2] 1.1 Markov decision problems",
-                                    "[2/2] 2.3 Policy iteration"]
+    assert [d for _, d in bars] == [
+        "[1/2] 1.1 Markov decision problems",
+        "[2/2] 2.3 Policy iteration",
+    ]
     assert len(buf.getvalue().splitlines()) == 3
 
 
@@ -317,8 +336,15 @@ def test_lp_irl_soft_obstacle_ties_are_zero_margins(quick_run):
 
 
 def test_same_method_similar_worlds_time_within_2x(quick_run):
-    for sid, key in (("2.2", "iteration_seconds"), ("2.3", "iteration_seconds"),
-                     ("2.3", "vi_iteration_seconds")):
+    load = numbers(quick_run, "2.2")["load"]
+    if load["load_average"] > load["cpus"]:
+        pytest.skip(f"load average {load['load_average']:.1f} on {load['cpus']:g} CPUs during "
+                    "the timing: wall-clock ratios are noise on a machine this busy")
+    for sid, key in (
+        ("2.2", "iteration_seconds"),
+        ("2.3", "iteration_seconds"),
+        ("2.3", "vi_iteration_seconds"),
+    ):
         per = [numbers(quick_run, sid)["worlds"][w][key] for w in WORLDS]
         assert max(per) < 2 * min(per), (sid, key, per)
     vi22 = [numbers(quick_run, "2.2")["worlds"][w]["seconds"] for w in WORLDS]
@@ -335,11 +361,18 @@ def test_obstacle_text_labels_match_the_figure(quick_run):
     hard = worlds.lab("hard_obstacle")
     fig = plot.policy(hard, policy_iteration(hard).policy)
     ax = fig.axes[0]
-    solid = [p for p in ax.patches if isinstance(p, Rectangle)
-             and tuple(round(c, 4) for c in p.get_facecolor()[:3]) == (0.0667, 0.0667, 0.0667)]
-    (col, row), = [p.get_xy() for p in solid]
-    below = [t.get_text() for t in ax.texts
-             if int(t.get_position()[0]) == int(col) and int(t.get_position()[1]) == int(row) + 1]
+    solid = [
+        p
+        for p in ax.patches
+        if isinstance(p, Rectangle)
+        and tuple(round(c, 4) for c in p.get_facecolor()[:3]) == (0.0667, 0.0667, 0.0667)
+    ]
+    ((col, row),) = [p.get_xy() for p in solid]
+    below = [
+        t.get_text()
+        for t in ax.texts
+        if int(t.get_position()[0]) == int(col) and int(t.get_position()[1]) == int(row) + 1
+    ]
     assert below == [str(lab["below_obstacle"])]
     assert lab["solid_cell_16"] == 10 and lab["goal"] == 15
     md = (quick_run.out / "report.md").read_text(encoding="utf-8")
@@ -354,7 +387,9 @@ def test_noise_text_reads_in_the_right_direction(quick_run):
     v1 = [e["V"][0] for e in by_success]
     assert v1 == sorted(v1, reverse=True)
     md = (quick_run.out / "report.md").read_text(encoding="utf-8")
-    expected = ", ".join(f"{v:.4g} at success {e['success']:g}" for v, e in zip(v1, by_success))
+    expected = ", ".join(
+        f"{v:.4g} at success {e['success']:g}" for v, e in zip(v1, by_success, strict=True)
+    )
     assert f"V*(1) = {expected}" in md
 
 

@@ -8,6 +8,7 @@ and HTML, so the two formats always agree.
 from __future__ import annotations
 
 import gc
+import os
 import struct
 import time
 import zlib
@@ -37,6 +38,8 @@ __all__ = [
     "labels",
     "time_calls",
     "TIMING_METHOD",
+    "load_text",
+    "machine_load",
 ]
 
 #: Widest an image is drawn in the HTML page, in CSS pixels.
@@ -110,7 +113,8 @@ class Section:
         File names of the PNG figures (relative to the report folder).
     numbers : dict
         Every number the section shows, for ``results.json``; timings sit under keys ending
-        in ``seconds``, everything else is determined by the seed.
+        in ``seconds`` and the machine load measured with them under ``load``; everything
+        else is determined by the seed.
     seconds : float
         Wall-clock time spent on the section.
     """
@@ -188,21 +192,46 @@ class LabSettings:
     @classmethod
     def default(cls) -> LabSettings:
         """The full report (about a minute on a quiet two-core machine)."""
-        return cls(learn_steps=8_000_000, lambda_steps=1_000_000,
-                   lambdas=(0.0, 0.5, 0.8, 0.9, 1.0), lambda_seeds=5, scaling_goals=60,
-                   scaling_repeats=3, pomdp_episodes=1000, pomdp_horizon=50,
-                   pomdp_horizons=(6, 8, 12, 20), pomdp_rtol=3e-3, pomdp_beliefs=200,
-                   demos_per_state=200, eta=10.0, demo_sweep=(20, 200, 1000, 5000, 50_000),
-                   demo_seeds=20, timing_repeats=21)
+        return cls(
+            learn_steps=8_000_000,
+            lambda_steps=1_000_000,
+            lambdas=(0.0, 0.5, 0.8, 0.9, 1.0),
+            lambda_seeds=5,
+            scaling_goals=60,
+            scaling_repeats=3,
+            pomdp_episodes=1000,
+            pomdp_horizon=50,
+            pomdp_horizons=(6, 8, 12, 20),
+            pomdp_rtol=3e-3,
+            pomdp_beliefs=200,
+            demos_per_state=200,
+            eta=10.0,
+            demo_sweep=(20, 200, 1000, 5000, 50_000),
+            demo_seeds=20,
+            timing_repeats=21,
+        )
 
     @classmethod
     def quick(cls) -> LabSettings:
         """Smaller experiments for tests and a first look (every section and figure)."""
-        return cls(learn_steps=400_000, lambda_steps=200_000, lambdas=(0.0, 0.5, 0.9, 1.0),
-                   lambda_seeds=3, scaling_goals=8, scaling_repeats=2, pomdp_episodes=300,
-                   pomdp_horizon=50, pomdp_horizons=(6, 8, 12, 20), pomdp_rtol=2e-2,
-                   pomdp_beliefs=100, demos_per_state=200, eta=10.0,
-                   demo_sweep=(200, 5000, 50_000), demo_seeds=5, timing_repeats=11)
+        return cls(
+            learn_steps=400_000,
+            lambda_steps=200_000,
+            lambdas=(0.0, 0.5, 0.9, 1.0),
+            lambda_seeds=3,
+            scaling_goals=8,
+            scaling_repeats=2,
+            pomdp_episodes=300,
+            pomdp_horizon=50,
+            pomdp_horizons=(6, 8, 12, 20),
+            pomdp_rtol=2e-2,
+            pomdp_beliefs=100,
+            demos_per_state=200,
+            eta=10.0,
+            demo_sweep=(200, 5000, 50_000),
+            demo_seeds=5,
+            timing_repeats=11,
+        )
 
 
 def png_size(data: bytes) -> tuple[int, int]:
@@ -272,6 +301,26 @@ TIMING_METHOD = (
     "(at least once) to last about 5 ms, with Python's garbage collector off; the figure is "
     "the median over the rounds of the time per call (wall clock, `time.perf_counter`)."
 )
+
+def machine_load() -> dict[str, float]:
+    """The one-minute load average and the CPU count, to print beside timings (0 if unknown)."""
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        load = 0.0
+    return {"load_average": float(load), "cpus": float(os.cpu_count() or 1)}
+
+
+def load_text(load: Mapping[str, float]) -> str:
+    """``"Load average 3.1 on 2 CPUs during the measurement."`` and what it implies."""
+    per_cpu = load["load_average"] / load["cpus"]
+    text = (f" Load average {load['load_average']:.1f} on {load['cpus']:g} CPUs when the "
+            "measurement started")
+    if per_cpu > 1.0:
+        return text + (": the machine was busy with other work, so these times are noisy and "
+                       "may differ between worlds by more than the work does.")
+    return text + "."
+
 
 #: Least wall-clock time of one timed batch of calls (see :func:`time_calls`).
 TIMING_BATCH = 5e-3

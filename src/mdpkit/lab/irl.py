@@ -43,14 +43,19 @@ def compare_policies(mdp: MDP, star: Solution, rec: Solution, goal: int) -> dict
     no = [x for x in range(S) if match[x] == "no"]
     tied_at_goal = np.flatnonzero(optimal_actions(rec.Q)[goal])
     return {
-        "policy": rec.policy, "original_policy": star.policy, "match": match.tolist(),
+        "policy": rec.policy,
+        "original_policy": star.policy,
+        "match": match.tolist(),
         "n_yes": int(np.count_nonzero(match == "yes")),
         "n_tie": int(np.count_nonzero(match == "tie")),
-        "no_states": [x + 1 for x in no], "gaps": gap,
+        "no_states": [x + 1 for x in no],
+        "gaps": gap,
         "no_states_off_goal": [x + 1 for x in no if x != goal],
         "original_explained": bool(explained.all()),
-        "goal_state": goal + 1, "goal_action": mdp.action_labels[int(rec.policy[goal])],
-        "goal_Q": rec.Q[goal], "goal_tied_actions": [mdp.action_labels[a] for a in tied_at_goal],
+        "goal_state": goal + 1,
+        "goal_action": mdp.action_labels[int(rec.policy[goal])],
+        "goal_Q": rec.Q[goal],
+        "goal_tied_actions": [mdp.action_labels[a] for a in tied_at_goal],
     }
 
 
@@ -65,8 +70,7 @@ def _figure(rows: list[tuple[str, MDP, np.ndarray]], title: str) -> Figure:
 
 
 def _goal_cells(mdp: MDP, cmp: dict[str, Any]) -> tuple[str, str, str]:
-    q = ", ".join(f"{a} {fmt(v, 4)}" for a, v in zip(mdp.action_labels, cmp["goal_Q"],
-                                                      strict=True))
+    q = ", ".join(f"{a} {fmt(v, 4)}" for a, v in zip(mdp.action_labels, cmp["goal_Q"], strict=True))
     return cmp["goal_action"], " ".join(cmp["goal_tied_actions"]), q
 
 
@@ -78,22 +82,27 @@ def _goal_answer(det_mdp: MDP, out: dict[str, Any]) -> str:
     head = "**The goal-state question (4.1 i).** "
     if det["goal_action"] == "NoOp" and tied == ["NoOp"]:
         return head + "In every world the policy under the recovered reward takes NoOp at the goal."
-    text = (f"{head}In the deterministic world the policy under the recovered reward takes "
-            f"**{det['goal_action']}** at state {det['goal_state']}, not NoOp: the figure's first "
-            f"row shows the dark {det['goal_action']} arrow, and the tied "
-            f"{' and '.join(a for a in tied if a != det['goal_action'])} drawn light. The "
-            "recovered reward depends on the state only, so Q(x, a) = r(x) + γ Σ_y P(x, a, y) V(y) "
-            "depends on the action only through where it leads. At the bottom-right corner S "
-            "and E bump into the walls and, like NoOp, leave the robot where it is, so "
-            f"{', '.join(tied)} have the same Q ("
-            + ", ".join(f"{a} {fmt(q[a], 4)}" for a in tied)
-            + f", against {fmt(q['N'], 4)} for N), and the planner's tie-break takes the lowest "
-            "index. Only a reward that depends on the action, such as the true "
-            "r(16, NoOp) = 1, can tell them apart.")
+    text = (
+        f"{head}In the deterministic world the policy under the recovered reward takes "
+        f"**{det['goal_action']}** at state {det['goal_state']}, not NoOp: the figure's first "
+        f"row shows the dark {det['goal_action']} arrow, and the tied "
+        f"{' and '.join(a for a in tied if a != det['goal_action'])} drawn light. The "
+        "recovered reward depends on the state only, so Q(x, a) = r(x) + γ Σ_y P(x, a, y) V(y) "
+        "depends on the action only through where it leads. At the bottom-right corner S "
+        "and E bump into the walls and, like NoOp, leave the robot where it is, so "
+        f"{', '.join(tied)} have the same Q ("
+        + ", ".join(f"{a} {fmt(q[a], 4)}" for a in tied)
+        + f", against {fmt(q['N'], 4)} for N), and the planner's tie-break takes the lowest "
+        "index. Only a reward that depends on the action, such as the true "
+        "r(16, NoOp) = 1, can tell them apart."
+    )
     if noisy_noop:
-        text += (" In the noisy worlds a bump into a wall can slip to a neighbour, so NoOp is "
-                 "strictly better than S and E there and is recovered ("
-                 + ", ".join(f"`{n}`" for n in noisy_noop) + ").")
+        text += (
+            " In the noisy worlds a bump into a wall can slip to a neighbour, so NoOp is "
+            "strictly better than S and E there and is recovered ("
+            + ", ".join(f"`{n}`" for n in noisy_noop)
+            + ")."
+        )
     return text
 
 
@@ -109,8 +118,12 @@ def zero_margins(mdp: MDP, star: Solution, margins: np.ndarray) -> list[tuple[in
     for x in range(mdp.n_states):
         pi = int(star.policy[x])
         for a in range(mdp.n_actions):
-            if (a != pi and margins[x, a] <= TIE_TOL and not best[x, a]
-                    and not np.allclose(P[x, a], P[x, pi])):
+            if (
+                a != pi
+                and margins[x, a] <= TIE_TOL
+                and not best[x, a]
+                and not np.allclose(P[x, a], P[x, pi])
+            ):
                 out.append((x, a))
     return out
 
@@ -125,34 +138,58 @@ def _margin_blocks(out: dict[str, Any], ctx: Context) -> list[Block]:
     states = sorted({x for x, _ in pairs})
     margins = np.asarray(e["margins"])
     rows = tuple(
-        (m.state_labels[x], ACTIONS[int(star.policy[x])],
-         *(fmt(margins[x, a] if abs(margins[x, a]) > 1e-12 else 0.0, 3)
-           for a in range(m.n_actions)),
-         ", ".join(f"{ACTIONS[a]} {fmt(star.V[x] - star.Q[x, a], 3)}"
-                   for xx, a in pairs if xx == x))
-        for x in states)
+        (
+            m.state_labels[x],
+            ACTIONS[int(star.policy[x])],
+            *(
+                fmt(margins[x, a] if abs(margins[x, a]) > 1e-12 else 0.0, 3)
+                for a in range(m.n_actions)
+            ),
+            ", ".join(
+                f"{ACTIONS[a]} {fmt(star.V[x] - star.Q[x, a], 3)}" for xx, a in pairs if xx == x
+            ),
+        )
+        for x in states
+    )
     picked = [(x, int(e["policy"][x])) for x in states]
     wrong = [m.state_labels[x] for x, a in picked if a != int(star.policy[x])]
     return [
-        Text(f"**Why `{name}` gets ties at states {labels(m, states)}.** They come from the LP, "
-             "not from the bound r ≥ 0. Problem (13) only asks every margin "
-             "(P_π − P_a)(I − γP_π)⁻¹r to be ≥ 0 and maximises their *sum* F(r) − λ‖r‖₁; an "
-             "optimum of a linear program sits at a vertex, where some of these constraints "
-             "are met with equality. So the LP may leave an individual margin at exactly 0 "
-             "when raising it would lower the sum elsewhere. A zero margin is a tie of the "
-             "recovered Q: both actions are optimal under the recovered reward, though the "
-             "true reward separates them (last column). The margins at those states:"),
-        Table(("state", "π*(x)", *(f"margin {a}" for a in ACTIONS), "true gap V* − Q* of "
-               "the zero-margin action"), rows, align=("l", "l") + ("r",) * 5 + ("l",),
-              caption="LP margins (P_π − P_a)(I − γP_π)⁻¹r of the recovered reward; 0 for "
-                      "a = π(x) by definition."),
-        Text("The planner breaks each tie toward the lowest action index: "
-             + "; ".join(f"at state {m.state_labels[x]} it takes {ACTIONS[a]}" for x, a in picked)
-             + (f". At state {', '.join(wrong)} that is not the demonstrated action and "
+        Text(
+            f"**Why `{name}` gets ties at states {labels(m, states)}.** They come from the LP, "
+            "not from the bound r ≥ 0. Problem (13) only asks every margin "
+            "(P_π − P_a)(I − γP_π)⁻¹r to be ≥ 0 and maximises their *sum* F(r) − λ‖r‖₁; an "
+            "optimum of a linear program sits at a vertex, where some of these constraints "
+            "are met with equality. So the LP may leave an individual margin at exactly 0 "
+            "when raising it would lower the sum elsewhere. A zero margin is a tie of the "
+            "recovered Q: both actions are optimal under the recovered reward, though the "
+            "true reward separates them (last column). The margins at those states:"
+        ),
+        Table(
+            (
+                "state",
+                "π*(x)",
+                *(f"margin {a}" for a in ACTIONS),
+                "true gap V* − Q* of the zero-margin action",
+            ),
+            rows,
+            align=("l", "l") + ("r",) * 5 + ("l",),
+            caption="LP margins (P_π − P_a)(I − γP_π)⁻¹r of the recovered reward; 0 for "
+            "a = π(x) by definition.",
+        ),
+        Text(
+            "The planner breaks each tie toward the lowest action index: "
+            + "; ".join(f"at state {m.state_labels[x]} it takes {ACTIONS[a]}" for x, a in picked)
+            + (
+                f". At state {', '.join(wrong)} that is not the demonstrated action and "
                 "not optimal for the true reward (the orange frame in the figure): it heads "
-                f"into the puddle, state {e['puddle_state']}. The bound r ≥ 0 explains a different thing: the recovered "
+                f"into the puddle, state {e['puddle_state']}. The bound r ≥ 0 explains a "
+                "different thing: the recovered "
                 f"reward of the puddle is {fmt(e['r'][e['puddle_state'] - 1], 3)}, like any free "
-                "cell, since a negative reward is not allowed." if wrong else ".")),
+                "cell, since a negative reward is not allowed."
+                if wrong
+                else "."
+            )
+        ),
     ]
 
 
@@ -166,39 +203,68 @@ def build_4_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         cmp = compare_policies(m, star, rec, goal)
         nonzero = np.flatnonzero(res.r > 1e-9)
         zeros = zero_margins(m, star, res.margins)
-        out[name] = {"r": res.r, "objective": res.objective, "F": res.F, "l1": res.l1,
-                     "status": res.status, "min_margin": float(res.margins.min()), **cmp,
-                     "margins": res.margins,
-                     "zero_margin_pairs": [[x + 1, a] for x, a in zeros],
-                     "seconds": res.seconds}
+        out[name] = {
+            "r": res.r,
+            "objective": res.objective,
+            "F": res.F,
+            "l1": res.l1,
+            "status": res.status,
+            "min_margin": float(res.margins.min()),
+            **cmp,
+            "margins": res.margins,
+            "zero_margin_pairs": [[x + 1, a] for x, a in zeros],
+            "seconds": res.seconds,
+        }
         if name == "soft_obstacle":
             out[name]["puddle_state"] = cell_state(m, "~") + 1
-        rows.append((f"`{name}`", ", ".join(f"r({m.state_labels[x]}) = {fmt(res.r[x], 3)}"
-                                            for x in nonzero) or "0",
-                     f"{cmp['n_yes']}/{m.n_states}", str(cmp["n_tie"]),
-                     labels(m, np.asarray(cmp["no_states"], dtype=int) - 1),
-                     "yes" if cmp["original_explained"] else "no"))
+        rows.append(
+            (
+                f"`{name}`",
+                ", ".join(f"r({m.state_labels[x]}) = {fmt(res.r[x], 3)}" for x in nonzero) or "0",
+                f"{cmp['n_yes']}/{m.n_states}",
+                str(cmp["n_tie"]),
+                labels(m, np.asarray(cmp["no_states"], dtype=int) - 1),
+                "yes" if cmp["original_explained"] else "no",
+            )
+        )
         goal_rows.append((f"`{name}`", *_goal_cells(m, cmp)))
         fig_rows.append((name, m, res.r))
         ctx.advance(1)
-    img = ctx.save(_figure(fig_rows, "LP IRL (problem 13)"), "fig-4-1-lp-irl.png",
-                   "True and LP-recovered rewards and the induced policies",
-                   "LP IRL, one row per world: the true reward, the recovered state reward, and "
-                   "the optimal policy under it (light: tied actions; orange frame: not optimal "
-                   "for the true reward).")
+    img = ctx.save(
+        _figure(fig_rows, "LP IRL (problem 13)"),
+        "fig-4-1-lp-irl.png",
+        "True and LP-recovered rewards and the induced policies",
+        "LP IRL, one row per world: the true reward, the recovered state reward, and "
+        "the optimal policy under it (light: tied actions; orange frame: not optimal "
+        "for the true reward).",
+    )
     det = out["deterministic"]
     blocks: list[Block] = [
-        Text("LP IRL (problem 13, Ng & Russell 2000): given the optimal policy π and the "
-             "dynamics, find a state reward 0 ≤ r ≤ 1 under which π is optimal, maximising the "
-             "sum of the margins F(r) minus λ‖r‖₁ (λ = "
-             f"{fmt(det['l1'])}), solved by HiGHS. The recovered reward is then plugged back "
-             "into the model and solved."),
-        Table(("world", "recovered reward (non-zero)", "same action", "other optimal action",
-               "not optimal for true r", "π optimal under recovered r"), tuple(rows),
-              align=("l", "l", "r", "r", "l", "l")),
+        Text(
+            "LP IRL (problem 13, Ng & Russell 2000): given the optimal policy π and the "
+            "dynamics, find a state reward 0 ≤ r ≤ 1 under which π is optimal, maximising the "
+            "sum of the margins F(r) minus λ‖r‖₁ (λ = "
+            f"{fmt(det['l1'])}), solved by HiGHS. The recovered reward is then plugged back "
+            "into the model and solved."
+        ),
+        Table(
+            (
+                "world",
+                "recovered reward (non-zero)",
+                "same action",
+                "other optimal action",
+                "not optimal for true r",
+                "π optimal under recovered r",
+            ),
+            tuple(rows),
+            align=("l", "l", "r", "r", "l", "l"),
+        ),
         img,
-        Table(("world", "action at goal", "tied at goal", "recovered Q at goal (N, S, E, W, NoOp)"),
-              tuple(goal_rows), align=("l", "l", "l", "l")),
+        Table(
+            ("world", "action at goal", "tied at goal", "recovered Q at goal (N, S, E, W, NoOp)"),
+            tuple(goal_rows),
+            align=("l", "l", "l", "l"),
+        ),
         Text(_goal_answer(ctx.world("deterministic"), out)),
         *_margin_blocks(out, ctx),
     ]
@@ -212,8 +278,9 @@ def demo_sweep(ctx: Context, name: str) -> np.ndarray:
     errors = np.zeros((st.demo_seeds, len(st.demo_sweep)))
     for j, k in enumerate(st.demo_sweep):
         for i in range(st.demo_seeds):
-            demos = sample_demonstrations(m, k * m.n_states, st.eta,
-                                          ctx.rng("4.2", "sweep", name, k, i), Q=star.Q)
+            demos = sample_demonstrations(
+                m, k * m.n_states, st.eta, ctx.rng("4.2", "sweep", name, k, i), Q=star.Q
+            )
             rec = policy_iteration(m.with_reward(ml_irl(m, demos, st.eta)))
             errors[i, j] = np.count_nonzero(~policy_optimal(star.Q, rec.policy))
     return errors
@@ -248,140 +315,244 @@ def build_4_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         off = [x - 1 for x in cmp["no_states_off_goal"]]
         eta_gaps = [float(st.eta * cmp["gaps"][x]) for x in off]
         separate = [samples_to_separate(star, st.eta, x) for x in off]
-        out[name] = {"r": r, "n_demos": n, "eta": st.eta, **cmp,
-                     "most_demonstrated": most, "eta_gaps_of_no_states": eta_gaps,
-                     "top_two_probabilities": [[p1, p2] for p1, p2, _ in separate],
-                     "demos_to_separate": [k for _, _, k in separate],
-                     "goal_r_ml": r[goal], "goal_q_ml": q_ml[goal],
-                     "goal_scaled_q_ml_noop": float((1 - m.gamma) * q_ml[goal, NOOP]),
-                     "max_abs_r_difference": float(np.max(np.abs(r - m.r))),
-                     "r_range": [float(r.min()), float(r.max())]}
-        rows.append((f"`{name}`", f"{n:,}", f"{cmp['n_yes']}/{m.n_states}", str(cmp["n_tie"]),
-                     ", ".join(f"{m.state_labels[x]} (η·gap {fmt(g, 2)})"
-                               for x, g in zip(off, eta_gaps, strict=True)) or "none",
-                     cmp["goal_action"], "yes" if most else "no"))
-        goal_rows.append((f"`{name}`", *(fmt(v, 3) for v in r[goal]),
-                          fmt(out[name]["goal_scaled_q_ml_noop"], 3),
-                          fmt(m.r[goal, NOOP], 3)))
+        out[name] = {
+            "r": r,
+            "n_demos": n,
+            "eta": st.eta,
+            **cmp,
+            "most_demonstrated": most,
+            "eta_gaps_of_no_states": eta_gaps,
+            "top_two_probabilities": [[p1, p2] for p1, p2, _ in separate],
+            "demos_to_separate": [k for _, _, k in separate],
+            "goal_r_ml": r[goal],
+            "goal_q_ml": q_ml[goal],
+            "goal_scaled_q_ml_noop": float((1 - m.gamma) * q_ml[goal, NOOP]),
+            "max_abs_r_difference": float(np.max(np.abs(r - m.r))),
+            "r_range": [float(r.min()), float(r.max())],
+        }
+        rows.append(
+            (
+                f"`{name}`",
+                f"{n:,}",
+                f"{cmp['n_yes']}/{m.n_states}",
+                str(cmp["n_tie"]),
+                ", ".join(
+                    f"{m.state_labels[x]} (η·gap {fmt(g, 2)})"
+                    for x, g in zip(off, eta_gaps, strict=True)
+                )
+                or "none",
+                cmp["goal_action"],
+                "yes" if most else "no",
+            )
+        )
+        goal_rows.append(
+            (
+                f"`{name}`",
+                *(fmt(v, 3) for v in r[goal]),
+                fmt(out[name]["goal_scaled_q_ml_noop"], 3),
+                fmt(m.r[goal, NOOP], 3),
+            )
+        )
         fig_rows.append((name, m, r))
         ctx.advance(1)
-    img = ctx.save(_figure(fig_rows, "ML IRL (closed form)"), "fig-4-2-ml-irl.png",
-                   "True and ML-recovered rewards and the induced policies",
-                   "ML IRL, one row per world: the true reward, the recovered reward (largest "
-                   "over actions; the per-action panels follow), and the optimal policy under "
-                   "it.")
+    img = ctx.save(
+        _figure(fig_rows, "ML IRL (closed form)"),
+        "fig-4-2-ml-irl.png",
+        "True and ML-recovered rewards and the induced policies",
+        "ML IRL, one row per world: the true reward, the recovered reward (largest "
+        "over actions; the per-action panels follow), and the optimal policy under "
+        "it.",
+    )
     det = ctx.world("deterministic")
-    img_a = ctx.save(plot.reward_per_action(det, out["deterministic"]["r"],
-                                            title="r_ML(x, a) on the deterministic world, "
-                                                  "one panel per action"),
-                     "fig-4-2-per-action.png", "ML IRL reward per action",
-                     "The ML IRL reward r_ML(x, a) of the deterministic world, one panel per "
-                     "action on a common colour scale: at the goal (state 16) only NoOp gets "
-                     "a positive reward.")
+    img_a = ctx.save(
+        plot.reward_per_action(
+            det,
+            out["deterministic"]["r"],
+            title="r_ML(x, a) on the deterministic world, one panel per action",
+        ),
+        "fig-4-2-per-action.png",
+        "ML IRL reward per action",
+        "The ML IRL reward r_ML(x, a) of the deterministic world, one panel per "
+        "action on a common colour scale: at the goal (state 16) only NoOp gets "
+        "a positive reward.",
+    )
     sweep = {name: demo_sweep(ctx, name) for name in WORLDS}
     ctx.advance(1)
-    img_s = ctx.save(plot.error_bar_curves(
-        st.demo_sweep, sweep, logx=True, xlabel="demonstrations per state",
-        ylabel="actions not optimal for the true reward",
-        title=f"ML IRL: policy errors, mean ± s.e. over {st.demo_seeds} seeds (η = {st.eta:g})"),
-        "fig-4-2-sweep.png", "Policy errors of ML IRL against demonstrations per state",
+    img_s = ctx.save(
+        plot.error_bar_curves(
+            st.demo_sweep,
+            sweep,
+            logx=True,
+            xlabel="demonstrations per state",
+            ylabel="actions not optimal for the true reward",
+            title=f"ML IRL: policy errors, mean ± s.e. over {st.demo_seeds} seeds (η = {st.eta:g})",
+        ),
+        "fig-4-2-sweep.png",
+        "Policy errors of ML IRL against demonstrations per state",
         f"Non-optimal actions of the policy under r_ML against the demonstrations per state, "
-        f"mean over {st.demo_seeds} seeds with one standard error.")
+        f"mean over {st.demo_seeds} seeds with one standard error.",
+    )
     mean = {name: sweep[name].mean(axis=0) for name in WORLDS}
     sweep_rows = tuple((f"`{name}`", *(fmt(v, 3) for v in mean[name])) for name in WORLDS)
     goals_noop = [name for name in WORLDS if out[name]["goal_action"] == "NoOp"]
-    falling = {name: bool(mean[name][-1] < mean[name][0] or mean[name][0] == 0)
-               for name in WORLDS}
+    falling = {name: bool(mean[name][-1] < mean[name][0] or mean[name][0] == 0) for name in WORLDS}
     blocks: list[Block] = [
-        Text(f"Maximum-likelihood IRL from demonstrations: {st.demos_per_state} state/action "
-             f"pairs per state from the softmax demonstrator P[a | x] ∝ exp(η Q*(x, a)), "
-             f"η = {st.eta:g}, then the closed form r(x, a) = Q_ML(x, a) − γ Σ_y P(x, a, y) "
-             "max_b Q_ML(y, b) with Q_ML = log(N(x, a) + 1) / η (one pseudo-count, so unseen "
-             "pairs stay finite)."),
-        Table(("world", "pairs", "same action", "other optimal action",
-               "not optimal (non-goal)", "action at goal", "most demonstrated"), tuple(rows),
-              caption="η·gap is η (V*(x) − Q*(x, a)) of the action taken: below about 1 the "
-                      "demonstrator chooses between the two almost evenly.",
-              align=("l", "r", "r", "r", "l", "l", "l")),
+        Text(
+            f"Maximum-likelihood IRL from demonstrations: {st.demos_per_state} state/action "
+            f"pairs per state from the softmax demonstrator P[a | x] ∝ exp(η Q*(x, a)), "
+            f"η = {st.eta:g}, then the closed form r(x, a) = Q_ML(x, a) − γ Σ_y P(x, a, y) "
+            "max_b Q_ML(y, b) with Q_ML = log(N(x, a) + 1) / η (one pseudo-count, so unseen "
+            "pairs stay finite)."
+        ),
+        Table(
+            (
+                "world",
+                "pairs",
+                "same action",
+                "other optimal action",
+                "not optimal (non-goal)",
+                "action at goal",
+                "most demonstrated",
+            ),
+            tuple(rows),
+            caption="η·gap is η (V*(x) − Q*(x, a)) of the action taken: below about 1 the "
+            "demonstrator chooses between the two almost evenly.",
+            align=("l", "r", "r", "r", "l", "l", "l"),
+        ),
         img,
-        Text(f"**NoOp at the goal (4.2 i).** The reward of ML IRL depends on the action, and the "
-             f"policy under it takes the most demonstrated action in each state; at the goal "
-             f"that is NoOp, which the figure's third column shows as a ring on the goal cell in "
-             f"{len(goals_noop)} of {len(WORLDS)} worlds "
-             f"({', '.join(f'`{n}`' for n in goals_noop) or 'none'}), the deterministic world "
-             "included, unlike LP IRL."),
-        Text("**The recovered reward against the true one (4.2 g).** The maximum over actions "
-             "in the figure hides what matters: r_ML depends on the action. At the goal:"),
-        Table(("world", *(f"r_ML(goal, {a})" for a in ACTIONS), "(1 − γ)·Q_ML(goal, NoOp)",
-               "true r(goal, NoOp)"), tuple(goal_rows), align=("l",) + ("r",) * 7),
+        Text(
+            f"**NoOp at the goal (4.2 i).** The reward of ML IRL depends on the action, and the "
+            f"policy under it takes the most demonstrated action in each state; at the goal "
+            f"that is NoOp, which the figure's third column shows as a ring on the goal cell in "
+            f"{len(goals_noop)} of {len(WORLDS)} worlds "
+            f"({', '.join(f'`{n}`' for n in goals_noop) or 'none'}), the deterministic world "
+            "included, unlike LP IRL."
+        ),
+        Text(
+            "**The recovered reward against the true one (4.2 g).** The maximum over actions "
+            "in the figure hides what matters: r_ML depends on the action. At the goal:"
+        ),
+        Table(
+            (
+                "world",
+                *(f"r_ML(goal, {a})" for a in ACTIONS),
+                "(1 − γ)·Q_ML(goal, NoOp)",
+                "true r(goal, NoOp)",
+            ),
+            tuple(goal_rows),
+            align=("l",) + ("r",) * 7,
+        ),
         img_a,
         Text(_reward_text(out)),
-        Text(f"**More demonstrations fix the remaining errors.** The policy under r_ML is the "
-             f"argmax of the demonstration counts, and the counts converge to the "
-             f"demonstrator's probabilities, whose argmax is argmax Q*. A sweep over the "
-             f"demonstrations per state, {st.demo_seeds} seeds each, counts the actions that "
-             "are not optimal for the true reward:"),
-        Table(("world", *(f"{k:,} per state" for k in st.demo_sweep)), sweep_rows,
-              align=("l",) + ("r",) * len(st.demo_sweep),
-              caption=f"Mean number of non-optimal actions over {st.demo_seeds} seeds."),
+        Text(
+            f"**More demonstrations fix the remaining errors.** The policy under r_ML is the "
+            f"argmax of the demonstration counts, and the counts converge to the "
+            f"demonstrator's probabilities, whose argmax is argmax Q*. A sweep over the "
+            f"demonstrations per state, {st.demo_seeds} seeds each, counts the actions that "
+            "are not optimal for the true reward:"
+        ),
+        Table(
+            ("world", *(f"{k:,} per state" for k in st.demo_sweep)),
+            sweep_rows,
+            align=("l",) + ("r",) * len(st.demo_sweep),
+            caption=f"Mean number of non-optimal actions over {st.demo_seeds} seeds.",
+        ),
         img_s,
         Text(_near_tie_text(out, mean, st.demo_sweep, ctx)),
     ]
-    return blocks, {"demos_per_state": st.demos_per_state, "eta": st.eta, "worlds": out,
-                    "sweep": {"demos_per_state": list(st.demo_sweep), "seeds": st.demo_seeds,
-                              "errors": sweep, "mean_errors": mean,
-                              "errors_fall": falling}}
+    return blocks, {
+        "demos_per_state": st.demos_per_state,
+        "eta": st.eta,
+        "worlds": out,
+        "sweep": {
+            "demos_per_state": list(st.demo_sweep),
+            "seeds": st.demo_seeds,
+            "errors": sweep,
+            "mean_errors": mean,
+            "errors_fall": falling,
+        },
+    }
 
 
 def _reward_text(out: dict[str, Any]) -> str:
     d = out["deterministic"]
     r = d["goal_r_ml"]
     moves = [float(v) for a, v in zip(ACTIONS, r, strict=True) if a != "NoOp"]
-    span = (f"each get {fmt(moves[0], 3)}" if fmt(min(moves), 3) == fmt(max(moves), 3) else
-            f"get {fmt(min(moves), 3)} to {fmt(max(moves), 3)}")
+    span = (
+        f"each get {fmt(moves[0], 3)}"
+        if fmt(min(moves), 3) == fmt(max(moves), 3)
+        else f"get {fmt(min(moves), 3)} to {fmt(max(moves), 3)}"
+    )
     exact = abs(d["goal_scaled_q_ml_noop"] - float(r[NOOP])) <= 1e-12
-    return (f"In the deterministic world r_ML(16, NoOp) = {fmt(r[NOOP], 3)} while the moves "
-            f"{span}; over all pairs r_ML ranges over "
-            f"[{fmt(d['r_range'][0], 3)}, {fmt(d['r_range'][1], 3)}] and differs from the "
-            f"true reward by up to {fmt(d['max_abs_r_difference'], 3)}. It looks so different "
-            "because it is only one of many rewards that reproduce the demonstrated policy "
-            "(the handout: \"this selection is not unique\"): the true reward and r_ML give the "
-            "same optimal actions (the table above), yet r_ML is built from log counts, "
-            "Q_ML = log(N + 1) / η, and a reward is about (1 − γ) times its value: at the goal, "
-            "where NoOp keeps the robot in place, r_ML(goal, NoOp) = Q_ML − γ·Q_ML"
-            + (" exactly (the column (1 − γ)·Q_ML equals it)" if exact else
-               " only roughly (the column (1 − γ)·Q_ML)")
-            + ", while each move pays γ·max Q_ML of where it leads out of its own small "
-            "log count.")
+    return (
+        f"In the deterministic world r_ML(16, NoOp) = {fmt(r[NOOP], 3)} while the moves "
+        f"{span}; over all pairs r_ML ranges over "
+        f"[{fmt(d['r_range'][0], 3)}, {fmt(d['r_range'][1], 3)}] and differs from the "
+        f"true reward by up to {fmt(d['max_abs_r_difference'], 3)}. It looks so different "
+        "because it is only one of many rewards that reproduce the demonstrated policy "
+        '(the handout: "this selection is not unique"): the true reward and r_ML give the '
+        "same optimal actions (the table above), yet r_ML is built from log counts, "
+        "Q_ML = log(N + 1) / η, and a reward is about (1 − γ) times its value: at the goal, "
+        "where NoOp keeps the robot in place, r_ML(goal, NoOp) = Q_ML − γ·Q_ML"
+        + (
+            " exactly (the column (1 − γ)·Q_ML equals it)"
+            if exact
+            else " only roughly (the column (1 − γ)·Q_ML)"
+        )
+        + ", while each move pays γ·max Q_ML of where it leads out of its own small "
+        "log count."
+    )
 
 
-def _near_tie_text(out: dict[str, Any], mean: dict[str, np.ndarray], ks: tuple[int, ...],
-                   ctx: Context) -> str:
-    pairs = [(name, x, g, k) for name, e in out.items()
-             for x, g, k in zip(e["no_states_off_goal"], e["eta_gaps_of_no_states"],
-                                e["demos_to_separate"], strict=True)]
+def _near_tie_text(
+    out: dict[str, Any], mean: dict[str, np.ndarray], ks: tuple[int, ...], ctx: Context
+) -> str:
+    pairs = [
+        (name, x, g, k)
+        for name, e in out.items()
+        for x, g, k in zip(
+            e["no_states_off_goal"], e["eta_gaps_of_no_states"], e["demos_to_separate"], strict=True
+        )
+    ]
     fall = [name for name in WORLDS if mean[name][-1] < mean[name][0]]
-    trend = (f"The errors fall as the demonstrations grow on {', '.join(f'`{n}`' for n in fall)}"
-             f" (from {', '.join(fmt(mean[n][0], 3) for n in fall)} at {ks[0]:,} per state to "
-             f"{', '.join(fmt(mean[n][-1], 3) for n in fall)} at {ks[-1]:,}). "
-             if fall else "The sweep shows no fall of the errors with these sizes. ")
+    trend = (
+        f"The errors fall as the demonstrations grow on {', '.join(f'`{n}`' for n in fall)}"
+        f" (from {', '.join(fmt(mean[n][0], 3) for n in fall)} at {ks[0]:,} per state to "
+        f"{', '.join(fmt(mean[n][-1], 3) for n in fall)} at {ks[-1]:,}). "
+        if fall
+        else "The sweep shows no fall of the errors with these sizes. "
+    )
     if not pairs:
-        return trend + (f"With {ctx.settings.demos_per_state} per state every non-goal "
-                        "state already gets an optimal action.")
+        return trend + (
+            f"With {ctx.settings.demos_per_state} per state every non-goal "
+            "state already gets an optimal action."
+        )
     detail = "; ".join(
         f"`{name}` state {x}: η·gap {fmt(g, 2)}, about {fmt(k, 2)} demonstrations to separate "
-        "the two best actions" for name, x, g, k in pairs)
-    return trend + (f"At {ctx.settings.demos_per_state} per state the wrong actions sit where "
-                    "the two best actions are nearly tied: their values differ by little, so "
-                    "the demonstrator's probabilities exp(η Q*) differ by a factor exp(η·gap) "
-                    "close to 1, and the counts need many samples to rank them (the count "
-                    "difference exceeds its standard deviation after about (p₁ + p₂) / "
-                    f"(p₁ − p₂)² demonstrations): {detail}.")
+        "the two best actions"
+        for name, x, g, k in pairs
+    )
+    return trend + (
+        f"At {ctx.settings.demos_per_state} per state the wrong actions sit where "
+        "the two best actions are nearly tied: their values differ by little, so "
+        "the demonstrator's probabilities exp(η Q*) differ by a factor exp(η·gap) "
+        "close to 1, and the counts need many samples to rank them (the count "
+        "difference exceeds its standard deviation after about (p₁ + p₂) / "
+        f"(p₁ − p₂)² demonstrations): {detail}."
+    )
 
 
 SPECS = (
-    SectionSpec("4.1", "Inverse reinforcement learning by linear programming", build_4_1,
-                lambda s: len(WORLDS)),
-    SectionSpec("4.2", "Maximum-likelihood inverse reinforcement learning", build_4_2,
-                lambda s: len(WORLDS) + 1),
+    SectionSpec(
+        "4.1",
+        "Inverse reinforcement learning by linear programming",
+        build_4_1,
+        lambda s: len(WORLDS),
+    ),
+    SectionSpec(
+        "4.2",
+        "Maximum-likelihood inverse reinforcement learning",
+        build_4_2,
+        lambda s: len(WORLDS) + 1,
+    ),
 )

@@ -48,8 +48,15 @@ def row_sum_error(mdp: MDP) -> float:
 
 def model_row(name: str, mdp: MDP) -> tuple[str, ...]:
     S, A = mdp.n_states, mdp.n_actions
-    return (f"`{name}`", str(S), str(A), f"({S}, {A}, {S})", str(mdp.nnz), f"{mdp.gamma:g}",
-            f"{row_sum_error(mdp):.1e}")
+    return (
+        f"`{name}`",
+        str(S),
+        str(A),
+        f"({S}, {A}, {S})",
+        str(mdp.nnz),
+        f"{mdp.gamma:g}",
+        f"{row_sum_error(mdp):.1e}",
+    )
 
 
 MODEL_HEADER = ("model", "states", "actions", "P shape", "nnz(P)", "γ", "max |row sum − 1|")
@@ -70,7 +77,8 @@ def p_rows_table(names: tuple[str, ...], models: dict[str, MDP]) -> tuple[Table,
     """The rows ``P[x, a, :]`` of a corner, an edge and an interior cell, one column per world."""
     first = models[names[0]]
     assert first.geometry is not None
-    rows, numbers = [], {}
+    rows: list[tuple[str, ...]] = []
+    numbers: dict[str, dict[str, dict[str, Any]]] = {}
     for kind, (i, j) in SAMPLE_CELLS:
         for a, act in enumerate(first.action_labels):
             cells = []
@@ -84,21 +92,33 @@ def p_rows_table(names: tuple[str, ...], models: dict[str, MDP]) -> tuple[Table,
                 numbers.setdefault(name, {}).setdefault(kind, {"state": x + 1})[act] = cells[-1]
             x0 = first.geometry.state_at(i, j)
             rows.append((f"{kind}, state {first.state_labels[int(x0 or 0)]}", act, *cells))
-    table = Table(("cell", "action", *(f"`{n}`: next state: probability" for n in names)),
-                  tuple(rows), align=("l", "l") + ("l",) * len(names),
-                  caption="Rows P[x, a, :] (lab labels of the next states); a move into the "
-                          "border or the obstacle leaves the robot in place.")
+    table = Table(
+        ("cell", "action", *(f"`{n}`: next state: probability" for n in names)),
+        tuple(rows),
+        align=("l", "l") + ("l",) * len(names),
+        caption="Rows P[x, a, :] (lab labels of the next states); a move into the "
+        "border or the obstacle leaves the robot in place.",
+    )
     return table, numbers
 
 
 def size_numbers(mdp: MDP) -> dict[str, Any]:
-    return {"n_states": mdp.n_states, "n_actions": mdp.n_actions, "nnz": mdp.nnz,
-            "gamma": mdp.gamma, "max_row_sum_error": row_sum_error(mdp)}
+    return {
+        "n_states": mdp.n_states,
+        "n_actions": mdp.n_actions,
+        "nnz": mdp.nnz,
+        "gamma": mdp.gamma,
+        "max_row_sum_error": row_sum_error(mdp),
+    }
 
 
 def solution_numbers(sol: Solution) -> dict[str, Any]:
-    return {"policy": sol.policy, "V": sol.V, "iterations": sol.iterations,
-            "solve_seconds": sol.seconds}
+    return {
+        "policy": sol.policy,
+        "V": sol.V,
+        "iterations": sol.iterations,
+        "solve_seconds": sol.seconds,
+    }
 
 
 def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
@@ -110,10 +130,11 @@ def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     step_cost = np.full((S, A), -0.1)
     step_cost[S - 1, NOOP] = 1.0
     choices = {
-        "goal_at_4": ("goal at state 4: r[4, NoOp] = 1",
-                      worlds.grid(("....", "....", "....", "G..."), 1.0, 0.0, 0.0)),
-        "step_cost": ("step cost: r = −0.1 everywhere, r[16, NoOp] = 1",
-                      m.with_reward(step_cost)),
+        "goal_at_4": (
+            "goal at state 4: r[4, NoOp] = 1",
+            worlds.grid(("....", "....", "....", "G..."), 1.0, 0.0, 0.0),
+        ),
+        "step_cost": ("step cost: r = −0.1 everywhere, r[16, NoOp] = 1", m.with_reward(step_cost)),
     }
     alt: dict[str, Any] = {}
     fig, axes = grid_axes(2)
@@ -125,58 +146,89 @@ def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         alt[key] = {**solution_numbers(s), "changed_states": changed + 1}
         rows.append((title, labels(m, changed), fmt(s.V[0])))
         ctx.advance(1)
-    img_alt = ctx.save(fig, "fig-1-1-rewards.png", "Optimal policies for two other rewards",
-                       "Two other reward functions and their optimal policies (assignment 1.1 f).")
-    img = ctx.save(plot.policy(m, sol.policy, title="deterministic: optimal policy"),
-                   "fig-1-1-policy.png", "Optimal policy of the deterministic grid world",
-                   "The optimal policy of the deterministic world: NoOp (ring) at the goal, "
-                   "moves S and E everywhere else.")
+    img_alt = ctx.save(
+        fig,
+        "fig-1-1-rewards.png",
+        "Optimal policies for two other rewards",
+        "Two other reward functions and their optimal policies (assignment 1.1 f).",
+    )
+    img = ctx.save(
+        plot.policy(m, sol.policy, title="deterministic: optimal policy"),
+        "fig-1-1-policy.png",
+        "Optimal policy of the deterministic grid world",
+        "The optimal policy of the deterministic world: NoOp (ring) at the goal, "
+        "moves S and E everywhere else.",
+    )
     ctx.advance(1)
     goal_noop = bool(sol.policy[S - 1] == NOOP)
     moves_elsewhere = bool(np.all(sol.policy[: S - 1] != NOOP))
     blocks: list[Block] = [
-        Text("The deterministic 4 × 4 grid world of Fig. 1 (`mdpkit.worlds.lab(\"deterministic\")`"
-             "): every move succeeds, a move into the border leaves the robot in place, and the "
-             "reward `r[16, NoOp] = 1` encodes \"go to state 16 and stop\"."),
-        Table(MODEL_HEADER, (model_row("deterministic", m),),
-              caption="Model size and the stochastic-matrix check of assignment 1.1 (d).",
-              align=("l", "r", "r", "r", "r", "r", "r")),
-        Text(f"Every one of the {S * A} rows `P[x, a, :]` sums to 1 (largest deviation "
-             f"{row_sum_error(m):.1e}). Three of them per action, for a corner, an edge and an "
-             "interior cell (assignment 1.1 b): every move goes where it points, or stays in "
-             "place at the border."),
+        Text(
+            'The deterministic 4 × 4 grid world of Fig. 1 (`mdpkit.worlds.lab("deterministic")`'
+            "): every move succeeds, a move into the border leaves the robot in place, and the "
+            'reward `r[16, NoOp] = 1` encodes "go to state 16 and stop".'
+        ),
+        Table(
+            MODEL_HEADER,
+            (model_row("deterministic", m),),
+            caption="Model size and the stochastic-matrix check of assignment 1.1 (d).",
+            align=("l", "r", "r", "r", "r", "r", "r"),
+        ),
+        Text(
+            f"Every one of the {S * A} rows `P[x, a, :]` sums to 1 (largest deviation "
+            f"{row_sum_error(m):.1e}). Three of them per action, for a corner, an edge and an "
+            "interior cell (assignment 1.1 b): every move goes where it points, or stays in "
+            "place at the border."
+        ),
         rows_table,
         img,
         Pre(policy_text(m, sol.policy), title=f"Optimal policy {ARROWS}"),
-        Text(("As expected, the robot heads for state 16 by a shortest path, takes NoOp there "
-              "and never stops anywhere else. " if goal_noop and moves_elsewhere else
-              "Unexpectedly, the policy does not stop at the goal alone. ")
-             + f"V*(1) = {fmt(sol.V[0])} = 0.95⁶ / (1 − 0.95) = {fmt(0.95 ** 6 / 0.05)}: six "
-             "moves, then a reward of 1 at every step."),
+        Text(
+            (
+                "As expected, the robot heads for state 16 by a shortest path, takes NoOp there "
+                "and never stops anywhere else. "
+                if goal_noop and moves_elsewhere
+                else "Unexpectedly, the policy does not stop at the goal alone. "
+            )
+            + f"V*(1) = {fmt(sol.V[0])} = 0.95⁶ / (1 − 0.95) = {fmt(0.95**6 / 0.05)}: six "
+            "moves, then a reward of 1 at every step."
+        ),
         Text("Other reward functions (assignment 1.1 f):"),
-        Table(("reward", "states whose action changes", "V*(1)"), tuple(rows),
-              align=("l", "l", "r")),
+        Table(
+            ("reward", "states whose action changes", "V*(1)"), tuple(rows), align=("l", "l", "r")
+        ),
         img_alt,
         Text(_alternatives_text(m, alt)),
     ]
-    numbers = {**size_numbers(m), **solution_numbers(sol), "goal_noop": goal_noop,
-               "other_rewards": alt, "p_rows": p_rows}
+    numbers = {
+        **size_numbers(m),
+        **solution_numbers(sol),
+        "goal_noop": goal_noop,
+        "other_rewards": alt,
+        "p_rows": p_rows,
+    }
     return blocks, numbers
 
 
 def _alternatives_text(m: MDP, alt: dict[str, Any]) -> str:
     moved = alt["goal_at_4"]["changed_states"]
     cost = alt["step_cost"]["changed_states"]
-    first = (f"Moving the goal to state 4 changes the action in {len(moved)} states "
-             f"({labels(m, np.asarray(moved) - 1)}): the bottom row now leads W, and the robot "
-             "stops at state 4; elsewhere S was already a shortest move toward either goal.")
+    first = (
+        f"Moving the goal to state 4 changes the action in {len(moved)} states "
+        f"({labels(m, np.asarray(moved) - 1)}): the bottom row now leads W, and the robot "
+        "stops at state 4; elsewhere S was already a shortest move toward either goal."
+    )
     if len(cost) == 0:
-        second = ("The step cost of −0.1 changes no action: with discounting the shortest path "
-                  "was already the best, and the cost lowers every value without changing the "
-                  "order of the actions.")
+        second = (
+            "The step cost of −0.1 changes no action: with discounting the shortest path "
+            "was already the best, and the cost lowers every value without changing the "
+            "order of the actions."
+        )
     else:
-        second = (f"The step cost of −0.1 changes the action in {len(cost)} states "
-                  f"({labels(m, np.asarray(cost) - 1)}).")
+        second = (
+            f"The step cost of −0.1 changes the action in {len(cost)} states "
+            f"({labels(m, np.asarray(cost) - 1)})."
+        )
     return f"{first} {second}"
 
 
@@ -198,16 +250,25 @@ def _noise_text(noise_out: dict[str, Any]) -> str:
     changed = [k for k, e in noise_out.items() if len(e["changed_states"])]
     steps = ", ".join(f"{fmt(e['V'][0])} at success {e['success']:g}" for e in entries)
     falling = all(a > b for a, b in zip(v1, v1[1:], strict=False))
-    lead = ((f"More noise lowers the values: V*(1) = {steps}; the less likely a move "
-             "succeeds, the later the goal is reached on average. ") if falling else
-            f"V*(1) over these settings, from the least noisy: {steps}; it does not fall "
-            "steadily with the noise. ")
+    lead = (
+        (
+            f"More noise lowers the values: V*(1) = {steps}; the less likely a move "
+            "succeeds, the later the goal is reached on average. "
+        )
+        if falling
+        else f"V*(1) over these settings, from the least noisy: {steps}; it does not fall "
+        "steadily with the noise. "
+    )
     if not changed:
-        return lead + ("The arrows do not change: on this open grid the best direction "
-                       "toward the goal is the same whatever the noise, and only the margins "
-                       "between the actions (and which states are tied) depend on it.")
-    return lead + (f"The action changes in some states for {', '.join(changed)}; there the "
-                   "noise changes which move is best.")
+        return lead + (
+            "The arrows do not change: on this open grid the best direction "
+            "toward the goal is the same whatever the noise, and only the margins "
+            "between the actions (and which states are tied) depend on it."
+        )
+    return lead + (
+        f"The action changes in some states for {', '.join(changed)}; there the "
+        "noise changes which move is best."
+    )
 
 
 def _intended_into(mdp: MDP, policy: np.ndarray, cell: int, success: float) -> list[int]:
@@ -230,9 +291,13 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         out[name] = {**size_numbers(m), **solution_numbers(sol)}
         texts.append(Pre(policy_text(m, sol.policy), title=f"{name} {ARROWS}"))
         ctx.advance(1)
-    img = ctx.save(fig, "fig-1-2-worlds.png", "Optimal policies of the three noisy worlds",
-                   "Optimal policies of the noisy worlds: no obstacle, a solid obstacle (black) "
-                   "and a puddle (red).")
+    img = ctx.save(
+        fig,
+        "fig-1-2-worlds.png",
+        "Optimal policies of the three noisy worlds",
+        "Optimal policies of the noisy worlds: no obstacle, a solid obstacle (black) "
+        "and a puddle (red).",
+    )
     soft = ctx.world("soft_obstacle")
     puddle = cell_state(soft, "~")
     into = _intended_into(soft, ctx.optimal("soft_obstacle").policy, puddle, NOISE_DEFAULT[0])
@@ -246,58 +311,100 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         m = worlds.grid(layout, *noise)
         sol = base if noise == NOISE_DEFAULT else policy_iteration(m)
         key = "/".join(f"{v:g}" for v in noise)
-        plot.policy(m, sol.policy, ax=ax, title=f"success {noise[0]:g}, fail {noise[1]:g}, "
-                                                 f"slip {noise[2]:g}")
+        plot.policy(
+            m,
+            sol.policy,
+            ax=ax,
+            title=f"success {noise[0]:g}, fail {noise[1]:g}, slip {noise[2]:g}",
+        )
         changed = np.flatnonzero(sol.policy != base.policy)
         tied = tied_states(sol)
-        noise_out[key] = {"success": noise[0], "fail": noise[1], "slip": noise[2],
-                          **solution_numbers(sol), "changed_states": changed + 1,
-                          "tied_states": tied + 1, "smallest_gap": smallest_gap(sol),
-                          "max_row_sum_error": row_sum_error(m)}
-        noise_rows.append((f"{noise[0]:g} / {noise[1]:g} / {noise[2]:g}", fmt(sol.V[0]),
-                           fmt(sol.V[m.n_states - 1]), labels(m, tied),
-                           fmt(smallest_gap(sol), 3), labels(m, changed)))
+        noise_out[key] = {
+            "success": noise[0],
+            "fail": noise[1],
+            "slip": noise[2],
+            **solution_numbers(sol),
+            "changed_states": changed + 1,
+            "tied_states": tied + 1,
+            "smallest_gap": smallest_gap(sol),
+            "max_row_sum_error": row_sum_error(m),
+        }
+        noise_rows.append(
+            (
+                f"{noise[0]:g} / {noise[1]:g} / {noise[2]:g}",
+                fmt(sol.V[0]),
+                fmt(sol.V[m.n_states - 1]),
+                labels(m, tied),
+                fmt(smallest_gap(sol), 3),
+                labels(m, changed),
+            )
+        )
         ctx.advance(1)
-    img2 = ctx.save(fig2, "fig-1-2-noise.png", "Optimal policies for three noise settings",
-                    "The stochastic world under three noise settings (assignment 1.2 f).")
+    img2 = ctx.save(
+        fig2,
+        "fig-1-2-noise.png",
+        "Optimal policies for three noise settings",
+        "The stochastic world under three noise settings (assignment 1.2 f).",
+    )
     hard = ctx.world("hard_obstacle")
     labels_ = _obstacle_labels(ctx.world("stochastic"), hard)
     rows_table, p_rows = p_rows_table(names, {n: ctx.world(n) for n in names})
     blocks: list[Block] = [
-        Text("Each move succeeds with probability 0.65, fails (the robot stays) with 0.15, and "
-             "with 0.20 puts the robot in a uniformly chosen free neighbouring cell. The "
-             f"obstacle sits in the cell that is state {labels_['solid_cell_16']} of the "
-             "16-cell worlds. It is not a state, so the obstacle world numbers its "
-             f"{hard.n_states} free cells column by column and skips it: in that world (and in "
-             f"the figure below) state {labels_['below_obstacle']} is the free cell below the "
-             f"black one and the goal is state {labels_['goal']}. The puddle world penalises "
-             f"every action in state {labels_['puddle']} (the red cell) by −1."),
-        Text(f"The handout's 1.2 (g) asks for the reward \"go to state 16 and stop\" in the "
-             f"obstacle world too, but that world has no state 16: its goal, the bottom-right "
-             f"cell, is state {labels_['goal']}, and the report uses r[{labels_['goal']}, NoOp] "
-             f"= {fmt(labels_['goal_reward'])}."),
-        Table(MODEL_HEADER, tuple(rows), caption="The noisy worlds and their row-sum checks "
-              "(assignment 1.2 d, h, k).", align=("l", "r", "r", "r", "r", "r", "r")),
-        Text("The rows of P for a corner, an edge and an interior cell of each world (1.2 b, "
-             "g, j). The robot's own cell gets the 0.15 of failing; the intended cell gets "
-             "0.65 plus its share of the slip; a move into the border or the obstacle keeps "
-             "the robot in place with 0.65 + 0.15 = 0.80. The 0.20 slip is split evenly over "
-             "the free neighbours, the intended one included: 0.1 each for the 2 of a corner, "
-             "0.0667 for the 3 on an edge or beside the obstacle (state 6 of the obstacle "
-             "world), 0.05 for the 4 of an interior cell."),
+        Text(
+            "Each move succeeds with probability 0.65, fails (the robot stays) with 0.15, and "
+            "with 0.20 puts the robot in a uniformly chosen free neighbouring cell. The "
+            f"obstacle sits in the cell that is state {labels_['solid_cell_16']} of the "
+            "16-cell worlds. It is not a state, so the obstacle world numbers its "
+            f"{hard.n_states} free cells column by column and skips it: in that world (and in "
+            f"the figure below) state {labels_['below_obstacle']} is the free cell below the "
+            f"black one and the goal is state {labels_['goal']}. The puddle world penalises "
+            f"every action in state {labels_['puddle']} (the red cell) by −1."
+        ),
+        Text(
+            f'The handout\'s 1.2 (g) asks for the reward "go to state 16 and stop" in the '
+            f"obstacle world too, but that world has no state 16: its goal, the bottom-right "
+            f"cell, is state {labels_['goal']}, and the report uses r[{labels_['goal']}, NoOp] "
+            f"= {fmt(labels_['goal_reward'])}."
+        ),
+        Table(
+            MODEL_HEADER,
+            tuple(rows),
+            caption="The noisy worlds and their row-sum checks (assignment 1.2 d, h, k).",
+            align=("l", "r", "r", "r", "r", "r", "r"),
+        ),
+        Text(
+            "The rows of P for a corner, an edge and an interior cell of each world (1.2 b, "
+            "g, j). The robot's own cell gets the 0.15 of failing; the intended cell gets "
+            "0.65 plus its share of the slip; a move into the border or the obstacle keeps "
+            "the robot in place with 0.65 + 0.15 = 0.80. The 0.20 slip is split evenly over "
+            "the free neighbours, the intended one included: 0.1 each for the 2 of a corner, "
+            "0.0667 for the 3 on an edge or beside the obstacle (state 6 of the obstacle "
+            "world), 0.05 for the 4 of an interior cell."
+        ),
         rows_table,
         img,
         *texts,
-        Text("The policies go to the goal and stop there. With the obstacle, the robot goes "
-             "around the black cell. In the puddle world no chosen move heads into the puddle "
-             f"(states whose intended move enters state 10: {labels(soft, into)}); the paths "
-             "go around it."),
+        Text(
+            "The policies go to the goal and stop there. With the obstacle, the robot goes "
+            "around the black cell. In the puddle world no chosen move heads into the puddle "
+            f"(states whose intended move enters state 10: {labels(soft, into)}); the paths "
+            "go around it."
+        ),
         Text("Other transition probabilities (assignment 1.2 f), as success / fail / slip:"),
-        Table(("success / fail / slip", "V*(1)", "V*(16)", "states with tied best actions",
-               "smallest gap", "states whose action changes"),
-              tuple(noise_rows), align=("l", "r", "r", "l", "r", "l"),
-              caption="Smallest gap: the least difference, over the states without a tie, "
-                      "between the best and the second-best action value."),
+        Table(
+            (
+                "success / fail / slip",
+                "V*(1)",
+                "V*(16)",
+                "states with tied best actions",
+                "smallest gap",
+                "states whose action changes",
+            ),
+            tuple(noise_rows),
+            align=("l", "r", "r", "l", "r", "l"),
+            caption="Smallest gap: the least difference, over the states without a tie, "
+            "between the best and the second-best action value.",
+        ),
         img2,
         Text(_noise_text(noise_out)),
     ]
@@ -308,14 +415,19 @@ def _obstacle_labels(open_world: MDP, hard: MDP) -> dict[str, Any]:
     """Lab labels around the obstacle, read from the grids the figures are drawn from."""
     geo16, geo15 = open_world.geometry, hard.geometry
     assert geo16 is not None and geo15 is not None
-    (i, j), = geo15.cells_of("#")
+    ((i, j),) = geo15.cells_of("#")
     solid = geo16.state_at(i, j)
     below = geo15.state_at(i + 1, j)
     goal = cell_state(hard, "G")
     puddle = cell_state(worlds.lab("soft_obstacle"), "~")
-    return {"solid_cell_16": int(solid or 0) + 1, "below_obstacle": int(below or 0) + 1,
-            "obstacle_row_col": [i, j], "goal": goal + 1,
-            "goal_reward": float(hard.r[goal, NOOP]), "puddle": puddle + 1}
+    return {
+        "solid_cell_16": int(solid or 0) + 1,
+        "below_obstacle": int(below or 0) + 1,
+        "obstacle_row_col": [i, j],
+        "goal": goal + 1,
+        "goal_reward": float(hard.r[goal, NOOP]),
+        "puddle": puddle + 1,
+    }
 
 
 def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
@@ -323,51 +435,81 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     task = worlds.sequential(base, [9, 15])
     sol = value_iteration(task)
     ctx.advance(1)
-    img = ctx.save(plot.policy(task, sol.policy), "fig-1-3-task.png",
-                   "Policy of the task visit 10 then 16, two stages side by side",
-                   "Task [10, 16]: left, the stage before state 10 is visited; right, after.")
+    img = ctx.save(
+        plot.policy(task, sol.policy),
+        "fig-1-3-task.png",
+        "Policy of the task visit 10 then 16, two stages side by side",
+        "Task [10, 16]: left, the stage before state 10 is visited; right, after.",
+    )
     st = ctx.settings
-    result = scaling_study(base, max_goals=st.scaling_goals, repeats=st.scaling_repeats,
-                           rng=ctx.rng("1.3", "scaling"),
-                           callback=lambda length, rep, s: ctx.advance(1))
+    result = scaling_study(
+        base,
+        max_goals=st.scaling_goals,
+        repeats=st.scaling_repeats,
+        rng=ctx.rng("1.3", "scaling"),
+        callback=lambda length, rep, s: ctx.advance(1),
+    )
     fig = plot.scaling_curve(result)
     fig.axes[0].xaxis.set_major_locator(MaxNLocator(integer=True))
-    img2 = ctx.save(fig, "fig-1-3-scaling.png",
-                    "Solve time and number of states against task length",
-                    "Assignment 1.3 (f): value-iteration time (left axis) and states (right "
-                    "axis) against the number of goals.")
+    img2 = ctx.save(
+        fig,
+        "fig-1-3-scaling.png",
+        "Solve time and number of states against task length",
+        "Assignment 1.3 (f): value-iteration time (left axis) and states (right "
+        "axis) against the number of goals.",
+    )
     shown = sorted({1, 2, 3, st.scaling_goals // 2, st.scaling_goals} - {0})
     table_rows = tuple(
-        (str(row.length), str(row.n_states), str(row.nnz), f"{row.median_iterations:g}",
-         f"{row.median_seconds * 1e3:.2f}")
-        for row in result.rows if row.length in shown
+        (
+            str(row.length),
+            str(row.n_states),
+            str(row.nnz),
+            f"{row.median_iterations:g}",
+            f"{row.median_seconds * 1e3:.2f}",
+        )
+        for row in result.rows
+        if row.length in shown
     )
     S = base.n_states
     blocks: list[Block] = [
-        Text("\"Visit state 10, then go to 16 and stop\" cannot be written as a reward on the "
-             "16 cells: the reward of state 16 would have to depend on the past. Augmenting "
-             "the state with the number of goals reached so far makes it Markov again: state "
-             "`i * 16 + x` is cell x in stage i (`mdpkit.worlds.sequential(world, [9, 15])`, "
-             "0-based goals)."),
+        Text(
+            '"Visit state 10, then go to 16 and stop" cannot be written as a reward on the '
+            "16 cells: the reward of state 16 would have to depend on the past. Augmenting "
+            "the state with the number of goals reached so far makes it Markov again: state "
+            "`i * 16 + x` is cell x in stage i (`mdpkit.worlds.sequential(world, [9, 15])`, "
+            "0-based goals)."
+        ),
         Table(MODEL_HEADER, (model_row("[10, 16]", task),), align=("l",) + ("r",) * 6),
         Pre(sol.summary(), title="value iteration"),
         img,
         Pre(policy_text(task, sol.policy), title=f"Both stages {ARROWS}"),
         Text(_task_text(sol.V[0], ctx.optimal("deterministic").V[0])),
-        Text(f"Scaling (assignment 1.3 f): tasks of 1 to {st.scaling_goals} random goals, "
-             f"{st.scaling_repeats} goal sequences per length, solved by value iteration. A "
-             f"task of L goals has 16·L states and 16·L·5 state-action pairs, so each sweep "
-             f"costs O(L). {_scaling_text(result)}"),
-        Table(("goals", "states", "nnz(P)", "iterations (median)", "solve ms (median)"),
-              table_rows, align=("r",) * 5),
+        Text(
+            f"Scaling (assignment 1.3 f): tasks of 1 to {st.scaling_goals} random goals, "
+            f"{st.scaling_repeats} goal sequences per length, solved by value iteration. A "
+            f"task of L goals has 16·L states and 16·L·5 state-action pairs, so each sweep "
+            f"costs O(L). {_scaling_text(result)}"
+        ),
+        Table(
+            ("goals", "states", "nnz(P)", "iterations (median)", "solve ms (median)"),
+            table_rows,
+            align=("r",) * 5,
+        ),
         img2,
     ]
     numbers = {
-        "task": {"goals": [10, 16], **size_numbers(task), **solution_numbers(sol),
-                 "V_start": float(sol.V[0])},
+        "task": {
+            "goals": [10, 16],
+            **size_numbers(task),
+            **solution_numbers(sol),
+            "V_start": float(sol.V[0]),
+        },
         "scaling": {
-            "method": result.method, "repeats": result.repeats, "base_states": S,
-            "lengths": result.lengths, "n_states": result.n_states,
+            "method": result.method,
+            "repeats": result.repeats,
+            "base_states": S,
+            "lengths": result.lengths,
+            "n_states": result.n_states,
             "nnz": [row.nnz for row in result.rows],
             "median_iterations": result.median_iterations,
             "goals": [[[g + 1 for g in seq] for seq in row.goals] for row in result.rows],
@@ -378,24 +520,34 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
 
 
 def _task_text(v_task: float, v_direct: float) -> str:
-    text = ("Before state 10 is visited (left) every arrow leads to 10, and at 10 itself the "
-            "robot stays (staying there counts as the visit); afterwards (right) every arrow "
-            f"leads to 16, where the robot stops. V*(1, stage 1) = {fmt(v_task)}")
+    text = (
+        "Before state 10 is visited (left) every arrow leads to 10, and at 10 itself the "
+        "robot stays (staying there counts as the visit); afterwards (right) every arrow "
+        f"leads to 16, where the robot stops. V*(1, stage 1) = {fmt(v_task)}"
+    )
     if abs(v_task - v_direct) <= 1e-6:
-        return text + (", the same as for going straight to 16: state 10 lies on a shortest "
-                       "path from state 1, so the detour costs nothing from there.")
+        return text + (
+            ", the same as for going straight to 16: state 10 lies on a shortest "
+            "path from state 1, so the detour costs nothing from there."
+        )
     return text + f", against {fmt(v_direct)} for going straight to 16: the detour costs."
 
 
 def _scaling_text(result: Any) -> str:
     t = result.median_seconds
     its = set(result.median_iterations.tolist())
-    same = (f"Every task needs the same {int(its.pop())} sweeps (the stopping rule depends on "
-            "γ, not on the size), so " if len(its) == 1 else "")
-    return (f"{same}the time follows the cost of a sweep: the median solve time goes from "
-            f"{t[0] * 1e3:.2f} ms for one goal to {t[-1] * 1e3:.2f} ms for "
-            f"{int(result.lengths[-1])} goals ({int(result.n_states[-1])} states); for the "
-            "smallest tasks the fixed cost of each sweep dominates.")
+    same = (
+        f"Every task needs the same {int(its.pop())} sweeps (the stopping rule depends on "
+        "γ, not on the size), so "
+        if len(its) == 1
+        else ""
+    )
+    return (
+        f"{same}the time follows the cost of a sweep: the median solve time goes from "
+        f"{t[0] * 1e3:.2f} ms for one goal to {t[-1] * 1e3:.2f} ms for "
+        f"{int(result.lengths[-1])} goals ({int(result.n_states[-1])} states); for the "
+        "smallest tasks the fixed cost of each sweep dominates."
+    )
 
 
 def _stats_numbers(stats: Any) -> dict[str, Any]:
@@ -410,21 +562,25 @@ def column_sensor_pomdp() -> POMDP:
     """A two-row corridor whose sensor reports the column only: the rows look the same.
 
     The goal ends the top row and a puddle (reward −1 per step) the bottom row; moves are
-    deterministic; the robot starts anywhere else with a uniform belief. The observation ``O[y, a, z] = 1`` for
-    ``z`` the column of ``y``, so the sensor cannot tell the top row from the bottom one,
-    and the goal from the puddle.
+    deterministic; the robot starts anywhere else with a uniform belief. The observation
+    ``O[y, a, z] = 1`` for ``z`` the column of ``y``, so the sensor cannot tell the top row
+    from the bottom one, nor the goal from the puddle.
     """
     mdp = worlds.grid(COLUMN_LAYOUT, 1.0, 0.0, 0.0)
     geo = mdp.geometry
     assert geo is not None
     S, A = mdp.n_states, mdp.n_actions
     cols = np.array([int(j) for _, j in geo.cells])
-    O = np.zeros((S, A, geo.n_cols))
-    O[np.arange(S), :, cols] = 1.0
+    obs = np.zeros((S, A, geo.n_cols))
+    obs[np.arange(S), :, cols] = 1.0
     start = np.ones(S)
     start[[cell_state(mdp, "G"), cell_state(mdp, "~")]] = 0.0
-    return POMDP(mdp, O, start=start / start.sum(),
-                 observation_labels=tuple(f"column {j + 1}" for j in range(geo.n_cols)))
+    return POMDP(
+        mdp,
+        obs,
+        start=start / start.sum(),
+        observation_labels=tuple(f"column {j + 1}" for j in range(geo.n_cols)),
+    )
 
 
 def _row(name: str, stats: Any) -> tuple[str, ...]:
@@ -432,20 +588,25 @@ def _row(name: str, stats: Any) -> tuple[str, ...]:
     return (name, f"{stats.mean:.3f} ± {stats.std:.3f}", rate)
 
 
-def _qmdp_check(pomdp: POMDP, rules: dict[str, Any], ctx: Context, n: int, horizon: int
-                ) -> dict[str, Any]:
+def _qmdp_check(
+    pomdp: POMDP, rules: dict[str, Any], ctx: Context, n: int, horizon: int
+) -> dict[str, Any]:
     """On the beliefs of ``n`` MLS episodes: where QMDP strictly prefers another action."""
     mls, qmdp = rules["mls"], rules["qmdp"]
     gen = ctx.rng("1.4", "belief-check")
-    B = np.concatenate([simulate_episode(pomdp, mls, horizon=horizon, rng=gen).beliefs
-                        for _ in range(n)])
+    B = np.concatenate(
+        [simulate_episode(pomdp, mls, horizon=horizon, rng=gen).beliefs for _ in range(n)]
+    )
     a_mls = np.asarray(mls(B))
     best = optimal_actions(B @ qmdp.alphas.T)
     strict = ~best[np.arange(B.shape[0]), a_mls]
-    return {"episodes": n, "beliefs": int(B.shape[0]),
-            "qmdp_strictly_prefers_other": int(strict.sum()),
-            "qmdp_ties_with_mls_action": int(np.count_nonzero(best.sum(axis=1) > 1)),
-            "actions_differ": int(np.count_nonzero(np.asarray(qmdp(B)) != a_mls))}
+    return {
+        "episodes": n,
+        "beliefs": int(B.shape[0]),
+        "qmdp_strictly_prefers_other": int(strict.sum()),
+        "qmdp_tied_beliefs": int(np.count_nonzero(best.sum(axis=1) > 1)),
+        "actions_differ": int(np.count_nonzero(np.asarray(qmdp(B)) != a_mls)),
+    }
 
 
 def _variant(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
@@ -454,14 +615,23 @@ def _variant(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     pomdp = column_sensor_pomdp()
     mdp = pomdp.mdp
     rules = {"mls": ("MLS", mls_policy(pomdp)), "qmdp": ("QMDP", qmdp_policy(pomdp))}
-    evals = {k: evaluate_pomdp_policy(pomdp, r, n_episodes=st.pomdp_episodes,
-                                      horizon=st.pomdp_horizon, rng=ctx.rng("1.4", "variant"))
-             for k, (_, r) in rules.items()}
+    evals = {
+        k: evaluate_pomdp_policy(
+            pomdp,
+            r,
+            n_episodes=st.pomdp_episodes,
+            horizon=st.pomdp_horizon,
+            rng=ctx.rng("1.4", "variant"),
+        )
+        for k, (_, r) in rules.items()
+    }
     rows = [_row("MDP optimal policy, full observation", evals["mls"].mdp)]
     rows += [_row(name, evals[k].rule) for k, (name, _) in rules.items()]
     start = 1  # the bottom-left cell
-    traces = {k: simulate_episode(pomdp, r, horizon=10, rng=ctx.rng("1.4", "trace"),
-                                  start_state=start) for k, (_, r) in rules.items()}
+    traces = {
+        k: simulate_episode(pomdp, r, horizon=10, rng=ctx.rng("1.4", "trace"), start_state=start)
+        for k, (_, r) in rules.items()
+    }
     trace = traces["mls"]
 
     def steps(tr: Any) -> str:
@@ -469,48 +639,61 @@ def _variant(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             f"t = {t:2d}: robot at {mdp.state_labels[int(tr.states[t])]:>2}, most likely "
             f"state {mdp.state_labels[int(np.argmax(tr.beliefs[t]))]:>2}, action "
             f"{mdp.action_labels[int(tr.actions[t])]}"
-            for t in range(len(tr.actions)))
+            for t in range(len(tr.actions))
+        )
 
     puddle, goal = cell_state(mdp, "~"), cell_state(mdp, "G")
     stuck = bool(trace.states[-1] == puddle and trace.actions[-1] == NOOP)
     mls_rate = evals["mls"].rule.success_rate or 0.0
     qmdp_rate = evals["qmdp"].rule.success_rate or 0.0
-    text = (f"MLS reaches the goal in {100 * mls_rate:.1f} % of the episodes, QMDP in "
-            f"{100 * qmdp_rate:.1f} % and the fully observed policy in "
-            f"{100 * (evals['mls'].mdp.success_rate or 0):.1f} %. ")
+    text = (
+        f"MLS reaches the goal in {100 * mls_rate:.1f} % of the episodes, QMDP in "
+        f"{100 * qmdp_rate:.1f} % and the fully observed policy in "
+        f"{100 * (evals['mls'].mdp.success_rate or 0):.1f} %. "
+    )
     if stuck:
-        text += (f"The first episode above starts in the bottom row (state {start + 1}). The two rows "
-                 "are equally likely, and MLS breaks the tie toward the lower index, the top "
-                 "row, so it drives east as if it were there, straight into the puddle "
-                 f"(state {puddle + 1}); the sensor then reports the goal's column, MLS takes "
-                 f"itself to be at the goal (state {goal + 1}) and takes NoOp in the puddle "
-                 "for ever. QMDP weighs both rows" + _divergence(mdp, traces) + ", and from "
-                 "the same start it reaches the goal (the second trace, which ends in state "
-                 f"{mdp.state_labels[int(traces['qmdp'].states[-1])]}). MLS works on the "
-                 "lab's POMDP only because there every likely state wants about the same "
-                 "action.")
+        text += (
+            f"The first episode above starts in the bottom row (state {start + 1}). The two rows "
+            "are equally likely, and MLS breaks the tie toward the lower index, the top "
+            "row, so it drives east as if it were there, straight into the puddle "
+            f"(state {puddle + 1}); the sensor then reports the goal's column, MLS takes "
+            f"itself to be at the goal (state {goal + 1}) and takes NoOp in the puddle "
+            "for ever. QMDP weighs both rows" + _divergence(mdp, traces) + ", and from "
+            "the same start it reaches the goal (the second trace, which ends in state "
+            f"{mdp.state_labels[int(traces['qmdp'].states[-1])]}). MLS works on the "
+            "lab's POMDP only because there every likely state wants about the same "
+            "action."
+        )
     else:
         text += "In the episode above MLS does not end stuck in the puddle."
     blocks: list[Block] = [
-        Text("**Where MLS fails.** The handout warns that MLS does well here only because the "
-             "problem is simple. A variant shows it: a two-row corridor "
-             f"(`{' / '.join(COLUMN_LAYOUT)}`, moves that always succeed) whose sensor reports the "
-             "column and nothing else, so it cannot tell the top row from the bottom row, nor "
-             "the goal (top right) from the puddle below it (−1 per step). Start belief: "
-             "uniform over the 8 other cells."),
-        Table(("controller", "discounted return (mean ± std)", "success"), tuple(rows),
-              align=("l", "r", "r"),
-              caption=f"{st.pomdp_episodes} episodes of {st.pomdp_horizon} steps each."),
+        Text(
+            "**Where MLS fails.** The handout warns that MLS does well here only because the "
+            "problem is simple. A variant shows it: a two-row corridor "
+            f"(`{' / '.join(COLUMN_LAYOUT)}`, moves that always succeed) whose sensor reports the "
+            "column and nothing else, so it cannot tell the top row from the bottom row, nor "
+            "the goal (top right) from the puddle below it (−1 per step). Start belief: "
+            "uniform over the 8 other cells."
+        ),
+        Table(
+            ("controller", "discounted return (mean ± std)", "success"),
+            tuple(rows),
+            align=("l", "r", "r"),
+            caption=f"{st.pomdp_episodes} episodes of {st.pomdp_horizon} steps each.",
+        ),
         Pre(steps(trace), title=f"One MLS episode from state {start + 1} (bottom left)"),
         Pre(steps(traces["qmdp"]), title=f"One QMDP episode from state {start + 1}"),
         Text(text),
     ]
-    numbers = {"layout": list(COLUMN_LAYOUT),
-               "rules": {k: _stats_numbers(evals[k].rule) for k in rules},
-               "mdp": _stats_numbers(evals["mls"].mdp),
-               "trace_states": trace.states + 1, "trace_actions": trace.actions,
-               "qmdp_trace_states": traces["qmdp"].states + 1,
-               "mls_stuck_in_puddle": stuck}
+    numbers = {
+        "layout": list(COLUMN_LAYOUT),
+        "rules": {k: _stats_numbers(evals[k].rule) for k in rules},
+        "mdp": _stats_numbers(evals["mls"].mdp),
+        "trace_states": trace.states + 1,
+        "trace_actions": trace.actions,
+        "qmdp_trace_states": traces["qmdp"].states + 1,
+        "mls_stuck_in_puddle": stuck,
+    }
     return blocks, numbers
 
 
@@ -521,84 +704,127 @@ def _divergence(mdp: MDP, traces: dict[str, Any]) -> str:
     if differ.size == 0:
         return " (yet acts as MLS along this start)"
     t = int(differ[0])
-    return (f": at t = {t}, in state {mdp.state_labels[int(b.states[t])]}, it takes "
-            f"{mdp.action_labels[int(b.actions[t])]} where MLS takes "
-            f"{mdp.action_labels[int(a.actions[t])]}, a move that is safe in either row")
+    return (
+        f": at t = {t}, in state {mdp.state_labels[int(b.states[t])]}, it takes "
+        f"{mdp.action_labels[int(b.actions[t])]} where MLS takes "
+        f"{mdp.action_labels[int(a.actions[t])]}, a move that is safe in either row"
+    )
 
 
 def build_1_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     st = ctx.settings
     pomdp = lab_pomdp()
     mdp = pomdp.mdp
-    sol = solve_pomdp(pomdp, rtol=st.pomdp_rtol, n_beliefs=st.pomdp_beliefs,
-                      rng=ctx.rng("1.4", "solver"))
+    sol = solve_pomdp(
+        pomdp, rtol=st.pomdp_rtol, n_beliefs=st.pomdp_beliefs, rng=ctx.rng("1.4", "solver")
+    )
     ctx.advance(1)
-    rules = {"mls": ("MLS (most likely state)", mls_policy(pomdp)),
-             "qmdp": ("QMDP", qmdp_policy(pomdp)),
-             "pbvi": ("point-based solution (PBVI)", sol.policy)}
+    rules = {
+        "mls": ("MLS (most likely state)", mls_policy(pomdp)),
+        "qmdp": ("QMDP", qmdp_policy(pomdp)),
+        "pbvi": ("point-based solution (PBVI)", sol.policy),
+    }
     horizons = tuple(sorted({*st.pomdp_horizons, st.pomdp_horizon}))
     runs: dict[str, dict[int, Any]] = {}
     for key, (_, rule) in rules.items():
-        runs[key] = {h: evaluate_pomdp_policy(pomdp, rule, n_episodes=st.pomdp_episodes,
-                                              horizon=h, rng=ctx.rng("1.4", "runs"))
-                     for h in horizons}
+        runs[key] = {
+            h: evaluate_pomdp_policy(
+                pomdp, rule, n_episodes=st.pomdp_episodes, horizon=h, rng=ctx.rng("1.4", "runs")
+            )
+            for h in horizons
+        }
         ctx.advance(1)
     evals = {key: runs[key][st.pomdp_horizon] for key in rules}
     full = evals["mls"].mdp
 
     rows = [_row("MDP optimal policy, full observation", full)]
-    numbers: dict[str, Any] = {"episodes": st.pomdp_episodes, "horizon": st.pomdp_horizon,
-                               "rules": {"mdp": _stats_numbers(full)}}
+    numbers: dict[str, Any] = {
+        "episodes": st.pomdp_episodes,
+        "horizon": st.pomdp_horizon,
+        "rules": {"mdp": _stats_numbers(full)},
+    }
     diffs = []
     for key, (name, _) in rules.items():
         stats = evals[key].rule
         rows.append(_row(name, stats))
         d = full.returns - stats.returns
         se = float(d.std(ddof=1) / np.sqrt(d.size))
-        numbers["rules"][key] = {**_stats_numbers(stats), "gap_to_mdp": float(d.mean()),
-                                 "gap_standard_error": se}
+        numbers["rules"][key] = {
+            **_stats_numbers(stats),
+            "gap_to_mdp": float(d.mean()),
+            "gap_standard_error": se,
+        }
         diffs.append((name, float(d.mean()), se))
-    success = {h: {"mdp": runs["mls"][h].mdp.success_rate,
-                   **{k: runs[k][h].rule.success_rate for k in rules}} for h in horizons}
+    success = {
+        h: {
+            "mdp": runs["mls"][h].mdp.success_rate,
+            **{k: runs[k][h].rule.success_rate for k in rules},
+        }
+        for h in horizons
+    }
     numbers["success_by_horizon"] = {str(h): v for h, v in success.items()}
     differ = [h for h in horizons if len({round(v or 0.0, 12) for v in success[h].values()}) > 1]
     numbers["horizons_where_success_differs"] = differ
-    names = {"mdp": "MDP optimal policy, full observation",
-             **{k: name for k, (name, _) in rules.items()}}
+    names = {
+        "mdp": "MDP optimal policy, full observation",
+        **{k: name for k, (name, _) in rules.items()},
+    }
     success_rows = tuple(
         (names[k], *(f"{100 * (success[h][k] or 0.0):.1f} %" for h in horizons))
-        for k in ("mdp", *rules))
+        for k in ("mdp", *rules)
+    )
     V_full = float(pomdp.start @ value_iteration(mdp).V)
-    numbers["bounds"] = {"pbvi_lower": sol.value, "pbvi_upper": sol.upper, "qmdp": sol.qmdp,
-                         "fib": sol.fib, "full_observation": V_full, "converged": sol.converged,
-                         "vectors": int(sol.alphas.shape[0]),
-                         "beliefs": int(sol.beliefs.shape[0]), "solve_seconds": sol.seconds}
-    check = _qmdp_check(pomdp, {k: r for k, (_, r) in rules.items()}, ctx, 100,
-                        st.pomdp_horizon)
+    numbers["bounds"] = {
+        "pbvi_lower": sol.value,
+        "pbvi_upper": sol.upper,
+        "qmdp": sol.qmdp,
+        "fib": sol.fib,
+        "full_observation": V_full,
+        "converged": sol.converged,
+        "vectors": int(sol.alphas.shape[0]),
+        "beliefs": int(sol.beliefs.shape[0]),
+        "solve_seconds": sol.seconds,
+    }
+    check = _qmdp_check(pomdp, {k: r for k, (_, r) in rules.items()}, ctx, 100, st.pomdp_horizon)
     numbers["qmdp_check"] = check
 
     fig = Figure(figsize=(6.4, 4.0), layout="constrained")
     ax = fig.add_subplot()
-    bins = np.linspace(min(full.returns.min(), *(e.rule.returns.min() for e in evals.values())),
-                       max(full.returns.max(), *(e.rule.returns.max() for e in evals.values())),
-                       31).tolist()
-    ax.hist(full.returns, bins=bins, alpha=0.55, label="MDP policy, full observation",
-            color="#1f3b73")
+    bins = np.linspace(
+        min(full.returns.min(), *(e.rule.returns.min() for e in evals.values())),
+        max(full.returns.max(), *(e.rule.returns.max() for e in evals.values())),
+        31,
+    ).tolist()
+    ax.hist(
+        full.returns, bins=bins, alpha=0.55, label="MDP policy, full observation", color="#1f3b73"
+    )
     ax.hist(evals["mls"].rule.returns, bins=bins, alpha=0.55, label="MLS", color="#c0602a")
     ax.set_xlabel(f"discounted return over {st.pomdp_horizon} steps")
     ax.set_ylabel("episodes")
     ax.set_title(f"Goal-sensor POMDP: {st.pomdp_episodes} episodes each", fontsize=10)
     ax.legend(fontsize=9)
-    img = ctx.save(fig, "fig-1-4-returns.png", "Histogram of discounted returns, MLS and MDP",
-                   "Discounted returns of the MLS rule and of the fully observed optimal policy "
-                   "on the same start states and transition noise.")
-    trace = simulate_episode(pomdp, rules["mls"][1], horizon=st.pomdp_horizon,
-                             rng=ctx.rng("1.4", "episode"), start_state=0)
-    img2 = ctx.save(plot.belief_episode(pomdp, trace, max_panels=6, columns=3),
-                    "fig-1-4-belief.png", "Belief over one MLS episode from state 1",
-                    "Belief tracking (eq. 1) in one MLS episode started in state 1: the belief "
-                    "b(x) printed in each cell, the orange ring on the robot's true (hidden) "
-                    "cell, and in each title the action taken and the observation seen.")
+    img = ctx.save(
+        fig,
+        "fig-1-4-returns.png",
+        "Histogram of discounted returns, MLS and MDP",
+        "Discounted returns of the MLS rule and of the fully observed optimal policy "
+        "on the same start states and transition noise.",
+    )
+    trace = simulate_episode(
+        pomdp,
+        rules["mls"][1],
+        horizon=st.pomdp_horizon,
+        rng=ctx.rng("1.4", "episode"),
+        start_state=0,
+    )
+    img2 = ctx.save(
+        plot.belief_episode(pomdp, trace, max_panels=6, columns=3),
+        "fig-1-4-belief.png",
+        "Belief over one MLS episode from state 1",
+        "Belief tracking (eq. 1) in one MLS episode started in state 1: the belief "
+        "b(x) printed in each cell, the orange ring on the robot's true (hidden) "
+        "cell, and in each title the action taken and the observation seen.",
+    )
     ctx.advance(1)
     mls = numbers["rules"]["mls"]
     below = mls["mean"] < full.mean
@@ -606,75 +832,114 @@ def build_1_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     numbers["qmdp_same_returns_as_mls"] = same
     variant_blocks, numbers["variant"] = _variant(ctx)
     blocks: list[Block] = [
-        Text("The stochastic world seen through a goal sensor (`mdpkit.worlds.lab_pomdp()`): "
-             "the observation is `Goal` exactly when the robot is in state 16 and `None` "
-             "everywhere else, so the robot must infer its position from its own actions and "
-             "the dynamics. The belief is updated by eq. (1) after each action and observation. "
-             "MLS acts as the optimal MDP policy would in the most probable state; QMDP picks "
-             "the action maximising the expected Q* under the belief; the point-based solver "
-             "plans on beliefs directly."),
-        Text(f"Each controller runs {st.pomdp_episodes} episodes from a start state drawn "
-             "uniformly among the 15 non-goal states, with the start belief uniform over them; "
-             "every controller sees the same start states and transition noise. Success: the "
-             "robot is in state 16 at some step."),
-        Table(("controller", f"discounted return over {st.pomdp_horizon} steps (mean ± std)",
-               f"success within {st.pomdp_horizon} steps"), tuple(rows),
-              align=("l", "r", "r")),
-        Text(f"Within {st.pomdp_horizon} steps every controller gets there "
-             + ("in every episode, so that column says nothing; " if all(
-                 (v or 0) >= 1 for v in success[st.pomdp_horizon].values()) else "almost always; ")
-             + "the success within fewer steps (the same episodes, cut short) tells them "
-             "apart:"),
-        Table(("controller", *(f"within {h} steps" for h in horizons)), success_rows,
-              align=("l",) + ("r",) * len(horizons),
-              caption="The fraction of episodes that reach state 16 within H steps, i.e. the "
-                      "distribution of the time to the goal. The controllers differ at H = "
-                      + (", ".join(map(str, differ)) or "no horizon") + "."),
-        Table(("controller", "return below the MDP policy", "standard error"),
-              tuple((name, f"{d:.3f}", f"{se:.3f}") for name, d, se in diffs),
-              caption="Paired differences over the same episodes."),
+        Text(
+            "The stochastic world seen through a goal sensor (`mdpkit.worlds.lab_pomdp()`): "
+            "the observation is `Goal` exactly when the robot is in state 16 and `None` "
+            "everywhere else, so the robot must infer its position from its own actions and "
+            "the dynamics. The belief is updated by eq. (1) after each action and observation. "
+            "MLS acts as the optimal MDP policy would in the most probable state; QMDP picks "
+            "the action maximising the expected Q* under the belief; the point-based solver "
+            "plans on beliefs directly."
+        ),
+        Text(
+            f"Each controller runs {st.pomdp_episodes} episodes from a start state drawn "
+            "uniformly among the 15 non-goal states, with the start belief uniform over them; "
+            "every controller sees the same start states and transition noise. Success: the "
+            "robot is in state 16 at some step."
+        ),
+        Table(
+            (
+                "controller",
+                f"discounted return over {st.pomdp_horizon} steps (mean ± std)",
+                f"success within {st.pomdp_horizon} steps",
+            ),
+            tuple(rows),
+            align=("l", "r", "r"),
+        ),
+        Text(
+            f"Within {st.pomdp_horizon} steps every controller gets there "
+            + (
+                "in every episode, so that column says nothing; "
+                if all((v or 0) >= 1 for v in success[st.pomdp_horizon].values())
+                else "almost always; "
+            )
+            + "the success within fewer steps (the same episodes, cut short) tells them "
+            "apart:"
+        ),
+        Table(
+            ("controller", *(f"within {h} steps" for h in horizons)),
+            success_rows,
+            align=("l",) + ("r",) * len(horizons),
+            caption="The fraction of episodes that reach state 16 within H steps, i.e. the "
+            "distribution of the time to the goal. The controllers differ at H = "
+            + (", ".join(map(str, differ)) or "no horizon")
+            + ".",
+        ),
+        Table(
+            ("controller", "return below the MDP policy", "standard error"),
+            tuple((name, f"{d:.3f}", f"{se:.3f}") for name, d, se in diffs),
+            caption="Paired differences over the same episodes.",
+        ),
         img,
         Text(_pomdp_text(below, mls)),
         Text(_qmdp_text(check, same)),
         img2,
-        Text(f"Values at the start belief (infinite horizon): the point-based solver brackets "
-             f"the optimal POMDP value in [{fmt(sol.value, 5)}, {fmt(sol.upper, 5)}]; the QMDP "
-             f"bound is {fmt(sol.qmdp, 5)} and the fully observed MDP gets {fmt(V_full, 5)}. "
-             "The simulated returns are lower because they stop after "
-             f"{st.pomdp_horizon} steps."),
+        Text(
+            f"Values at the start belief (infinite horizon): the point-based solver brackets "
+            f"the optimal POMDP value in [{fmt(sol.value, 5)}, {fmt(sol.upper, 5)}]; the QMDP "
+            f"bound is {fmt(sol.qmdp, 5)} and the fully observed MDP gets {fmt(V_full, 5)}. "
+            "The simulated returns are lower because they stop after "
+            f"{st.pomdp_horizon} steps."
+        ),
         *variant_blocks,
     ]
     return blocks, numbers
 
 
 def _pomdp_text(below: bool, mls: dict[str, Any]) -> str:
-    return (f"MLS comes out {'below' if below else 'not below'} the fully observed policy, "
-            "as in the handout (there 5.075 ± 1.514 against 5.793 ± 1.170, with episode "
-            f"settings it does not give): it loses {fmt(mls['gap_to_mdp'], 3)} ± "
-            f"{fmt(mls['gap_standard_error'], 2)} per episode, the price of not knowing where "
-            "the robot is. The sensor says nothing until the goal is reached, so the belief "
-            "only drifts toward the bottom-right corner as the robot moves without seeing the "
-            "goal (the belief panels below).")
+    return (
+        f"MLS comes out {'below' if below else 'not below'} the fully observed policy, "
+        "as in the handout (there 5.075 ± 1.514 against 5.793 ± 1.170, with episode "
+        f"settings it does not give): it loses {fmt(mls['gap_to_mdp'], 3)} ± "
+        f"{fmt(mls['gap_standard_error'], 2)} per episode, the price of not knowing where "
+        "the robot is. The sensor says nothing until the goal is reached, so the belief "
+        "only drifts toward the bottom-right corner as the robot moves without seeing the "
+        "goal (the belief panels below)."
+    )
 
 
 def _qmdp_text(check: dict[str, Any], same: bool) -> str:
-    head = ("QMDP and MLS give identical returns, episode by episode. " if same else
-            "QMDP and MLS do not give identical returns. ")
+    head = (
+        "QMDP and MLS give identical returns, episode by episode. "
+        if same
+        else "QMDP and MLS do not give identical returns. "
+    )
     return head + (
         f"On the {check['beliefs']:,} beliefs of {check['episodes']} simulated MLS episodes, "
-        f"QMDP strictly prefers an action other than MLS's at {check['qmdp_strictly_prefers_other']} "
-        f"of them, and the two rules choose different actions at {check['actions_differ']}. "
-        + ("So QMDP never wants anything else: the belief stays spread over cells whose "
-           "optimal moves agree (S or E toward the goal), and the expected Q* under it is "
-           "largest for the action of the most likely cell." if check["actions_differ"] == 0
-           else "So the two rules do part at some beliefs."))
+        "QMDP strictly prefers an action other than MLS's at "
+        f"{check['qmdp_strictly_prefers_other']} of them, its best actions are tied at "
+        f"{check['qmdp_tied_beliefs']}, and the two rules choose different actions "
+        f"at {check['actions_differ']}. "
+        + (
+            "So along these trajectories the expected Q* under the belief is always largest "
+            "(at most tied) for the action of the most likely cell: QMDP never wants "
+            "anything else, and the two rules act alike."
+            if check["actions_differ"] == 0
+            else "So the two rules do part at some beliefs."
+        )
+    )
 
 
 SPECS = (
     SectionSpec("1.1", "Markov decision problems", build_1_1, lambda s: 4),
     SectionSpec("1.2", "Other grid worlds", build_1_2, lambda s: 6),
-    SectionSpec("1.3", "Tasks requiring a sequence of steps", build_1_3,
-                lambda s: 1 + s.scaling_goals * s.scaling_repeats),
-    SectionSpec("1.4", "Robots with sensor noise: the goal-sensor POMDP", build_1_4,
-                lambda s: 5),  # solver, three rules, figures
+    SectionSpec(
+        "1.3",
+        "Tasks requiring a sequence of steps",
+        build_1_3,
+        lambda s: 1 + s.scaling_goals * s.scaling_repeats,
+    ),
+    SectionSpec(
+        "1.4", "Robots with sensor noise: the goal-sensor POMDP", build_1_4, lambda s: 5
+    ),  # solver, three rules, figures
 )

@@ -82,8 +82,7 @@ def _block_markdown(block: Block) -> str:
 
 def to_markdown(sections: Sequence[Section], *, title: str, meta: str) -> str:
     """The report as Markdown: a title, a contents list, then one ``##`` heading per section."""
-    parts = [f"# {title}", meta, "## Contents",
-             "\n".join(f"- {s.id} {s.title}" for s in sections)]
+    parts = [f"# {title}", meta, "## Contents", "\n".join(f"- {s.id} {s.title}" for s in sections)]
     for s in sections:
         parts.append(f"## {s.id} {s.title}")
         parts += [_block_markdown(b) for b in s.blocks]
@@ -101,10 +100,12 @@ def _block_html(block: Block) -> str:
         align = block.align or ("l",) * len(block.header)
         head = "".join(f"<th>{_inline_html(h)}</th>" for h in block.header)
         body = "".join(
-            "<tr>" + "".join(
-                f'<td{_RIGHT if a == "r" else ""}>{_inline_html(c)}</td>'
+            "<tr>"
+            + "".join(
+                f"<td{_RIGHT if a == 'r' else ''}>{_inline_html(c)}</td>"
                 for c, a in zip(row, align, strict=True)
-            ) + "</tr>"
+            )
+            + "</tr>"
             for row in block.rows
         )
         cap = f"<caption>{_inline_html(block.caption)}</caption>" if block.caption else ""
@@ -115,9 +116,11 @@ def _block_html(block: Block) -> str:
     if isinstance(block, Image):
         w, h = block.display_size
         src = html.escape(block.file)
-        return (f'<figure><a href="{src}"><img src="{src}" width="{w}" height="{h}" '
-                f'alt="{html.escape(block.alt)}"></a><figcaption>{_inline_html(block.caption)}'
-                "</figcaption></figure>")
+        return (
+            f'<figure><a href="{src}"><img src="{src}" width="{w}" height="{h}" '
+            f'alt="{html.escape(block.alt)}"></a><figcaption>{_inline_html(block.caption)}'
+            "</figcaption></figure>"
+        )
     raise TypeError(f"unknown block {type(block).__name__}")
 
 
@@ -130,26 +133,29 @@ def to_html(sections: Sequence[Section], *, title: str, meta: str) -> str:
     body = []
     for s in sections:
         body.append(f'<section id="{s.anchor}">')
-        body.append(f'<h2><a href="#{s.anchor}">{html.escape(s.id)}</a> '
-                    f"{html.escape(s.title)}</h2>")
+        body.append(
+            f'<h2><a href="#{s.anchor}">{html.escape(s.id)}</a> {html.escape(s.title)}</h2>'
+        )
         body += [_block_html(b) for b in s.blocks]
         body.append(f'<p class="timing">Computed in {s.seconds:.2f} s.</p>')
         body.append("</section>")
-    return "\n".join([
-        "<!DOCTYPE html>",
-        '<html lang="en">',
-        "<head>",
-        '<meta charset="utf-8">',
-        '<meta name="viewport" content="width=device-width, initial-scale=1">',
-        f"<title>{html.escape(title)}</title>",
-        f"<style>{CSS}</style>",
-        "</head>",
-        "<body>",
-        f"<h1>{html.escape(title)}</h1>",
-        f'<p class="meta">{_inline_html(meta)}</p>',
-        f'<nav><h2 style="border:0;margin-top:1.2rem">Contents</h2><ol>{toc}</ol></nav>',
-        *body,
-        "</body>",
-        "</html>",
-        "",
-    ])
+    return "\n".join(
+        [
+            "<!DOCTYPE html>",
+            '<html lang="en">',
+            "<head>",
+            '<meta charset="utf-8">',
+            '<meta name="viewport" content="width=device-width, initial-scale=1">',
+            f"<title>{html.escape(title)}</title>",
+            f"<style>{CSS}</style>",
+            "</head>",
+            "<body>",
+            f"<h1>{html.escape(title)}</h1>",
+            f'<p class="meta">{_inline_html(meta)}</p>',
+            f'<nav><h2 style="border:0;margin-top:1.2rem">Contents</h2><ol>{toc}</ol></nav>',
+            *body,
+            "</body>",
+            "</html>",
+            "",
+        ]
+    )

@@ -232,14 +232,20 @@ def policy_differences(
         i, j = (int(v) for v in geo.cells[cell])
         wrong = not good[x]
         axes[stage].add_patch(
-            Rectangle((j + 0.05, i + 0.05), 0.9, 0.9, fill=False, lw=3.0,
-                      edgecolor=WRONG if wrong else TIED_FRAME, ls="-" if wrong else "--")
+            Rectangle(
+                (j + 0.05, i + 0.05),
+                0.9,
+                0.9,
+                fill=False,
+                lw=3.0,
+                edgecolor=WRONG if wrong else TIED_FRAME,
+                ls="-" if wrong else "--",
+            )
         )
     n_wrong = int(np.count_nonzero(~good))
     n_tied = int(np.count_nonzero(differ & good))
     for a_x in axes:
-        a_x.set_xlabel(f"not optimal: {n_wrong} · other tied optimal action: {n_tied}",
-                       fontsize=8)
+        a_x.set_xlabel(f"not optimal: {n_wrong} · other tied optimal action: {n_tied}", fontsize=8)
     return fig
 
 

@@ -87,8 +87,16 @@ def reward_per_action(
     fig, axes = grid_axes(mdp.n_actions, panel_size=panel_size)
     lo, hi = float(arr.min()), float(arr.max())
     for a, ax in enumerate(axes):
-        values(mdp, arr[:, a], ax=ax, vmin=lo, vmax=hi, colorbar=a == mdp.n_actions - 1,
-               fmt="{:.2f}", title=f"{mdp.action_labels[a]} (max {arr[:, a].max():.3g})")
+        values(
+            mdp,
+            arr[:, a],
+            ax=ax,
+            vmin=lo,
+            vmax=hi,
+            colorbar=a == mdp.n_actions - 1,
+            fmt="{:.2f}",
+            title=f"{mdp.action_labels[a]} (max {arr[:, a].max():.3g})",
+        )
     if title:
         fig.suptitle(title, fontsize=11)
     return fig
@@ -98,9 +106,19 @@ def _tied_glyph(ax: Any, a: int, cx: float, cy: float) -> None:
     """A light arrow from the cell centre (a move) or a dashed ring (NoOp, or any other action)."""
     if a < len(_DIRECTIONS):
         dx, dy = _DIRECTIONS[a]
-        ax.add_patch(FancyArrow(cx + 0.12 * dx, cy + 0.12 * dy, 0.26 * dx, 0.26 * dy, width=0.04,
-                                head_width=0.14, head_length=0.1, length_includes_head=True,
-                                color=TIED))
+        ax.add_patch(
+            FancyArrow(
+                cx + 0.12 * dx,
+                cy + 0.12 * dy,
+                0.26 * dx,
+                0.26 * dy,
+                width=0.04,
+                head_width=0.14,
+                head_length=0.1,
+                length_includes_head=True,
+                color=TIED,
+            )
+        )
     else:
         ax.add_patch(Circle((cx, cy), 0.25, fill=False, lw=1.8, ls="--", edgecolor=TIED))
 
@@ -165,10 +183,18 @@ def irl_comparison(
     sol = solve(recovered)
     Q_true = solve(mdp).Q
     fig, axes = grid_axes(3, ax)
-    values(mdp, true_map, ax=axes[0],
-           title="true reward" + (" (max over actions)" if true_varies else ""))
-    values(mdp, rec_map, ax=axes[1],
-           title="recovered reward" + (" (max over actions)" if rec_varies else ""))
+    values(
+        mdp,
+        true_map,
+        ax=axes[0],
+        title="true reward" + (" (max over actions)" if true_varies else ""),
+    )
+    values(
+        mdp,
+        rec_map,
+        ax=axes[1],
+        title="recovered reward" + (" (max over actions)" if rec_varies else ""),
+    )
     sets = optimal_action_sets(sol.Q, tol)
     policy(mdp, sol.policy, ax=axes[2], title="policy under recovered reward")
     for x, (i, j) in enumerate(geo.cells):
@@ -178,8 +204,9 @@ def irl_comparison(
     differ = np.flatnonzero(~policy_optimal(Q_true, sol.policy, tol))
     for state in differ:
         row, col = (int(v) for v in geo.cells[state])
-        axes[2].add_patch(Rectangle((col + 0.05, row + 0.05), 0.9, 0.9, fill=False,
-                                    edgecolor=MISMATCH, lw=3.0))
+        axes[2].add_patch(
+            Rectangle((col + 0.05, row + 0.05), 0.9, 0.9, fill=False, edgecolor=MISMATCH, lw=3.0)
+        )
     n_ties = int(np.count_nonzero((sets > 0).sum(axis=1) > 1))
     axes[2].set_xlabel(
         f"light: tied actions ({n_ties} states)\n"

@@ -156,8 +156,7 @@ def error_bar_curves(
             )
         mean = arr.mean(axis=0)
         err = arr.std(axis=0, ddof=1) / np.sqrt(arr.shape[0]) if arr.shape[0] > 1 else None
-        ax.errorbar(xs, mean, yerr=err, marker="o", ms=4, lw=1.6, capsize=3,
-                    label=f"{label}")
+        ax.errorbar(xs, mean, yerr=err, marker="o", ms=4, lw=1.6, capsize=3, label=f"{label}")
     if logx:
         ax.set_xscale("log")
     if logy:

@@ -47,11 +47,11 @@ def scaling_curve(
         parent = ax.figure
         fig = parent if isinstance(parent, Figure) else parent.figure
     for row in result.rows:
-        ax.scatter([row.length] * len(row.seconds), row.seconds, s=12, color=TIME, alpha=0.3,
-                   linewidths=0)
+        ax.scatter(
+            [row.length] * len(row.seconds), row.seconds, s=12, color=TIME, alpha=0.3, linewidths=0
+        )
     lengths = result.lengths
-    ax.plot(lengths, result.median_seconds, "-o", color=TIME, lw=2, ms=5,
-            label="median solve time")
+    ax.plot(lengths, result.median_seconds, "-o", color=TIME, lw=2, ms=5, label="median solve time")
     ax.set_xlabel("task length (number of goals)")
     ax.set_ylabel("solve time (s)", color=TIME)
     ax.tick_params(axis="y", colors=TIME)
@@ -66,7 +66,10 @@ def scaling_curve(
     handles = ax.get_legend_handles_labels()[0] + twin.get_legend_handles_labels()[0]
     ax.legend(handles=handles, loc="upper left", fontsize=9)
     name = result.method.replace("_", " ")
-    ax.set_title(title if title is not None else
-                 f"Sequential tasks: {name}, median of {result.repeats} random goal sequences",
-                 fontsize=10)
+    ax.set_title(
+        title
+        if title is not None
+        else f"Sequential tasks: {name}, median of {result.repeats} random goal sequences",
+        fontsize=10,
+    )
     return fig

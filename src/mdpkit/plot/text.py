@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from mdpkit.model import MDP
 from mdpkit._validate import as_policy
+from mdpkit.model import MDP
 
 __all__ = ["policy_text", "values_text", "SYMBOLS"]
 
