@@ -42,8 +42,11 @@ WORLDS = ("deterministic", "stochastic", "hard_obstacle", "soft_obstacle")
 def without_timings(obj: Any) -> Any:
     """``obj`` without the entries whose key ends in ``seconds`` or is ``load``, recursively."""
     if isinstance(obj, dict):
-        return {k: without_timings(v) for k, v in obj.items()
-                if not k.endswith("seconds") and k != "load"}
+        return {
+            k: without_timings(v)
+            for k, v in obj.items()
+            if not k.endswith("seconds") and k != "load"
+        }
     if isinstance(obj, list):
         return [without_timings(v) for v in obj]
     return obj
@@ -338,8 +341,10 @@ def test_lp_irl_soft_obstacle_ties_are_zero_margins(quick_run):
 def test_same_method_similar_worlds_time_within_2x(quick_run):
     load = numbers(quick_run, "2.2")["load"]
     if load["load_average"] > load["cpus"]:
-        pytest.skip(f"load average {load['load_average']:.1f} on {load['cpus']:g} CPUs during "
-                    "the timing: wall-clock ratios are noise on a machine this busy")
+        pytest.skip(
+            f"load average {load['load_average']:.1f} on {load['cpus']:g} CPUs during "
+            "the timing: wall-clock ratios are noise on a machine this busy"
+        )
     for sid, key in (
         ("2.2", "iteration_seconds"),
         ("2.3", "iteration_seconds"),
@@ -438,4 +443,4 @@ def test_convergence_curves_said_to_coincide(quick_run):
     n = numbers(quick_run, "2.2")
     assert 1 <= n["curve_spread"] < 1.001
     md = (quick_run.out / "report.md").read_text(encoding="utf-8")
-    assert "only one curve is visible" in md
+    assert "the curves draw a single line" in md

@@ -302,6 +302,7 @@ TIMING_METHOD = (
     "the median over the rounds of the time per call (wall clock, `time.perf_counter`)."
 )
 
+
 def machine_load() -> dict[str, float]:
     """The one-minute load average and the CPU count, to print beside timings (0 if unknown)."""
     try:
@@ -314,11 +315,15 @@ def machine_load() -> dict[str, float]:
 def load_text(load: Mapping[str, float]) -> str:
     """``"Load average 3.1 on 2 CPUs during the measurement."`` and what it implies."""
     per_cpu = load["load_average"] / load["cpus"]
-    text = (f" Load average {load['load_average']:.1f} on {load['cpus']:g} CPUs when the "
-            "measurement started")
+    text = (
+        f" Load average {load['load_average']:.1f} on {load['cpus']:g} CPUs when the "
+        "measurement started"
+    )
     if per_cpu > 1.0:
-        return text + (": the machine was busy with other work, so these times are noisy and "
-                       "may differ between worlds by more than the work does.")
+        return text + (
+            ": the machine was busy with other work, so these times are noisy and "
+            "may differ between worlds by more than the work does."
+        )
     return text + "."
 
 

@@ -13,8 +13,6 @@ from mdpkit._result import Progress
 from mdpkit.lab._core import (
     TIMING_METHOD,
     Block,
-    load_text,
-    machine_load,
     Context,
     Image,
     Pre,
@@ -23,6 +21,8 @@ from mdpkit.lab._core import (
     Text,
     fmt,
     labels,
+    load_text,
+    machine_load,
     time_calls,
 )
 from mdpkit.model import MDP
@@ -314,6 +314,10 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             summary = sol.summary()
         ctx.advance(1)
     spread = curve_spread(curves)
+    gamma = ctx.world("deterministic").gamma
+    geometric = max(
+        float(np.max(np.abs(np.asarray(c) / gamma ** np.arange(len(c)) - 1))) for c in curves
+    )
     ax.set_xlabel("sweep k")
     ax.set_ylabel("max |V(k) − V(k−1)|")
     ax.set_title("Value iteration: change per sweep (the four curves coincide)", fontsize=10)
@@ -325,7 +329,8 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         "Value iteration change per sweep",
         "The sup-norm change per sweep, one line style per world: the four curves "
         f"lie on top of each other (they differ by a factor of at most {spread:.6g} "
-        "at any sweep), so only the last one drawn is visible.",
+        "at any sweep), so they draw one line; the staggered markers show that all four "
+        "are there.",
     )
     img2 = policy_figure(
         ctx,
@@ -362,9 +367,10 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         img,
         Text(
             _sweeps_text(out) + f" The four curves of the figure coincide: at every sweep the "
-            f"largest change of one world is at most {spread:.6g} times that of another. In "
-            "every world the largest change sits at the goal, whose value grows by exactly "
-            "γᵏ per sweep, so only one curve is visible."
+            f"largest change of one world is at most {spread:.6g} times that of another, and "
+            f"each change is γᵏ⁻¹ to within a relative {geometric:.1e}: the growth of the "
+            "goal's value 1 + γ + … + γᵏ⁻¹ under NoOp, the same in every world. So the curves "
+            "draw a single line (told apart only by their markers)."
         ),
         img2,
         Text(
@@ -377,6 +383,7 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     return blocks, {
         "tol": 1e-8,
         "curve_spread": spread,
+        "geometric_deviation": geometric,
         "load": ctx.cache["planner_load"],
         "timing_repeats": reps,
         "policy_figure": {"file": img2.file, "worlds": list(WORLDS)},
