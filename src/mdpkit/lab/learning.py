@@ -664,6 +664,8 @@ def build_3_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             "r_error": r_err,
             "max_row_sum_error": row_err,
             "unvisited_pairs": int(np.count_nonzero(est.visits == 0)),
+            "least_visits": int(est.visits.min()),
+            "n_entries": int(m.nnz),
             "curve": curve(est),
             **chk,
             "seconds": est.seconds,
@@ -734,12 +736,18 @@ def _rtdp_text(out: dict[str, Any]) -> str:
         if exact
         else ""
     )
-    noisy = [out[n]["P_error"] for n in WORLDS if n != "deterministic"]
+    noisy = [n for n in WORLDS if n != "deterministic"]
+    least = min(out[n]["least_visits"] for n in noisy)
+    worst = max(out[n]["P_error"] for n in noisy)
+    sd = 0.5 / np.sqrt(least)
     return (
-        first + f"On the noisy worlds the estimated model is off by at most "
-        f"{fmt(max(noisy), 3)} per entry, an error that shrinks like one over the square "
-        "root of the visits, and the error of Q follows it. The estimated rows stay "
-        "stochastic throughout (the row-sum column)."
+        first + f"On the noisy worlds the estimated model is off by at most {fmt(worst, 3)} "
+        f"per entry. Each row is a frequency estimate; the least visited pair was tried "
+        f"{least:,} times, and a frequency from N samples has a standard deviation of at most "
+        f"0.5 / √N = {fmt(sd, 3)} there. The largest error over the "
+        f"{sum(out[n]['n_entries'] for n in noisy):,} stored entries is {fmt(worst / sd, 2)} "
+        "such standard deviations: sampling noise, and the error of Q follows it. The "
+        "estimated rows stay stochastic throughout (the row-sum column)."
     )
 
 
