@@ -9,6 +9,7 @@ is the distribution of the next state after action ``a`` in state ``x``;
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -20,8 +21,10 @@ from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import as_generator
 from mdpkit.errors import ValidationError
 
-__all__ = ["MDP", "POMDP", "ROW_SUM_TOL", "Grid"]
+__all__ = ["GRID_CHARS", "MDP", "POMDP", "ROW_SUM_TOL", "Grid", "csr_from_arrays"]
 
+#: The characters of a grid layout: free cell, obstacle, goal, puddle.
+GRID_CHARS = frozenset(".#G~")
 #: Absolute tolerance on every row sum of ``P`` (and of ``O``): ``|sum - 1| <= ROW_SUM_TOL``.
 ROW_SUM_TOL = 1e-9
 
@@ -55,22 +58,172 @@ def _check_finite_nonneg(values: np.ndarray, name: str, locate) -> None:
         raise ValidationError(f"{name}{locate(i)} is {values[i]:.6g}, expected >= 0")
 
 
+def _real_dtype(dtype: np.dtype, name: str) -> None:
+    """Refuse every dtype but integers and floats: no silent loss of an imaginary part."""
+    if dtype == bool or not (np.issubdtype(dtype, np.integer) or np.issubdtype(dtype, np.floating)):
+        raise ValidationError(f"{name} must be a numeric array of real numbers, got dtype {dtype}")
+
+
+def _index_array(value: Any, name: str) -> IntArray:
+    """A 1-D integer index array as int64; float, bool and object arrays are refused."""
+    arr = np.asarray(value)
+    if arr.dtype == bool or not np.issubdtype(arr.dtype, np.integer):
+        raise ValidationError(f"{name} must be an integer array, got dtype {arr.dtype}")
+    if arr.ndim != 1:
+        raise ValidationError(f"{name} must be 1-D, got shape {arr.shape}")
+    return arr.astype(np.int64, copy=False)
+
+
+def _check_compressed(
+    indptr: IntArray, indices: IntArray, n_data: int, n_major: int, n_minor: int, name: str
+) -> None:
+    """Check CSR/CSC structure: ``indptr`` (n_major + 1,) from 0 to nnz, non-decreasing,
+    and every index in ``0..n_minor-1``. Cost ``O(n_major + nnz)``."""
+    if indptr.size != n_major + 1:
+        raise ValidationError(
+            f"{name}.indptr has {indptr.size} entries, expected {n_major + 1} for shape-major "
+            f"size {n_major}"
+        )
+    if indptr[0] != 0:
+        raise ValidationError(f"{name}.indptr[0] is {int(indptr[0])}, expected 0")
+    drops = np.flatnonzero(np.diff(indptr) < 0)
+    if drops.size:
+        k = int(drops[0])
+        raise ValidationError(
+            f"{name}.indptr decreases at [{k + 1}]: {int(indptr[k])} then {int(indptr[k + 1])}"
+        )
+    if indptr[-1] != indices.size or indices.size != n_data:
+        raise ValidationError(
+            f"{name}.indptr ends at {int(indptr[-1])}, but indices has {indices.size} entries "
+            f"and data {n_data}; all three must agree"
+        )
+    _check_index_range(indices, n_minor, f"{name}.indices")
+
+
+def _check_index_range(indices: IntArray, n: int, name: str) -> None:
+    bad = np.flatnonzero((indices < 0) | (indices >= n))
+    if bad.size:
+        k = int(bad[0])
+        raise ValidationError(f"{name}[{k}] is {int(indices[k])}, expected 0..{n - 1}")
+
+
+def _sparse_csr(P: Any) -> sp.csr_array:
+    """A float64 CSR copy of a scipy sparse ``P``, every index checked first.
+
+    CSR, CSC and COO inputs are read directly (never handed to scipy's compiled code before
+    their indices are known to lie within the shape); other formats are converted to COO by
+    scipy first. Cost ``O(rows + nnz(P))``.
+    """
+    try:
+        shape = tuple(int(n) for n in P.shape)
+    except (TypeError, ValueError, AttributeError):
+        raise ValidationError(f"sparse P has an unreadable shape {P.shape!r}") from None
+    if len(shape) != 2:
+        raise ValidationError(f"sparse P must be 2-D (S*A, S), got shape {shape}")
+    n_rows, n_cols = shape
+    fmt = P.format
+    if fmt not in ("csr", "csc", "coo"):
+        try:
+            P = P.tocoo()
+        except (ValueError, TypeError, IndexError, MemoryError) as exc:
+            raise ValidationError(f"sparse P ({fmt}) cannot be read: {exc}") from None
+        fmt = "coo"
+    data = np.asarray(P.data)
+    _real_dtype(data.dtype, "P")
+    if data.ndim != 1:
+        raise ValidationError(f"P.data must be 1-D, got shape {data.shape}")
+    values = data.astype(np.float64)
+    if fmt == "coo":
+        coords = getattr(P, "coords", None) or (P.row, P.col)
+        row = _index_array(coords[0], "P.row")
+        col = _index_array(coords[1], "P.col")
+        if row.size != data.size or col.size != data.size:
+            raise ValidationError(
+                f"P.row, P.col and P.data have {row.size}, {col.size} and {data.size} entries; "
+                "they must agree"
+            )
+        _check_index_range(row, n_rows, "P.row")
+        _check_index_range(col, n_cols, "P.col")
+        return sp.csr_array(sp.coo_array((values, (row, col)), shape=shape))
+    if fmt == "csr":
+        return csr_from_arrays(values, P.indices, P.indptr, shape)
+    indptr = _index_array(P.indptr, "P.indptr")
+    indices = _index_array(P.indices, "P.indices")
+    _check_compressed(indptr, indices, data.size, n_cols, n_rows, "P")
+    return sp.csr_array(sp.csc_array((values, indices.copy(), indptr.copy()), shape=shape))
+
+
+def csr_from_arrays(data: Any, indices: Any, indptr: Any, shape: Any) -> sp.csr_array:
+    """A float64 CSR matrix from its three arrays, its structure checked before it is built.
+
+    The one check of CSR structure that every way into a model goes through (the
+    :class:`MDP` constructor, :func:`mdpkit.io.load`): ``shape`` is two non-negative integers,
+    ``indices`` and ``indptr`` are 1-D integer arrays (float, bool and object arrays are
+    refused), ``indptr`` has ``rows + 1`` entries, starts at 0, never decreases and ends at
+    ``len(indices) == len(data)``, every index lies in ``0..columns-1``, and ``data`` is real.
+    Cost ``O(rows + nnz)``.
+
+    Parameters
+    ----------
+    data : array_like (nnz,)
+    indices : array_like of int (nnz,)
+    indptr : array_like of int (rows + 1,)
+    shape : (int, int)
+
+    Returns
+    -------
+    scipy.sparse.csr_array
+        A new matrix (the inputs are copied).
+
+    Raises
+    ------
+    ValidationError
+        Naming the array and the first bad entry, e.g. ``P.indices[3] is 7, expected 0..3``.
+
+    Examples
+    --------
+    >>> csr_from_arrays([1.0], [5], [0, 1], (1, 2))
+    Traceback (most recent call last):
+    ...
+    mdpkit.errors.ValidationError: P.indices[0] is 5, expected 0..1
+    """
+    if not isinstance(shape, tuple) or len(shape) != 2 or not all(
+        isinstance(n, (int, np.integer)) and not isinstance(n, (bool, np.bool_)) and n >= 0
+        for n in shape
+    ):
+        raise ValidationError(f"P shape must be two integers >= 0, got {shape!r}")
+    values = np.asarray(data)
+    _real_dtype(values.dtype, "P")
+    if values.ndim != 1:
+        raise ValidationError(f"P.data must be 1-D, got shape {values.shape}")
+    idx = _index_array(indices, "P.indices")
+    ptr = _index_array(indptr, "P.indptr")
+    n_rows, n_cols = int(shape[0]), int(shape[1])
+    _check_compressed(ptr, idx, values.size, n_rows, n_cols, "P")
+    return sp.csr_array(
+        (values.astype(np.float64), idx.copy(), ptr.copy()), shape=(n_rows, n_cols)
+    )
+
+
 def _canonical_P(P: Any) -> tuple[sp.csr_array, int, int]:
-    """``(P as CSR (S*A, S), S, A)`` from a dense ``(S, A, S)`` or sparse ``(S*A, S)`` input."""
+    """``(P as CSR (S*A, S), S, A)`` from a dense ``(S, A, S)`` or sparse ``(S*A, S)`` input.
+
+    A sparse input's structure (``indptr`` length, monotonicity and end, every index within
+    the shape, integer index dtypes) is checked before scipy touches it, so no accepted model
+    reads outside its arrays. Cost ``O(S*A + nnz(P) log nnz(P))``.
+    """
     if sp.issparse(P):
-        if P.ndim != 2:
-            raise ValidationError(f"sparse P must be 2-D (S*A, S), got shape {P.shape}")
-        n_rows, S = P.shape
+        csr = _sparse_csr(P)
+        n_rows, S = csr.shape
         if S == 0:
             raise ValidationError("P has no states (shape (S*A, 0))")
         if n_rows % S:
             raise ValidationError(
-                f"sparse P has shape {P.shape}: rows must be S*A for S = {S} columns"
+                f"sparse P has shape {csr.shape}: rows must be S*A for S = {S} columns"
             )
         A = n_rows // S
         if A == 0:
-            raise ValidationError(f"sparse P has shape {P.shape}: no actions")
-        csr = sp.csr_array(P, dtype=np.float64, copy=True)
+            raise ValidationError(f"sparse P has shape {csr.shape}: no actions")
         csr.sum_duplicates()
         csr.sort_indices()
 
@@ -82,8 +235,7 @@ def _canonical_P(P: Any) -> tuple[sp.csr_array, int, int]:
         csr.eliminate_zeros()
         return csr, S, A
     arr = np.asarray(P)
-    if arr.dtype == object or not np.issubdtype(arr.dtype, np.number):
-        raise ValidationError(f"P must be a numeric array, got dtype {arr.dtype}")
+    _real_dtype(arr.dtype, "P")
     arr = arr.astype(np.float64)
     if arr.ndim != 3 or arr.shape[0] != arr.shape[2]:
         raise ValidationError(f"dense P must have shape (S, A, S), got {arr.shape}")
@@ -131,6 +283,61 @@ class Grid:
     n_stages: int = 1
     stage_titles: tuple[str, ...] = ()
     stage_goals: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        """Check the geometry once, when it is made (or loaded), not when a plot needs it."""
+        layout = self.layout
+        if not isinstance(layout, (tuple, list)) or not layout:
+            raise ValidationError(f"grid layout must be a non-empty list of rows, got {layout!r}")
+        if not all(isinstance(row, str) for row in layout):
+            raise ValidationError("grid layout rows must be strings")
+        width = len(layout[0])
+        if width == 0 or any(len(row) != width for row in layout):
+            raise ValidationError("grid layout rows must be non-empty and of equal length")
+        bad = set("".join(layout)) - GRID_CHARS
+        if bad:
+            raise ValidationError(
+                f"grid layout holds {sorted(bad)[0]!r}, expected only {sorted(GRID_CHARS)}"
+            )
+        cells = np.asarray(self.cells)
+        if cells.dtype == bool or not np.issubdtype(cells.dtype, np.integer):
+            raise ValidationError(f"grid cells must be an integer array, got dtype {cells.dtype}")
+        if cells.ndim != 2 or cells.shape[1] != 2 or cells.shape[0] == 0:
+            raise ValidationError(f"grid cells must have shape (S, 2), got {cells.shape}")
+        rows, cols = cells[:, 0], cells[:, 1]
+        outside = np.flatnonzero((rows < 0) | (rows >= len(layout)) | (cols < 0) | (cols >= width))
+        if outside.size:
+            x = int(outside[0])
+            raise ValidationError(
+                f"grid cells[{x}] is {cells[x].tolist()}, outside the {len(layout)}x{width} layout"
+            )
+        for x, (i, j) in enumerate(cells.tolist()):
+            if layout[i][j] == "#":
+                raise ValidationError(f"grid cells[{x}] = {[i, j]} is an obstacle '#'")
+        if np.unique(rows * width + cols).size != cells.shape[0]:
+            raise ValidationError("grid cells repeat a cell")
+        canonical = np.array(cells, dtype=np.int64)
+        canonical.flags.writeable = False
+        n = self.n_stages
+        if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValidationError(f"grid n_stages must be an integer >= 1, got {n!r}")
+        titles = tuple(self.stage_titles)
+        if not all(isinstance(t, str) for t in titles) or len(titles) not in (0, n):
+            raise ValidationError(f"grid stage_titles must be {n} strings (or none)")
+        goals = tuple(self.stage_goals)
+        if len(goals) not in (0, n):
+            raise ValidationError(f"grid stage_goals has {len(goals)} entries, expected {n}")
+        for k, g in enumerate(goals):
+            ok = isinstance(g, (int, np.integer)) and not isinstance(g, (bool, np.bool_))
+            if not ok or not 0 <= g < cells.shape[0]:
+                raise ValidationError(
+                    f"grid stage_goals[{k}] is {g!r}, expected a state 0..{cells.shape[0] - 1}"
+                )
+        object.__setattr__(self, "layout", tuple(layout))
+        object.__setattr__(self, "cells", canonical)
+        object.__setattr__(self, "n_stages", int(n))
+        object.__setattr__(self, "stage_titles", titles)
+        object.__setattr__(self, "stage_goals", tuple(int(g) for g in goals))
 
     @property
     def n_rows(self) -> int:
@@ -373,10 +580,12 @@ def _canonical_r(r: Any, S: int, A: int) -> FloatArray:
 
 
 def _canonical_gamma(gamma: Any) -> float:
-    try:
-        g = float(gamma)
-    except (TypeError, ValueError):
-        raise ValidationError(f"gamma must be a number in [0, 1), got {gamma!r}") from None
+    """``gamma`` as a float in ``[0, 1]``; booleans, strings and complex numbers are refused."""
+    if isinstance(gamma, np.ndarray) and gamma.ndim == 0:
+        gamma = gamma[()]
+    if isinstance(gamma, (bool, np.bool_)) or not isinstance(gamma, numbers.Real):
+        raise ValidationError(f"gamma must be a real number in [0, 1), got {gamma!r}")
+    g = float(gamma)
     if not np.isfinite(g) or not 0.0 <= g <= 1.0:
         raise ValidationError(f"gamma is {gamma!r}, expected 0 <= gamma < 1 (or 1 where supported)")
     return g
@@ -409,8 +618,7 @@ class POMDP:
             raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
         S, A = mdp.n_states, mdp.n_actions
         arr = np.asarray(O)
-        if not np.issubdtype(arr.dtype, np.number):
-            raise ValidationError(f"O must be a numeric array, got dtype {arr.dtype}")
+        _real_dtype(arr.dtype, "O")
         arr = np.array(arr, dtype=np.float64)
         if arr.ndim != 3 or arr.shape[:2] != (S, A) or arr.shape[2] == 0:
             raise ValidationError(f"O must have shape (S, A, Z) = ({S}, {A}, Z), got {arr.shape}")
@@ -426,7 +634,9 @@ class POMDP:
         if start is None:
             b0 = np.full(S, 1.0 / S)
         else:
-            b0 = np.array(start, dtype=np.float64)
+            b0 = np.asarray(start)
+            _real_dtype(b0.dtype, "start")
+            b0 = np.array(b0, dtype=np.float64)
             if b0.shape != (S,):
                 raise ValidationError(f"start must have shape ({S},), got {b0.shape}")
             _check_finite_nonneg(b0, "start", lambda k: f"[{k}]")

@@ -14,6 +14,7 @@ so a loaded world still plots; for a POMDP ``O`` ``(S, A, Z)``, ``start`` ``(S,)
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import zipfile
 import zlib
@@ -25,7 +26,7 @@ import scipy.sparse as sp
 
 from mdpkit._util import atomic_write
 from mdpkit.errors import MDPKitError, ParseError, ValidationError
-from mdpkit.model import MDP, POMDP, Grid
+from mdpkit.model import MDP, POMDP, Grid, csr_from_arrays
 
 __all__ = ["load", "save"]
 
@@ -91,38 +92,97 @@ def save(model: MDP | POMDP, path: str | os.PathLike[str]) -> Path:
     return atomic_write(path, lambda fh: np.savez(fh, **arrays))
 
 
+#: Largest ratio of a member's uncompressed to compressed size accepted (deflate's own
+#: ceiling is about 1032; a member claiming more is corrupt or hostile).
+MAX_INFLATION = 1100
+
+
 def _grid_value(arr: np.ndarray, name: str) -> Any:
     if arr.ndim == 0:
         return arr.item()
     if name == "cells" or arr.ndim > 1:
-        return np.array(arr, dtype=np.int64) if name == "cells" else np.array(arr)
+        return np.array(arr)
     return tuple(arr.tolist())
 
 
+def _member_header(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> tuple[tuple[int, ...], np.dtype]:
+    """The shape and dtype declared by an ``.npy`` member's header, read without its data."""
+    with zf.open(info) as fh:
+        version = np.lib.format.read_magic(fh)
+        if version == (1, 0):
+            shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+        else:
+            shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+    return tuple(int(n) for n in shape), dtype
+
+
+def _read_member(zf: zipfile.ZipFile, key: str, name: str) -> np.ndarray:
+    """Member ``key`` of the archive, its declared size checked before anything is allocated.
+
+    The header's ``prod(shape) * itemsize`` must fit in the member's stored size, and the
+    stored size in what its compressed bytes can expand to (:data:`MAX_INFLATION`), so a
+    small file cannot make the loader allocate more than a small multiple of its own size.
+    """
+    info = zf.getinfo(key + ".npy")
+    shape, dtype = _member_header(zf, info)
+    if dtype.hasobject:
+        raise ParseError(f"{name}: cannot read key {key!r} (it holds Python objects: pickles are refused)")
+    declared = math.prod(shape) * dtype.itemsize
+    limit = info.compress_size * (MAX_INFLATION if info.compress_type else 1)
+    if declared > info.file_size or info.file_size > limit + 1024:
+        raise ParseError(
+            f"{name}: key {key!r} declares shape {shape} ({declared} bytes) but the archive "
+            f"holds {info.file_size} bytes for it (corrupt or truncated file)"
+        )
+    with zf.open(info) as fh:
+        arr = np.lib.format.read_array(fh, allow_pickle=False)
+    return np.asarray(arr)
+
+
 def load(path: str | os.PathLike[str]) -> MDP | POMDP:
-    """Load a model written by :func:`save` (``allow_pickle=False``: nothing is executed).
+    """Load a model written by :func:`save` (no pickles: nothing is executed).
+
+    Every member's declared size is checked against the file before it is read, index arrays
+    must be integers, ``gamma`` a real number, and the arrays go through the model's own
+    validation (CSR structure, row sums, geometry), so what loads is a valid model.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The ``.npz`` file.
+
+    Returns
+    -------
+    MDP or POMDP
+        The model saved, grid geometry included.
 
     Raises
     ------
     ParseError
         ``path: ...`` when the file is missing, is not an ``.npz`` archive, lacks a key
-        (the message names it) or holds arrays that do not make a valid model.
+        (the message names it), declares arrays larger than the file holds, or holds arrays
+        that do not make a valid model.
     """
     name = os.fspath(path)
     if not Path(path).is_file():
         raise ParseError(f"{name}: no such file")
     try:
-        archive = np.load(path, allow_pickle=False)
+        with open(path, "rb") as fh:
+            if fh.read(6) == np.lib.format.MAGIC_PREFIX:
+                raise ParseError(f"{name}: not an mdpkit .npz model file (a single .npy array)")
+        zf = zipfile.ZipFile(path)
     except _READ_ERRORS as exc:
         raise ParseError(f"{name}: not an mdpkit .npz model file ({exc})") from None
-    if not isinstance(archive, np.lib.npyio.NpzFile):
-        raise ParseError(f"{name}: not an mdpkit .npz model file (a single .npy array)")
-    with archive:
+    with zf:
+        members = {n[:-4] for n in zf.namelist() if n.endswith(".npy")}
+
         def get(key: str) -> np.ndarray:
-            if key not in archive.files:
+            if key not in members:
                 raise ParseError(f"{name}: missing key {key!r} (not an mdpkit model file?)")
             try:
-                return archive[key]
+                return _read_member(zf, key, name)
+            except ParseError:
+                raise
             except _READ_ERRORS as exc:
                 raise ParseError(f"{name}: cannot read key {key!r} ({exc})") from None
 
@@ -138,6 +198,15 @@ def load(path: str | os.PathLike[str]) -> MDP | POMDP:
                 raise ParseError(f"{name}: key {key!r} must be a 1-D array of strings")
             return tuple(arr.tolist())
 
+        def integers(key: str) -> np.ndarray:
+            arr = get(key)
+            if arr.dtype.kind not in "iu" or arr.ndim != 1:
+                raise ParseError(
+                    f"{name}: key {key!r} must be a 1-D integer array, got dtype {arr.dtype} "
+                    f"and shape {arr.shape}"
+                )
+            return arr
+
         if text("mdpkit_format") != _FORMAT:
             raise ParseError(f"{name}: not an mdpkit model file (mdpkit_format is wrong)")
         version = get("mdpkit_version")
@@ -149,20 +218,29 @@ def load(path: str | os.PathLike[str]) -> MDP | POMDP:
         kind = text("kind")
         if kind not in ("MDP", "POMDP"):
             raise ParseError(f"{name}: kind is {kind!r}, expected 'MDP' or 'POMDP'")
+        gamma = get("gamma")
+        if gamma.shape != () or gamma.dtype.kind not in "iuf":
+            raise ParseError(
+                f"{name}: key 'gamma' must be one real number, got dtype {gamma.dtype} and "
+                f"shape {gamma.shape}"
+            )
+        shape_arr = integers("P_shape")
+        if shape_arr.shape != (2,):
+            raise ParseError(f"{name}: key 'P_shape' must hold 2 integers, got {shape_arr.size}")
+        shape = (int(shape_arr[0]), int(shape_arr[1]))
         try:
-            shape = tuple(int(n) for n in get("P_shape"))
-            P = sp.csr_array((get("P_data"), get("P_indices"), get("P_indptr")), shape=shape)
+            P = csr_from_arrays(get("P_data"), integers("P_indices"), integers("P_indptr"), shape)
             geometry = None
-            if "grid_layout" in archive.files:
+            if "grid_layout" in members:
                 fields: dict[str, Any] = {}
                 for f in dataclasses.fields(Grid):
                     key = f"grid_{f.name}"
-                    if key in archive.files:
+                    if key in members:
                         fields[f.name] = _grid_value(get(key), f.name)
                     elif f.default is dataclasses.MISSING:
                         get(key)
                 geometry = Grid(**fields)
-            mdp = MDP(P, get("r"), float(get("gamma")), state_labels=labels("state_labels"),
+            mdp = MDP(P, get("r"), gamma[()], state_labels=labels("state_labels"),
                       action_labels=labels("action_labels"), geometry=geometry)
             if kind == "MDP":
                 return mdp
