@@ -41,6 +41,8 @@ def _done(k: int, total: int, section: Section) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    if not args.out.strip():
+        raise ValidationError(f"--out must name a folder, got {args.out!r}")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValidationError(f"--out {args.out!r} exists and is not a folder")

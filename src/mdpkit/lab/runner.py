@@ -3,16 +3,21 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
+import shutil
+import signal
+import tempfile
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 from mdpkit import __version__
-from mdpkit._util import atomic_write_text, to_jsonable
+from mdpkit._util import _umask, atomic_write_text, to_jsonable
 from mdpkit._validate import integer
 from mdpkit.errors import ValidationError
 from mdpkit.lab import irl, learning, models, planning
@@ -24,6 +29,8 @@ __all__ = ["LabReport", "SECTION_IDS", "SPECS", "run_lab"]
 #: Every assignment of the handout, in order.
 SPECS: tuple[SectionSpec, ...] = models.SPECS + planning.SPECS + learning.SPECS + irl.SPECS
 SECTION_IDS: tuple[str, ...] = tuple(spec.id for spec in SPECS)
+#: The files every report holds besides its figures.
+REPORT_FILES = ("index.html", "report.md", "results.json")
 TITLE = "mdpkit lab report: the RLSS09 reinforcement learning lab"
 
 ProgressFactory = Callable[[float, str], contextlib.AbstractContextManager[Callable[[float], None]]]
@@ -99,11 +106,23 @@ def _check_args(
 ) -> tuple[Path, int, tuple[SectionSpec, ...]]:
     integer(seed, "seed", minimum=0)
     try:
-        out = Path(os.fspath(out_dir))
+        text = os.fspath(out_dir)
     except TypeError:
         raise ValidationError(f"out_dir must be a path, got {out_dir!r}") from None
+    if not isinstance(text, str) or not text.strip():
+        raise ValidationError(f"out_dir must name a folder, got {text!r}")
+    out = Path(text)
     if out.exists() and not out.is_dir():
         raise ValidationError(f"output folder {str(out)!r} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not any(
+        (out / f).is_file() for f in REPORT_FILES
+    ):
+        raise ValidationError(
+            f"output folder {str(out)!r} is not empty and holds no mdpkit report "
+            f"({', '.join(REPORT_FILES)}); it would be replaced: give a new or empty folder"
+        )
+    if out.resolve() == Path(out.resolve().anchor):
+        raise ValidationError(f"output folder {str(out)!r} is a file-system root")
     if only is None:
         return out, seed, SPECS
     wanted = [str(i).strip() for i in only]
@@ -137,12 +156,17 @@ def run_lab(
 
     Writes ``index.html`` (one self-contained page), ``report.md`` (the same content),
     ``results.json`` (every number shown; timings under keys ending in ``seconds``) and the
-    figures as PNG files, each file atomically. The folder is created if needed.
+    figures as PNG files. The report is all-or-nothing: it is built in a temporary sibling
+    folder and swapped in at the end, so ``out_dir`` holds either the earlier report or the
+    new one, never a mix; an error, Ctrl-C or any fatal signal Python can catch removes the
+    temporary folder and leaves ``out_dir`` untouched.
 
     Parameters
     ----------
     out_dir : path
-        The report folder; refused if it exists as a file.
+        The report folder, replaced as a whole. Refused if it is empty text (``""``), a file,
+        or a non-empty folder holding no report (no ``index.html``, ``report.md`` or
+        ``results.json``). Its parent folders are created if needed.
     quick : bool
         Smaller experiments (fewer samples, episodes and task lengths); every section and
         every figure is still produced.
@@ -161,6 +185,11 @@ def run_lab(
     -------
     LabReport
 
+    Raises
+    ------
+    ValidationError
+        For a bad ``out_dir``, ``seed`` or ``only``.
+
     Examples
     --------
     >>> import tempfile
@@ -170,28 +199,129 @@ def run_lab(
     (['1.1'], True)
     """
     out, seed, specs = _check_args(out_dir, seed, only)
-    out.mkdir(parents=True, exist_ok=True)
     settings = LabSettings.quick() if quick else LabSettings.default()
-    ctx = Context(out_dir=out, settings=settings, seed=seed)
-    start = time.perf_counter()
-    sections = []
-    for k, spec in enumerate(specs, start=1):
-        begin = time.perf_counter()
-        bar = (progress(spec.units(settings), f"[{k}/{len(specs)}] {spec.id} {spec.title}")
-               if progress is not None else contextlib.nullcontext(_ignore))
-        with bar as advance:
-            ctx.advance = advance
-            blocks, numbers = spec.build(ctx)
-        section = Section(id=spec.id, title=spec.title, blocks=tuple(blocks),
-                          figures=_figures(blocks), numbers=numbers,
-                          seconds=time.perf_counter() - begin)
-        sections.append(section)
-        if on_section is not None:
-            on_section(k, len(specs), section)
-    report = LabReport(out_dir=out, sections=tuple(sections), settings=settings, seed=seed,
-                       quick=quick, seconds=time.perf_counter() - start)
-    _write(report)
-    return report
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with _staging(out) as build:
+        ctx = Context(out_dir=build, settings=settings, seed=seed)
+        start = time.perf_counter()
+        sections = []
+        for k, spec in enumerate(specs, start=1):
+            begin = time.perf_counter()
+            bar = (progress(spec.units(settings), f"[{k}/{len(specs)}] {spec.id} {spec.title}")
+                   if progress is not None else contextlib.nullcontext(_ignore))
+            with bar as advance:
+                ctx.advance = advance
+                blocks, numbers = spec.build(ctx)
+            section = Section(id=spec.id, title=spec.title, blocks=tuple(blocks),
+                              figures=_figures(blocks), numbers=numbers,
+                              seconds=time.perf_counter() - begin)
+            sections.append(section)
+            if on_section is not None:
+                on_section(k, len(specs), section)
+        report = LabReport(out_dir=build, sections=tuple(sections), settings=settings,
+                           seed=seed, quick=quick, seconds=time.perf_counter() - start)
+        _write(report)
+    return dataclasses.replace(report, out_dir=out)
+
+
+#: Signals whose default action ends the process; while a report is built each one is
+#: turned into an exception, so the staging folder is removed before the process ends the
+#: way the signal asked (SIGINT already raises KeyboardInterrupt).
+_FATAL_SIGNALS = tuple(
+    getattr(signal, name)
+    for name in ("SIGTERM", "SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2", "SIGALRM", "SIGXCPU",
+                 "SIGXFSZ", "SIGVTALRM", "SIGPROF")
+    if hasattr(signal, name)
+)
+
+
+class _Signalled(BaseException):
+    """A fatal signal arrived while the report was being built."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_signalled(signum: int, frame: Any) -> None:
+    raise _Signalled(signum)
+
+
+@contextlib.contextmanager
+def _fatal_signals_raise() -> Iterator[None]:
+    """Within the block, each fatal signal left at its default action raises :class:`_Signalled`."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {}
+    for sig in _FATAL_SIGNALS:
+        if signal.getsignal(sig) == signal.SIG_DFL:
+            saved[sig] = signal.signal(sig, _raise_signalled)
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
+@contextlib.contextmanager
+def _staging(out: Path) -> Iterator[Path]:
+    """Build the report in a temporary sibling of ``out``; swap it in if the block succeeds.
+
+    Whatever stops the block (an error, Ctrl-C, a fatal signal) removes the sibling and
+    leaves ``out`` as it was; a fatal signal then ends the process as it would have. The
+    swap itself (``out`` to a second sibling, the new folder to ``out``, the old one removed)
+    runs with the fatal signals blocked, so ``out`` holds the old report or the new one.
+    """
+    with _fatal_signals_raise():
+        try:
+            with _signals_blocked():
+                build = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".building",
+                                              dir=out.parent))
+            try:
+                yield build
+                _swap(build, out)
+            finally:
+                with _signals_blocked():
+                    shutil.rmtree(build, ignore_errors=True)
+        except _Signalled as exc:
+            signal.signal(exc.signum, signal.SIG_DFL)
+            os.kill(os.getpid(), exc.signum)
+            raise KeyboardInterrupt from None
+
+
+@contextlib.contextmanager
+def _signals_blocked() -> Iterator[None]:
+    """Defer SIGINT and the fatal signals until the block ends (main thread only)."""
+    if not hasattr(signal, "pthread_sigmask") or (
+        threading.current_thread() is not threading.main_thread()
+    ):
+        yield
+        return
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, *_FATAL_SIGNALS})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+
+def _swap(build: Path, out: Path) -> None:
+    """Move the finished ``build`` folder to ``out``, replacing an older report."""
+    with _signals_blocked():
+        os.chmod(build, 0o777 & ~_umask())
+        old = None
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".old", dir=out.parent))
+            os.replace(out, old / out.name)
+        try:
+            os.replace(build, out)
+        except OSError:
+            if old is not None:
+                os.replace(old / out.name, out)
+            raise
+        finally:
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
 
 
 def _write(report: LabReport) -> None:
