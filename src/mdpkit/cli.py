@@ -34,7 +34,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     Library errors (:class:`~mdpkit.errors.MDPKitError`) and unreadable files become one line
     on stderr and exit status 2; nothing prints a traceback.
     """
-    parser = build_parser()
+    try:
+        parser = build_parser()
+    except KeyboardInterrupt:
+        print("mdpkit: interrupted", file=sys.stderr)
+        return 130
     args = parser.parse_args(argv)
     try:
         return int(args.run(args) or 0)

@@ -224,9 +224,9 @@ def run_lab(
     return dataclasses.replace(report, out_dir=out)
 
 
-#: Signals whose default action ends the process; while a report is built each one is
-#: turned into an exception, so the staging folder is removed before the process ends the
-#: way the signal asked (SIGINT already raises KeyboardInterrupt).
+#: Signals whose default action ends the process. While a report is built, each one left at
+#: its default action first removes the staging folder, then ends the process as the signal
+#: asked; SIGINT (Python's KeyboardInterrupt) removes it and raises KeyboardInterrupt.
 _FATAL_SIGNALS = tuple(
     getattr(signal, name)
     for name in ("SIGTERM", "SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2", "SIGALRM", "SIGXCPU",
@@ -235,33 +235,23 @@ _FATAL_SIGNALS = tuple(
 )
 
 
-class _Signalled(BaseException):
-    """A fatal signal arrived while the report was being built."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signum)
-        self.signum = signum
-
-
-def _raise_signalled(signum: int, frame: Any) -> None:
-    raise _Signalled(signum)
-
-
 @contextlib.contextmanager
-def _fatal_signals_raise() -> Iterator[None]:
-    """Within the block, each fatal signal left at its default action raises :class:`_Signalled`."""
+def _handlers(handler: Callable[[int, Any], None]) -> Iterator[None]:
+    """Install ``handler`` for SIGINT and each fatal signal still at its default action."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     saved = {}
     for sig in _FATAL_SIGNALS:
         if signal.getsignal(sig) == signal.SIG_DFL:
-            saved[sig] = signal.signal(sig, _raise_signalled)
+            saved[sig] = signal.signal(sig, handler)
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        saved[signal.SIGINT] = signal.signal(signal.SIGINT, handler)
     try:
         yield
     finally:
-        for sig, handler in saved.items():
-            signal.signal(sig, handler)
+        for sig, old in saved.items():
+            signal.signal(sig, old)
 
 
 @contextlib.contextmanager
@@ -270,24 +260,38 @@ def _staging(out: Path) -> Iterator[Path]:
 
     Whatever stops the block (an error, Ctrl-C, a fatal signal) removes the sibling and
     leaves ``out`` as it was; a fatal signal then ends the process as it would have. The
-    swap itself (``out`` to a second sibling, the new folder to ``out``, the old one removed)
-    runs with the fatal signals blocked, so ``out`` holds the old report or the new one.
+    cleanup runs inside the signal handler itself, so it happens even when the signal lands
+    where Python cannot raise (a weak-reference callback, a destructor). The swap (``out`` to
+    a second sibling, the new folder to ``out``, the old one removed) runs with the signals
+    blocked, so ``out`` holds the old report or the new one.
     """
-    with _fatal_signals_raise():
+    with _signals_blocked():
+        build = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".building",
+                                      dir=out.parent))
+    interrupted = []
+
+    def on_signal(signum: int, frame: Any) -> None:
+        with _signals_blocked():
+            shutil.rmtree(build, ignore_errors=True)
+        if signum == signal.SIGINT:
+            interrupted.append(signum)
+            raise KeyboardInterrupt
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+
+    with _handlers(on_signal):
         try:
+            yield build
+            if interrupted:
+                raise KeyboardInterrupt
+            _swap(build, out)
+        except BaseException:
+            if interrupted:
+                raise KeyboardInterrupt from None
+            raise
+        finally:
             with _signals_blocked():
-                build = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".building",
-                                              dir=out.parent))
-            try:
-                yield build
-                _swap(build, out)
-            finally:
-                with _signals_blocked():
-                    shutil.rmtree(build, ignore_errors=True)
-        except _Signalled as exc:
-            signal.signal(exc.signum, signal.SIG_DFL)
-            os.kill(os.getpid(), exc.signum)
-            raise KeyboardInterrupt from None
+                shutil.rmtree(build, ignore_errors=True)
 
 
 @contextlib.contextmanager
