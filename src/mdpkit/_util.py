@@ -25,7 +25,10 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], obje
         raise ValidationError(
             f"cannot write {str(target)!r}: folder {str(directory)!r} does not exist"
         )
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
+    except OSError as exc:
+        raise _naming(exc, target) from None
     try:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0o600; give the usual permissions
         with os.fdopen(fd, "wb") as fh:
@@ -33,11 +36,22 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], obje
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, target)
+    except OSError as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise _naming(exc, target) from None
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return target
+
+
+def _naming(exc: OSError, target: Path) -> OSError:
+    """The same error, naming the file the caller asked for instead of the temporary one."""
+    if exc.errno is None:
+        return OSError(f"cannot write {str(target)!r}: {exc}")
+    return type(exc)(exc.errno, exc.strerror, str(target))
 
 
 def _umask() -> int:

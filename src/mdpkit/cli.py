@@ -25,25 +25,61 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"mdpkit.commands.{name}").register(sub)
+    for command_parser in (parser, *sub.choices.values()):
+        command_parser.exit_on_error = False
     return parser
+
+
+def _usage_error(parser: argparse.ArgumentParser, argv: Sequence[str] | None,
+                 exc: argparse.ArgumentError) -> int:
+    """Report a bad option value: one line for a count (``--steps 1e30``), else argparse's usage.
+
+    Returns exit status 2 (argparse's own path exits with 2 as well).
+    """
+    words = list(sys.argv[1:] if argv is None else argv)
+    command = next((w for w in words if w in COMMANDS), None)
+    target = parser
+    if command is not None:
+        for action in parser._subparsers._group_actions if parser._subparsers else ():
+            target = getattr(action, "choices", {}).get(command, target)
+    name = exc.argument_name or ""
+    is_count = any(
+        getattr(action.type, "__name__", "") == "count" and name in action.option_strings
+        for action in target._actions
+    )
+    if not is_count:
+        target.error(str(exc))
+    print(f"mdpkit {command}: error: {name} {exc.message}", file=sys.stderr)
+    return 2
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``mdpkit`` with ``argv`` (default ``sys.argv[1:]``); return the exit status.
 
-    Library errors (:class:`~mdpkit.errors.MDPKitError`) and unreadable files become one line
-    on stderr and exit status 2; nothing prints a traceback.
+    Library errors (:class:`~mdpkit.errors.MDPKitError`), unreadable files, running out of
+    memory and bad option values (``--steps 1e30``) become one line on stderr and exit
+    status 2; Ctrl-C gives exit status 130; nothing prints a traceback.
     """
     try:
         parser = build_parser()
     except KeyboardInterrupt:
         print("mdpkit: interrupted", file=sys.stderr)
         return 130
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except argparse.ArgumentError as exc:
+        return _usage_error(parser, argv, exc)
     try:
         return int(args.run(args) or 0)
     except MDPKitError as exc:
         print(f"mdpkit {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(
+            f"mdpkit {args.command}: error: out of memory: the model or the run is too large "
+            "for this machine",
+            file=sys.stderr,
+        )
         return 2
     except BrokenPipeError:
         sys.stderr.close()

@@ -90,7 +90,7 @@ def test_plot_writes_the_learning_curve(tmp_path, capsys):
     (["--algo", "td0", "--steps", "lots"], "--steps 'lots': expected a whole number"),
     (["--algo", "td0", "--steps", "0"], "--steps is 0, expected at least 1"),
     (["--algo", "q-learning", "--epsilon", "2"], "epsilon is 2.0, expected 0 <= epsilon <= 1"),
-    (["--algo", "q-learning", "--episode-length", "0"], "episode_length must be an integer >= 1"),
+    (["--algo", "q-learning", "--episode-length", "0"], "--episode-length is 0, expected at least 1"),
     (["--algo", "td0", "--plot", "curve.jpg"], "--plot file must end in .png"),
 ])
 def test_errors_are_one_line_and_exit_2(capsys, args, msg):

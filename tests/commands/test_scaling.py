@@ -62,8 +62,8 @@ def test_progress_bar_on_a_terminal(monkeypatch, capsys):
 @pytest.mark.parametrize(
     ("argv", "match"),
     [
-        (["--max-goals", "0"], "max_goals must be an integer >= 1, got 0"),
-        (["--repeats", "-2"], "repeats must be an integer >= 1, got -2"),
+        (["--max-goals", "0"], "--max-goals is 0, expected at least 1"),
+        (["--repeats", "-2"], "--repeats is -2, expected at least 1"),
         (["--world", "nowhere"], "unknown world 'nowhere'"),
         (["--plot", "out.pdf"], "--plot file must end in .png, got 'out.pdf'"),
         (["--plot", "no/such/dir/x.png"], "--plot folder 'no/such/dir' does not exist"),

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
+from collections.abc import Callable
+from decimal import Decimal
 from pathlib import Path
 from typing import Any
 
@@ -13,9 +16,80 @@ from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, POMDP
 from mdpkit.worlds import LAB_WORLDS, lab
 
-__all__ = ["add_world_argument", "load_world", "emit_json", "to_jsonable", "check_plot_path"]
+__all__ = [
+    "MAX_COUNT",
+    "MAX_SEED",
+    "add_world_argument",
+    "check_plot_path",
+    "count",
+    "emit_json",
+    "load_world",
+    "to_jsonable",
+]
 
 MODEL_SUFFIXES = (".npz", ".mdp", ".pomdp")
+#: Default upper bound of a count option: larger runs would take days, and the arrays sized
+#: by the count (episodes, demonstrations, learning curves) would not fit in memory.
+MAX_COUNT = 10**9
+#: Largest seed: seeds are kept within a signed 64-bit integer.
+MAX_SEED = 2**63 - 1
+_WHOLE = re.compile(r"[0-9]+(?:_[0-9]+)*", re.ASCII)
+_SCIENTIFIC = re.compile(r"[0-9]+(?:\.[0-9]+)?[eE]\+?[0-9]+", re.ASCII)
+
+
+def count(minimum: int = 1, maximum: int = MAX_COUNT) -> Callable[[str], int]:
+    """The argparse ``type`` of every count option (``--steps``, ``--episodes``, ``--demos``, ...).
+
+    Accepts ASCII whole numbers, with ``_`` between digit groups (``2_000_000``), or in
+    scientific notation when the value is whole (``2e6``); refuses everything else (``1.5``,
+    ``²``, ``nan``) and any value outside ``minimum..maximum``, before the value can size an
+    allocation. :func:`mdpkit.cli.main` prints the refusal as one line, e.g.
+    ``mdpkit learn: error: --steps is 1e30, expected at most 1_000_000_000_000``, and
+    returns exit status 2.
+
+    Parameters
+    ----------
+    minimum, maximum : int
+        The accepted range (inclusive).
+
+    Returns
+    -------
+    callable
+        ``parse(text) -> int``, raising ``argparse.ArgumentTypeError``.
+
+    Examples
+    --------
+    >>> parse = count()
+    >>> parse("2e6"), parse("2_000_000"), parse("17")
+    (2000000, 2000000, 17)
+    >>> parse("1e30")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: is 1e30, expected at most 1_000_000_000
+    """
+
+    def parse(text: str) -> int:
+        t = text.strip()
+        shown = text if len(text) <= 40 else text[:37] + "..."
+        digits = t[1:] if t[:1] == "-" else t
+        if _WHOLE.fullmatch(digits) or _SCIENTIFIC.fullmatch(digits):
+            value = Decimal(digits.replace("_", ""))
+        else:
+            raise argparse.ArgumentTypeError(
+                f"{shown!r}: expected a whole number like 2000000, 2_000_000 or 2e6"
+            )
+        if t[:1] == "-":
+            value = -value
+        if value != value.to_integral_value():
+            raise argparse.ArgumentTypeError(f"is {shown}, expected a whole number")
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"is {shown}, expected at least {minimum:_}")
+        if value > maximum:
+            raise argparse.ArgumentTypeError(f"is {shown}, expected at most {maximum:_}")
+        return int(value)
+
+    parse.__name__ = "count"
+    return parse
 
 
 def add_world_argument(parser: argparse.ArgumentParser, *, default: str | None = None) -> None:

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from mdpkit.commands._common import add_world_argument, check_plot_path, emit_json, load_world
+from mdpkit.commands._common import add_world_argument, check_plot_path, count, emit_json, load_world
 from mdpkit.irl import lp_irl_result, maxent_irl_result, ml_irl, sample_demonstrations
 from mdpkit.irl.lp import DEFAULT_L1
 from mdpkit.irl.ml import DEFAULT_PSEUDO_COUNT
@@ -54,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="LP: lower bound on the reward (default 0, as in the handout)")
     p.add_argument("--eta", type=float, default=10.0, metavar="η",
                    help="ml/maxent: the demonstrator's confidence (default 10)")
-    p.add_argument("--demos", type=int, default=None, metavar="N",
+    p.add_argument("--demos", type=count(), default=None, metavar="N",
                    help=f"ml/maxent: number of demonstrated pairs (default {DEMOS_PER_STATE} "
                         "per state, every state covered)")
     p.add_argument("--seed", type=int, default=0, help="ml/maxent: demonstration seed (default 0)")

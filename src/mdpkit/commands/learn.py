@@ -9,7 +9,7 @@ import numpy as np
 
 from mdpkit._progress import progress
 from mdpkit._result import Progress
-from mdpkit.commands._common import add_world_argument, check_plot_path, emit_json, load_world
+from mdpkit.commands._common import add_world_argument, check_plot_path, count, emit_json, load_world
 from mdpkit.errors import ValidationError
 from mdpkit.learning import EpsilonGreedy, q_learning, rtdp, td0, td_lambda
 from mdpkit.planning import evaluate_policy, greedy, policy_iteration, q_from_v
@@ -34,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_world_argument(p)
     p.add_argument("--algo", required=True, choices=ALGOS, help="the learner")
-    p.add_argument("--steps", default=str(DEFAULT_STEPS), metavar="N",
+    p.add_argument("--steps", type=count(maximum=10**12), default=DEFAULT_STEPS, metavar="N",
                    help=f"samples, one update each (default {DEFAULT_STEPS:_}; 2e6 and 2_000_000 "
                         "are accepted)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -43,7 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--epsilon", type=float, metavar="E",
                    help="epsilon-greedy behaviour for q-learning and rtdp (default: uniformly "
                         "random actions)")
-    p.add_argument("--episode-length", type=int, metavar="T",
+    p.add_argument("--episode-length", type=count(), metavar="T",
                    help="restart from a uniformly random state every T samples (default 10)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--plot", metavar="FILE.png", help="write the learning curve (error vs samples)")
@@ -82,7 +82,7 @@ def _side_by_side(left: str, right: str, titles: tuple[str, str]) -> str:
 
 def _run(args: argparse.Namespace) -> int:
     plot_path = check_plot_path(args.plot)
-    n_steps = parse_steps(args.steps)
+    n_steps = args.steps
     _check_options(args)
     mdp = load_world(args.world)
     exact = policy_iteration(mdp)

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from mdpkit.commands._common import check_plot_path, emit_json
+from mdpkit.commands._common import check_plot_path, count, emit_json
 from mdpkit.errors import ValidationError
 from mdpkit.model import POMDP
 from mdpkit.pomdp import (
@@ -51,14 +51,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--episodes",
-        type=int,
+        type=count(),
         default=DEFAULT_EPISODES,
         metavar="N",
         help=f"episodes simulated (default {DEFAULT_EPISODES})",
     )
     p.add_argument(
         "--horizon",
-        type=int,
+        type=count(),
         default=DEFAULT_HORIZON,
         metavar="H",
         help=f"steps per episode (default {DEFAULT_HORIZON})",

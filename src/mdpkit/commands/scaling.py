@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from mdpkit._progress import progress
-from mdpkit.commands._common import check_plot_path, emit_json, load_world
+from mdpkit.commands._common import check_plot_path, count, emit_json, load_world
 from mdpkit.scaling import ScalingResult, scaling_study
 from mdpkit.worlds import LAB_WORLDS
 
@@ -27,9 +27,9 @@ def register(subparsers: Any) -> None:
         "--world", default="deterministic", metavar="WORLD",
         help=f"base world: {', '.join(LAB_WORLDS)} or a model file (default: deterministic)",
     )
-    p.add_argument("--max-goals", type=int, default=10, metavar="K",
+    p.add_argument("--max-goals", type=count(), default=10, metavar="K",
                    help="longest task length (default: 10)")
-    p.add_argument("--repeats", type=int, default=5, metavar="R",
+    p.add_argument("--repeats", type=count(), default=5, metavar="R",
                    help="random goal sequences per length (default: 5)")
     p.add_argument("--seed", type=int, default=0, metavar="S",
                    help="seed of the goal sequences (default: 0)")
