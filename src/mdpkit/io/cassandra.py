@@ -714,18 +714,26 @@ def _expected_reward(
     ptr = np.searchsorted(slab, np.arange(A * S + 1))
     by_next: tuple[np.ndarray, np.ndarray] | None = None
     val = np.zeros(w.size)
-    for kind, a, s, s2, o, value in entries:
-        acts = range(A) if a is None else (a,)
+    seq = np.full(w.size, -1, dtype=np.int64)
+    slabs_of = _SlabValues(A, S)
+    all_actions = np.arange(A, dtype=np.int64)
+    for k, (kind, a, s, s2, o, value) in enumerate(entries):
+        if kind == "value" and s2 is None and o is None:
+            slabs_of.set(k, a, s, value)
+            continue
+        acts = all_actions if a is None else np.array([a], dtype=np.int64)
         n_filter = s2
         if s is not None:
-            idx = np.concatenate([np.arange(ptr[x * S + s], ptr[x * S + s + 1]) for x in acts])
+            slabs = acts * S + s
+            idx = _ranges(ptr[slabs], ptr[slabs + 1])
         elif s2 is not None:
             if by_next is None:
                 key = ca * S + cn
                 perm = np.argsort(key, kind="stable")
                 by_next = perm, np.searchsorted(key[perm], np.arange(A * S + 1))
             perm, ptr2 = by_next
-            idx = np.concatenate([perm[ptr2[x * S + s2] : ptr2[x * S + s2 + 1]] for x in acts])
+            slabs = acts * S + s2
+            idx = perm[_ranges(ptr2[slabs], ptr2[slabs + 1])]
             n_filter = None
         elif a is None:
             idx = np.arange(w.size)
@@ -735,6 +743,7 @@ def _expected_reward(
             idx = idx[cn[idx] == n_filter]
         if o is not None:
             idx = idx[co[idx] == o]
+        seq[idx] = k
         if kind == "value":
             val[idx] = value
         elif kind == "obs":
@@ -745,8 +754,65 @@ def _expected_reward(
             val[idx] = value[cn[idx]]
         else:
             val[idx] = value[cs[idx], cn[idx]]
+    slab_seq, slab_val = slabs_of.resolve()
+    own = seq > slab_seq[slab]
+    val = np.where(own, val, slab_val[slab])
     r = np.bincount(slab, weights=w * val, minlength=A * S)
     return r.reshape(A, S).T.copy()
+
+
+class _SlabValues:
+    """``R`` entries that give one number to whole slabs ``(a, s)`` (``s'`` and ``o`` are ``*``).
+
+    Such an entry costs ``O(1)`` however many actions or states its wildcards cover: it is
+    recorded under its pattern (``a`` and ``s`` given, only ``s``, only ``a``, neither) with its
+    sequence number, and :meth:`resolve` picks the newest pattern per slab in ``O(A * S)``.
+    """
+
+    def __init__(self, A: int, S: int) -> None:
+        self.A, self.S = A, S
+        self.pair: dict[tuple[int, int], tuple[int, float]] = {}
+        self.state_seq = np.full(S, -1, dtype=np.int64)
+        self.state_val = np.zeros(S)
+        self.action_seq = np.full(A, -1, dtype=np.int64)
+        self.action_val = np.zeros(A)
+        self.every: tuple[int, float] = (-1, 0.0)
+
+    def set(self, k: int, a: int | None, s: int | None, value: float) -> None:
+        if a is None and s is None:
+            self.every = (k, value)
+        elif a is None:
+            self.state_seq[s], self.state_val[s] = k, value
+        elif s is None:
+            self.action_seq[a], self.action_val[a] = k, value
+        else:
+            self.pair[(a, s)] = (k, value)
+
+    def resolve(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per slab ``a*S + s``: the sequence number and value of its newest entry (-1, 0 if none)."""
+        A, S = self.A, self.S
+        seq = np.full(A * S, self.every[0], dtype=np.int64)
+        val = np.full(A * S, self.every[1])
+        for cand_seq, cand_val in (
+            (np.tile(self.state_seq, A), np.tile(self.state_val, A)),
+            (np.repeat(self.action_seq, S), np.repeat(self.action_val, S)),
+        ):
+            newer = cand_seq > seq
+            seq[newer], val[newer] = cand_seq[newer], cand_val[newer]
+        for (a, s), (k, value) in self.pair.items():
+            if k > seq[a * S + s]:
+                seq[a * S + s], val[a * S + s] = k, value
+        return seq, val
+
+
+def _ranges(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """``concatenate([arange(b, e) for b, e in zip(starts, stops)])`` without a Python loop."""
+    lens = stops - starts
+    total = int(lens.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    offsets = np.repeat(np.cumsum(lens) - lens - starts, lens)
+    return np.arange(total, dtype=np.int64) - offsets
 
 
 # ------------------------------------------------------------------------------ public API
