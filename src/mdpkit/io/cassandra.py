@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import os
 import re
+from array import array
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, cast
@@ -110,6 +111,10 @@ class _Transitions:
         self.templates: list[tuple[str, Any]] = []
         self.tag = np.zeros(n, dtype=np.int64)  # token index + 1 of the last entry, 0 if none
         self.cells: list[tuple[Any, Any, Any, int]] = []
+        self.single_rows = array("q")
+        self.single_cols = array("q")
+        self.single_vals = array("d")
+        self.single_seqs = array("q")
         self.n_cells = 0
         self.size = 0
         self.seq = 0
@@ -137,7 +142,10 @@ class _Transitions:
     def set_cells(self, rows: Any, cols: Any, value: float, tag: int) -> int:
         """Set ``T`` at every (row, column) pair of ``rows x cols`` (ints or index arrays)."""
         if isinstance(rows, int) and isinstance(cols, int):
-            self.cells.append((rows, cols, value, self.seq))
+            self.single_rows.append(rows)
+            self.single_cols.append(cols)
+            self.single_vals.append(value)
+            self.single_seqs.append(self.seq)
             self.n_cells += 1
         else:
             r = np.repeat(np.atleast_1d(rows), np.size(cols))
@@ -175,15 +183,15 @@ class _Transitions:
                     ri, c = np.nonzero(sub)
                     r, v = group[ri], sub[ri, c]
                 parts.append((r, c, v, np.full(r.size, -1, dtype=np.int64)))
-        if self.cells:
-            singles = [cell for cell in self.cells if isinstance(cell[0], int)]
-            if singles:
-                sr, sc, sv, sq = (np.array(x) for x in zip(*singles, strict=True))
-                parts.append((sr.astype(np.int64), sc.astype(np.int64), sv.astype(np.float64), sq))
-            for cell_rows, cell_cols, value, seq in self.cells:
-                if not isinstance(cell_rows, int):
-                    n = cell_rows.size
-                    parts.append((cell_rows, cell_cols, np.full(n, value), np.full(n, seq)))
+        if self.single_rows:
+            parts.append(tuple(  # type: ignore[arg-type]
+                np.frombuffer(buf, dtype=dt) for buf, dt in (
+                    (self.single_rows, np.int64), (self.single_cols, np.int64),
+                    (self.single_vals, np.float64), (self.single_seqs, np.int64))
+            ))
+        for cell_rows, cell_cols, value, seq in self.cells:
+            n = cell_rows.size
+            parts.append((cell_rows, cell_cols, np.full(n, value), np.full(n, seq)))
         if not parts:
             empty = np.zeros(0, dtype=np.int64)
             return empty, empty, np.zeros(0)
@@ -284,6 +292,7 @@ class _Parser:
         """Read exactly ``n`` probabilities (or signed numbers) forming ``what``."""
         kinds = self.kinds
         j = self.i
+        left = len(kinds) - 1 - j  # tokens before end of file: a bound on what can be read
         if probs and all(k in _NUMBER for k in kinds[j : j + n]) and len(kinds) > j + n:
             out = np.array(self.texts[j : j + n], dtype=np.float64)
             bad = np.flatnonzero(~(out <= 1.0))
@@ -291,7 +300,7 @@ class _Parser:
                 raise self.fail(j + int(bad[0]), "a probability (a number from 0 to 1)")
             self.i = j + n
         else:
-            out = np.empty(n)
+            out = np.empty(min(n, left + 1))  # a file that declares more fails before the end
             for k in range(n):
                 j = self.i
                 kind = kinds[j]
