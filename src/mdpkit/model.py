@@ -311,9 +311,11 @@ class Grid:
             raise ValidationError(
                 f"grid cells[{x}] is {cells[x].tolist()}, outside the {len(layout)}x{width} layout"
             )
-        for x, (i, j) in enumerate(cells.tolist()):
-            if layout[i][j] == "#":
-                raise ValidationError(f"grid cells[{x}] = {[i, j]} is an obstacle '#'")
+        flat = np.frombuffer("".join(layout).encode("ascii"), dtype=np.uint8)
+        walls = np.flatnonzero(flat[rows * width + cols] == ord("#"))
+        if walls.size:
+            x = int(walls[0])
+            raise ValidationError(f"grid cells[{x}] = {cells[x].tolist()} is an obstacle '#'")
         if np.unique(rows * width + cols).size != cells.shape[0]:
             raise ValidationError("grid cells repeat a cell")
         canonical = np.array(cells, dtype=np.int64)

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from mdpkit._validate import real
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 
@@ -39,6 +40,18 @@ def from_gymnasium(env: Any, gamma: float) -> MDP:
         An environment (wrapped or not) with Discrete observation and action spaces.
     gamma : float
         Discount of the returned model.
+
+    Returns
+    -------
+    MDP
+        ``S`` states (``S + 1`` with the terminal state) and the env's actions.
+
+    Raises
+    ------
+    ValidationError
+        When the table is missing or malformed: a missing state or action, an entry that is
+        not a 4-tuple, a next state that is not an integer in ``0..S-1`` (``1.5`` is refused,
+        not truncated), a probability outside ``[0, 1]`` or a non-finite reward.
     """
     base = getattr(env, "unwrapped", env)
     table = getattr(base, "P", None)
@@ -64,12 +77,19 @@ def from_gymnasium(env: Any, gamma: float) -> MDP:
             for k, item in enumerate(outcomes):
                 try:
                     p, y, rew, done = item
-                    p, y, rew = float(p), int(y), float(rew)
                 except (TypeError, ValueError):
                     raise ValidationError(
                         f"env.unwrapped.P[{s}][{a}][{k}] is {item!r}, expected "
                         "(probability, next_state, reward, terminated)"
                     ) from None
+                where = f"env.unwrapped.P[{s}][{a}][{k}]"
+                if isinstance(y, (bool, np.bool_)) or not isinstance(y, (int, np.integer)):
+                    raise ValidationError(
+                        f"{where} has next state {y!r}, expected an integer state index"
+                    )
+                p = real(p, f"{where} probability", low=0.0, high=1.0)
+                rew = real(rew, f"{where} reward")
+                y = int(y)
                 if not 0 <= y < S:
                     raise ValidationError(
                         f"env.unwrapped.P[{s}][{a}][{k}] goes to state {y}, outside 0..{S - 1}"

@@ -8,37 +8,56 @@ Actions are ``N, S, E, W, NoOp``.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
+from mdpkit._validate import integer, probability, real
 from mdpkit.errors import ValidationError
-from mdpkit.model import MDP, Grid
+from mdpkit.model import GRID_CHARS, MDP, Grid
 
-__all__ = ["grid", "ACTIONS", "MOVES"]
+__all__ = ["ACTIONS", "BYTES_PER_STATE", "DEFAULT_MAX_BYTES", "MOVES", "grid"]
 
 ACTIONS: tuple[str, ...] = ("N", "S", "E", "W", "NoOp")
 #: (row, column) displacement of each action.
 MOVES: tuple[tuple[int, int], ...] = ((-1, 0), (1, 0), (0, 1), (0, -1), (0, 0))
-_CHARS = {".", "#", "G", "~"}
 
 
-def _parse_layout(layout: Sequence[str] | str) -> tuple[str, ...]:
-    rows = tuple(layout.split()) if isinstance(layout, str) else tuple(str(r) for r in layout)
+def _parse_layout(layout: Any) -> tuple[str, ...]:
+    """The rows of ``layout``, checked: equal-length strings of ``.#G~`` with a free cell."""
+    if isinstance(layout, str):
+        rows = tuple(layout.split())
+    elif isinstance(layout, (list, tuple)) and all(isinstance(r, str) for r in layout):
+        rows = tuple(layout)
+    else:
+        raise ValidationError(
+            "layout must be a list of strings (one per row) or one whitespace-separated "
+            f"string, got {type(layout).__name__}"
+            + ("" if not isinstance(layout, (list, tuple)) else " holding non-strings")
+        )
     if not rows or not rows[0]:
         raise ValidationError("layout is empty: give one string per row, e.g. ['....', '...G']")
     width = len(rows[0])
     for i, row in enumerate(rows):
         if len(row) != width:
             raise ValidationError(f"layout row {i} has {len(row)} cells, row 0 has {width}")
-        for j, c in enumerate(row):
-            if c not in _CHARS:
-                raise ValidationError(
-                    f"layout[{i}][{j}] is {c!r}, expected one of '.', '#', 'G', '~'"
-                )
+        bad = set(row) - GRID_CHARS
+        if bad:
+            j = min(row.index(c) for c in bad)
+            raise ValidationError(
+                f"layout[{i}][{j}] is {row[j]!r}, expected one of '.', '#', 'G', '~'"
+            )
     if all(c == "#" for row in rows for c in row):
         raise ValidationError("layout has no free cell")
     return rows
+
+
+#: Peak bytes per free cell while a grid world is built (measured: about 2 KB per state for
+#: 250,000 to 1,000,000 states; the finished model keeps about a third of it).
+BYTES_PER_STATE = 2048
+#: Default memory limit of :func:`grid`: 4 GiB, about 2 million free cells.
+DEFAULT_MAX_BYTES = 4 * 1024**3
 
 
 def grid(
@@ -50,6 +69,7 @@ def grid(
     gamma: float = 0.95,
     goal_reward: float = 1.0,
     puddle_reward: float = -1.0,
+    max_bytes: int = DEFAULT_MAX_BYTES,
 ) -> MDP:
     """Build the grid-world MDP of an ASCII map (LAB.md, "Grid worlds").
 
@@ -60,7 +80,8 @@ def grid(
     Rewards: ``r[g, NoOp] = goal_reward`` at each goal ``G`` and ``r[p, :] += puddle_reward``
     at each puddle ``~``; everything else is 0.
 
-    The model is built directly in sparse form: at most ``5 * S * 6`` stored entries.
+    The model is built directly in sparse form, vectorised over the cells: at most
+    ``5 * S * 6`` stored entries, time and memory ``O(S)``.
 
     Parameters
     ----------
@@ -68,6 +89,24 @@ def grid(
         One string per row, top row first.
     success, fail, slip : float
         The noise model; non-negative and summing to 1. ``grid(m, 1, 0, 0)`` is deterministic.
+    gamma : float
+        Discount of the model.
+    goal_reward, puddle_reward : float
+        Rewards of stopping on a goal and of every action on a puddle.
+    max_bytes : int
+        Memory limit: a layout whose model would need more (about :data:`BYTES_PER_STATE`
+        bytes per free cell) is refused before anything is built. Default 4 GiB.
+
+    Returns
+    -------
+    MDP
+        With a :class:`~mdpkit.model.Grid` geometry for plots.
+
+    Raises
+    ------
+    ValidationError
+        For a layout that is not a list of equal-length strings of ``.#G~``, noise numbers
+        that are not probabilities summing to 1, or a model larger than ``max_bytes``.
 
     Examples
     --------
@@ -76,56 +115,67 @@ def grid(
     (4, ('1', '2', '3', '4'))
     """
     rows = _parse_layout(layout)
-    for name, v in (("success", success), ("fail", fail), ("slip", slip)):
-        if not np.isfinite(v) or v < 0:
-            raise ValidationError(f"{name} is {v!r}, expected a probability >= 0")
+    success = probability(success, "success")
+    fail = probability(fail, "fail")
+    slip = probability(slip, "slip")
+    goal_reward = real(goal_reward, "goal_reward")
+    puddle_reward = real(puddle_reward, "puddle_reward")
+    max_bytes = integer(max_bytes, "max_bytes", minimum=0)
+    n_free = sum(len(row) - row.count("#") for row in rows)
+    if n_free * BYTES_PER_STATE > max_bytes:
+        raise ValidationError(
+            f"layout has {n_free} free cells: its model needs about "
+            f"{n_free * BYTES_PER_STATE / 1024**2:.0f} MiB, more than max_bytes = "
+            f"{max_bytes / 1024**2:.0f} MiB (raise max_bytes to build it)"
+        )
     total = success + fail + slip
     if abs(total - 1.0) > 1e-9:
         raise ValidationError(f"success + fail + slip = {total:.10g}, expected 1 (tolerance 1e-09)")
-    n_rows, n_cols = len(rows), len(rows[0])
-    cells = np.array(
-        [(i, j) for j in range(n_cols) for i in range(n_rows) if rows[i][j] != "#"], dtype=np.int64
-    )
+    chars = np.array([list(row) for row in rows])
+    n_rows, n_cols = chars.shape
+    free_t = chars.T != "#"  # column by column, top to bottom: the state order
+    cols_idx, rows_idx = np.nonzero(free_t)
+    cells = np.column_stack((rows_idx, cols_idx)).astype(np.int64)
     S, A = len(cells), len(ACTIONS)
-    index = -np.ones((n_rows, n_cols), dtype=np.int64)
+    index = np.full((n_rows, n_cols), -1, dtype=np.int64)
     index[cells[:, 0], cells[:, 1]] = np.arange(S)
-
-    def target(x: int, move: tuple[int, int]) -> int:
-        i, j = cells[x, 0] + move[0], cells[x, 1] + move[1]
-        if 0 <= i < n_rows and 0 <= j < n_cols and index[i, j] >= 0:
-            return int(index[i, j])
-        return x
-
-    row_ids: list[int] = []
-    cols: list[int] = []
-    vals: list[float] = []
-    for x in range(S):
-        neighbours = [y for y in (target(x, m) for m in MOVES[:4]) if y != x]
-        for a, move in enumerate(MOVES):
-            k = x * A + a
-            if a == 4:
-                row_ids.append(k)
-                cols.append(x)
-                vals.append(1.0)
-                continue
-            row_ids += [k, k]
-            cols += [target(x, move), x]
-            vals += [success, fail]
-            if neighbours:
-                share = slip / len(neighbours)
-                row_ids += [k] * len(neighbours)
-                cols += neighbours
-                vals += [share] * len(neighbours)
-            else:
-                row_ids.append(k)
-                cols.append(x)
-                vals.append(slip)
-    P = sp.csr_array((vals, (row_ids, cols)), shape=(S * A, S))
+    x = np.arange(S, dtype=np.int64)
+    targets = []  # targets[m][x]: the cell move m leads to from x (x itself when blocked)
+    for di, dj in MOVES[:4]:
+        i, j = cells[:, 0] + di, cells[:, 1] + dj
+        inside = (i >= 0) & (i < n_rows) & (j >= 0) & (j < n_cols)
+        y = np.full(S, -1, dtype=np.int64)
+        y[inside] = index[i[inside], j[inside]]
+        targets.append(np.where(y >= 0, y, x))
+    moved = np.array([t != x for t in targets])  # (4, S): which moves leave the cell
+    n_nb = moved.sum(axis=0)
+    share = np.where(n_nb > 0, slip / np.maximum(n_nb, 1), 0.0)
+    row_parts, col_parts, val_parts = [], [], []
+    for a in range(4):
+        k = x * A + a
+        row_parts += [k, k]
+        col_parts += [targets[a], x]
+        val_parts += [np.full(S, success), np.full(S, fail)]
+        for m in range(4):
+            nb = moved[m]
+            row_parts.append(k[nb])
+            col_parts.append(targets[m][nb])
+            val_parts.append(share[nb])
+        alone = n_nb == 0
+        row_parts.append(k[alone])
+        col_parts.append(x[alone])
+        val_parts.append(np.full(int(alone.sum()), slip))
+    row_parts.append(x * A + 4)
+    col_parts.append(x)
+    val_parts.append(np.ones(S))
+    P = sp.coo_array(
+        (np.concatenate(val_parts), (np.concatenate(row_parts), np.concatenate(col_parts))),
+        shape=(S * A, S),
+    )
     r = np.zeros((S, A))
-    for i, j in ((i, j) for i, row in enumerate(rows) for j, c in enumerate(row) if c == "~"):
-        r[index[i, j], :] += puddle_reward
-    for i, j in ((i, j) for i, row in enumerate(rows) for j, c in enumerate(row) if c == "G"):
-        r[index[i, j], 4] += goal_reward
+    cell_chars = chars[cells[:, 0], cells[:, 1]]
+    r[cell_chars == "~", :] += puddle_reward
+    r[cell_chars == "G", 4] += goal_reward
     geometry = Grid(layout=rows, cells=cells)
     cells.flags.writeable = False
     return MDP(
