@@ -223,3 +223,78 @@ def test_pomdp_validates_and_defaults():
         POMDP(mdp, O, observation_labels=["x"])
     with pytest.raises(MDPKitError, match="mdp must be an mdpkit.MDP"):
         POMDP("not a model", O)
+
+
+# ------------------------------------------------------------- no silent coercion (issue 10)
+@pytest.mark.parametrize("gamma", [True, False, np.True_, "0.9", 0.9 + 0j, np.array("0.9")])
+def test_gamma_must_be_a_real_number(gamma):
+    P, r = two_state()
+    with pytest.raises(MDPKitError, match="gamma must be a real number"):
+        MDP(P, r, gamma)
+
+
+def test_numpy_gamma_is_accepted():
+    P, r = two_state()
+    assert MDP(P, r, np.float32(0.5)).gamma == 0.5
+    assert MDP(P, r, np.array(0.25)).gamma == 0.25
+
+
+def test_complex_transitions_are_refused_dense_and_sparse():
+    P, r = two_state()
+    with pytest.raises(MDPKitError, match="P must be a numeric array of real numbers"):
+        MDP(P.astype(complex), r, 0.9)
+    with pytest.raises(MDPKitError, match="P must be a numeric array of real numbers"):
+        MDP(sp.csr_array(P.reshape(4, 2).astype(complex)), r, 0.9)
+
+
+def test_complex_observations_and_start_are_refused():
+    m = MDP(*two_state(), 0.9)
+    O = np.full((2, 2, 2), 0.5)
+    with pytest.raises(MDPKitError, match="O must be a numeric array of real numbers"):
+        POMDP(m, O.astype(complex))
+    with pytest.raises(MDPKitError, match="start must be a numeric array of real numbers"):
+        POMDP(m, O, start=np.array([0.5, 0.5], dtype=complex))
+
+
+def test_complex_policies_are_refused():
+    from mdpkit import evaluate_policy
+
+    m = MDP(*two_state(), 0.9)
+    with pytest.raises(MDPKitError, match="policy must be a real numeric array, got dtype complex"):
+        evaluate_policy(m, np.array([0, 1], dtype=complex))
+    with pytest.raises(MDPKitError, match="policy must be a real numeric array, got dtype complex"):
+        evaluate_policy(m, np.full((2, 2), 0.5, dtype=complex))
+
+
+# ----------------------------------------------------------------- geometry (issue 10.5)
+@pytest.mark.parametrize(
+    ("fields", "match"),
+    [
+        ({"layout": "..G"}, "grid layout must be a non-empty list of rows"),
+        ({"layout": ("..", ".")}, "rows must be non-empty and of equal length"),
+        ({"layout": ("..", ".x")}, "grid layout holds 'x'"),
+        ({"cells": np.array([[0.0, 0.0]])}, "grid cells must be an integer array"),
+        ({"cells": np.array([0, 0])}, r"grid cells must have shape \(S, 2\)"),
+        ({"cells": np.array([[0, 0], [5, 0]])}, r"grid cells\[1\] is \[5, 0\], outside"),
+        ({"cells": np.array([[0, 0], [0, 1]]), "layout": (".#", "..")}, "is an obstacle"),
+        ({"cells": np.array([[0, 0], [0, 0]])}, "grid cells repeat a cell"),
+        ({"n_stages": 0}, "n_stages must be an integer >= 1"),
+        ({"n_stages": 2, "stage_titles": ("a",)}, "stage_titles must be 2 strings"),
+        ({"n_stages": 2, "stage_goals": (0, 2)}, r"stage_goals\[1\] is 2"),
+        ({"stage_goals": (0, 1)}, "stage_goals has 2 entries, expected 1"),
+    ],
+)
+def test_grid_geometry_is_checked_when_made(fields, match):
+    from mdpkit.model import Grid
+
+    base = {"layout": ("..", ".."), "cells": np.array([[0, 0], [1, 0]])}
+    with pytest.raises(MDPKitError, match=match):
+        Grid(**{**base, **fields})
+
+
+def test_grid_geometry_is_canonical_and_read_only():
+    from mdpkit.model import Grid
+
+    g = Grid(layout=["..", ".."], cells=[[0, 0], [1, 0]], stage_goals=(np.int64(1),))
+    assert g.layout == ("..", "..") and g.cells.dtype == np.int64
+    assert not g.cells.flags.writeable and g.stage_goals == (1,)

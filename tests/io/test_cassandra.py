@@ -907,3 +907,87 @@ def test_writer_rejects_wrong_types_and_missing_folders(tmp_path):
     with pytest.raises(ValidationError, match="does not exist"):
         write_mdp(mdpkit.worlds.lab("deterministic"), tmp_path / "missing" / "x.MDP")
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------- huge declarations and wildcards (issue 10)
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("discount: 0.9 values: reward states: 4000000 actions: 1\nT: 0\n0.5 0.5\n",
+         r"<string>:4:1: expected a probability \(entry 3 of the 16000000000000 of this "
+         r"4000000x4000000 T matrix\), got end of file"),
+        ("discount: 0.9 values: reward states: 2000 actions: 2 observations: 2000\n"
+         "T: * uniform\nO: 0\n1 0 0\n",
+         r"entry 4 of the 4000000 of this 2000x2000 O matrix\), got end of file"),
+        ("discount: 0.9 values: reward states: 3000 actions: 1\nT: 0 : 0\n1 0\n",
+         r"entry 3 of the 3000 of this T row\), got end of file"),
+    ],
+)
+def test_huge_declarations_fail_at_the_missing_token_without_allocating(text, match):
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        with pytest.raises(ParseError, match=match):
+            parse_model_text(text)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 200 * 2**20  # a 16e12-entry matrix would need 128 TB
+
+
+def parse_model_text(text: str):
+    return parse_pomdp(text) if "observations" in text else parse_mdp(text)
+
+
+def brute_force_rewards(A: int, S: int, T: np.ndarray, entries) -> np.ndarray:
+    """``r[s, a] = sum_s' T[a, s, s'] R(a, s, s')`` with the newest covering entry per cell."""
+    r = np.zeros((S, A))
+    for a in range(A):
+        for s in range(S):
+            for s2 in range(S):
+                value = 0.0
+                for ea, es, es2, v in entries:
+                    if ea in ("*", a) and es in ("*", s) and es2 in ("*", s2):
+                        value = v
+                r[s, a] += T[a, s, s2] * value
+    return r
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(1, 4),
+    st.integers(1, 4),
+    st.lists(
+        st.tuples(st.one_of(st.just("*"), st.integers(0, 3)),
+                  st.one_of(st.just("*"), st.integers(0, 3)),
+                  st.one_of(st.just("*"), st.integers(0, 3)),
+                  st.integers(-5, 5)),
+        min_size=1, max_size=12,
+    ),
+    st.integers(0, 2**32 - 1),
+)
+def test_wildcard_rewards_match_a_brute_force_newest_wins_reading(A, S, raw, seed):
+    rng = np.random.default_rng(seed)
+    T = rng.random((A, S, S)) * (rng.random((A, S, S)) < 0.7) + np.eye(S)[None] * 0.1
+    T /= T.sum(axis=2, keepdims=True)
+    entries = [tuple(x if x == "*" else x % n for x, n in zip(e[:3], (A, S, S), strict=True))
+               + (float(e[3]),) for e in raw]
+    lines = ["discount: 0.9", "values: reward", f"states: {S}", f"actions: {A}"]
+    for a in range(A):
+        for s in range(S):
+            lines.append(f"T: {a} : {s} " + " ".join(repr(float(p)) for p in T[a, s]))
+    lines += [f"R: {a} : {s} : {s2} {v!r}" for a, s, s2, v in entries]
+    m = parse_mdp("\n".join(lines) + "\n")
+    expected = brute_force_rewards(A, S, np.asarray(m.dense_P()).transpose(1, 0, 2), entries)
+    np.testing.assert_allclose(m.r, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_two_million_actions_and_wildcard_rewards_read_in_proportion():
+    lines = ["discount: 0.9", "values: reward", "states: 2", "actions: 200000",
+             "T: * identity"]
+    lines += [f"R: * : {k % 2} : * {k}" for k in range(200)]
+    m = parse_mdp("\n".join(lines) + "\n")
+    assert m.n_actions == 200_000
+    np.testing.assert_array_equal(m.r[0], np.full(200_000, 198.0))
+    np.testing.assert_array_equal(m.r[1], np.full(200_000, 199.0))

@@ -381,7 +381,7 @@ class _Parser:
     def preamble(self) -> None:
         self.gamma: float | None = None
         self.cost: bool | None = None
-        counts: dict[str, tuple[int, dict[str, int], tuple[str, ...]]] = {}
+        counts: dict[str, tuple[int, dict[str, int], Sequence[Any]]] = {}
         while self.is_kw(self.i, *_PREAMBLE):
             key = self.take()
             word = self.texts[key]
@@ -434,7 +434,7 @@ class _Parser:
             self.O_token = np.zeros((A, S), dtype=np.int64)
         self.rewards: list[tuple[str, int | None, int | None, int | None, int | None, Any]] = []
 
-    def element_list(self, kind: str) -> tuple[int, dict[str, int], tuple[str, ...]]:
+    def element_list(self, kind: str) -> tuple[int, dict[str, int], Sequence[Any]]:
         j = self.take()
         if self.kinds[j] == "int":
             n = _int(self.texts[j])
@@ -442,7 +442,7 @@ class _Parser:
                 raise self.fail(j, f"a positive number of {kind}s")
             if n > MAX_ROWS:
                 raise self.fail(j, f"at most {MAX_ROWS} {kind}s (limit MAX_ROWS)")
-            return n, {}, tuple(str(k) for k in range(n))
+            return n, {}, range(n)  # labels "0", "1", ... made only with the model
         if self.kinds[j] != "name":
             raise self.fail(j, f"a number of {kind}s or a list of {kind} names")
         names = {self.texts[j]: 0}
