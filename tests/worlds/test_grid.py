@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import mdpkit
 from mdpkit import MDPKitError, worlds
 from mdpkit.testing import check_mdp
+from mdpkit.worlds.grid import grid
 
 N, S, E, W, NOOP = range(5)
 
@@ -180,3 +183,67 @@ def test_deterministic_values_are_discounted_distances():
     for x, (i, j) in enumerate(m.geometry.cells):
         d = (3 - i) + (3 - j)
         assert V[x] == pytest.approx(0.95**d / (1 - 0.95), rel=1e-12)
+
+
+# ------------------------------------------------------------ refusals before building (10.9)
+@pytest.mark.parametrize("layout", [42, None, [1, 2], ("..", 3), {"a": 1}, np.array([".."])])
+def test_a_layout_that_is_not_a_list_of_strings_is_refused(layout):
+    with pytest.raises(MDPKitError, match="layout must be a list of strings"):
+        grid(layout)
+
+
+@pytest.mark.parametrize("name", ["success", "fail", "slip", "gamma", "goal_reward"])
+def test_non_numbers_are_mdpkit_errors(name):
+    with pytest.raises(MDPKitError, match=name):
+        grid(["..", ".G"], **{name: "a"})
+
+
+def test_a_layout_beyond_the_memory_limit_is_refused_before_it_is_built():
+    import time
+
+    from mdpkit.worlds.grid import BYTES_PER_STATE, DEFAULT_MAX_BYTES
+
+    begin = time.perf_counter()
+    with pytest.raises(MDPKitError, match=r"layout has 9000000 free cells: its model needs"):
+        grid(["." * 3000] * 3000)
+    assert time.perf_counter() - begin < 30  # refused from the layout alone (84 s to build)
+    assert DEFAULT_MAX_BYTES // BYTES_PER_STATE > 1_000_000
+    with pytest.raises(MDPKitError, match="more than max_bytes"):
+        grid(["...."] * 4, max_bytes=15 * BYTES_PER_STATE)
+    assert grid(["...."] * 4, max_bytes=16 * BYTES_PER_STATE).n_states == 16
+
+
+def reference_grid_P(rows, success, fail, slip):
+    """The noise model of LAB.md cell by cell, with plain Python loops (an independent reading)."""
+    cells = [(i, j) for j in range(len(rows[0])) for i in range(len(rows)) if rows[i][j] != "#"]
+    index = {c: k for k, c in enumerate(cells)}
+    S = len(cells)
+    P = np.zeros((S, 5, S))
+    moves = [(-1, 0), (1, 0), (0, 1), (0, -1)]
+
+    def go(x, d):
+        c = (cells[x][0] + d[0], cells[x][1] + d[1])
+        return index.get(c, x)
+
+    for x in range(S):
+        nbs = [y for y in (go(x, d) for d in moves) if y != x]
+        for a, d in enumerate(moves):
+            P[x, a, go(x, d)] += success
+            P[x, a, x] += fail
+            for y in nbs:
+                P[x, a, y] += slip / len(nbs)
+            if not nbs:
+                P[x, a, x] += slip
+        P[x, 4, x] = 1.0
+    return P
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 6), st.integers(1, 6), st.integers(0, 2**32 - 1))
+def test_vectorised_build_matches_a_cell_by_cell_reading(h, w, seed):
+    rng = np.random.default_rng(seed)
+    rows = ["".join(rng.choice(list(".#G~"), w, p=[0.5, 0.25, 0.1, 0.15])) for _ in range(h)]
+    if all(c == "#" for r in rows for c in r):
+        rows[0] = "." + rows[0][1:]
+    m = grid(rows, 0.6, 0.1, 0.3)
+    np.testing.assert_allclose(m.dense_P(), reference_grid_P(rows, 0.6, 0.1, 0.3), atol=1e-15)

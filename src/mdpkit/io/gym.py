@@ -85,7 +85,9 @@ def from_gymnasium(env: Any, gamma: float) -> MDP:
                 where = f"env.unwrapped.P[{s}][{a}][{k}]"
                 if isinstance(y, (bool, np.bool_)) or not isinstance(y, (int, np.integer)):
                     raise ValidationError(
-                        f"{where} has next state {y!r}, expected an integer state index"
+                        f"{where} has next state "
+                        f"{y.item() if isinstance(y, np.generic) else y!r}, "
+                        "expected an integer state index"
                     )
                 p = real(p, f"{where} probability", low=0.0, high=1.0)
                 rew = real(rew, f"{where} reward")
