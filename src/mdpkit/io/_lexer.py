@@ -52,31 +52,61 @@ def position(text: str, k: int) -> tuple[int, int]:
     return text.count("\n", 0, offset) + 1, offset - line_start + 1
 
 
+class _Kinds(dict):  # type: ignore[type-arg]
+    """Token text -> kind, worked out once per distinct text (files repeat their tokens)."""
+
+    def __missing__(self, word: str) -> str:
+        kind = _FIRST.get(word[0], "bad")
+        if kind == "num":
+            kind = "int" if word.isdigit() else "float"
+        elif kind == "name" and word in RESERVED:
+            kind = "kw"
+        self[word] = kind
+        return kind
+
+
+#: Characters of text tokenised at a time; chunks end at a newline, which no token spans.
+_CHUNK = 1 << 20
+
+
 def tokenize(text: str, filename: str) -> tuple[list[str], list[str]]:
     """Split ``text`` into ``(kinds, texts)``; raise :class:`ParseError` at an illegal character.
 
     ``INT`` is ``[0-9]+``; ``FLOAT`` is digits followed by ``.`` and optional digits and
     exponent, or by an exponent alone (``1.``, ``1.0``, ``1e0``; not ``.5``); a name is
     ``[A-Za-z][A-Za-z0-9_-]*``; comments run from ``#`` to the end of the line.
+
+    The text is read in chunks of about a megabyte, and equal tokens share one string object,
+    so memory is two pointers per token plus the distinct tokens (a 160 MB model file has a
+    few hundred thousand distinct tokens among its 20 million).
     """
-    words = [w for w in _TOKEN.findall(text) if w[0] != "#"]
-    kinds = [_FIRST.get(w[0], "bad") for w in words]
-    for k, (kind, word) in enumerate(zip(kinds, words, strict=True)):
-        if kind == "num":
-            kinds[k] = "int" if word.isdigit() else "float"
-        elif kind == "name":
-            if word in RESERVED:
-                kinds[k] = "kw"
-        elif kind == "bad":
-            line, col = position(text, k)
-            offset = _offsets(text)[k]
-            hint = ""
-            if word == "." and text[offset + 1 : offset + 2].isdigit():
-                hint = " (a number needs a digit before its point: write 0.5, not .5)"
-            raise ParseError(
-                f"{filename}:{line}:{col}: expected a number, a name, ':', '*', '+', '-' or "
-                f"a '#' comment{hint}, got {show(word)}"
-            )
+    kinds: list[str] = []
+    words: list[str] = []
+    kind_of = _Kinds()
+    same: dict[str, str] = {}
+    start = 0
+    while start < len(text):
+        end = text.find("\n", start + _CHUNK)
+        end = len(text) if end < 0 else end + 1
+        found = _TOKEN.findall(text, start, end)
+        if "#" in text[start:end]:
+            found = [w for w in found if w[0] != "#"]
+        found = list(map(same.setdefault, found, found))
+        words += found
+        kinds += map(kind_of.__getitem__, found)
+        start = end
+    if "bad" in kind_of.values():
+        k = kinds.index("bad")
+        word = words[k]
+        line, col = position(text, k)
+        offset = _offsets(text)[k]
+        hint = ""
+        if word == "." and text[offset + 1 : offset + 2].isdigit():
+            hint = " (a number needs a digit before its point: write 0.5, not .5)"
+        raise ParseError(
+            f"{filename}:{line}:{col}: expected a number, a name, ':', '*', '+', '-' or "
+            f"a '#' comment{hint}, got {show(word)}"
+        )
     kinds.append("eof")
     words.append("end of file")
     return kinds, words

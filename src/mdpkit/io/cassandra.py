@@ -376,6 +376,7 @@ class _Parser:
                 elif word == "start":
                     hint = " ('start' must come right after the preamble)"
                 raise self.fail(j, f"a 'T:', 'O:' or 'R:' entry{hint}")
+        self.kinds, self.texts = [], []  # positions are recomputed from the text if needed
         return self.build()
 
     def preamble(self) -> None:
