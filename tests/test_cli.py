@@ -17,8 +17,10 @@ def test_memory_error_while_loading_is_one_line_and_status_2(monkeypatch, tmp_pa
     path.write_text("discount: 0.9\n")
     assert main(["solve", str(path)]) == 2
     err = capsys.readouterr().err
-    assert err == "mdpkit solve: error: out of memory: the model or the run is too large for " \
-                  "this machine\n"
+    assert (
+        err == "mdpkit solve: error: out of memory: the model or the run is too large for "
+        "this machine\n"
+    )
 
 
 def test_an_os_error_names_the_target_not_the_temporary_file(tmp_path, capsys):

@@ -41,7 +41,8 @@ CORRUPTIONS = (
 
 def bare_csr(data, indices, indptr, shape) -> sp.csr_array:
     """A csr_array holding exactly these arrays, scipy's checks bypassed (as after a user
-    mutates ``.indices`` in place)."""
+    mutates ``.indices`` in place).
+    """
     return build("csr", data, indices, indptr, shape)
 
 

@@ -17,6 +17,7 @@ COMMANDS: tuple[str, ...] = ("solve", "scaling", "irl", "learn", "lab", "pomdp")
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """Build the ``mdpkit`` parser with every subcommand of :data:`COMMANDS` registered."""
     parser = argparse.ArgumentParser(
         prog="mdpkit",
         description="Finite MDPs: solve, learn, POMDPs, inverse RL, and the lab report.",
@@ -30,8 +31,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _usage_error(parser: argparse.ArgumentParser, argv: Sequence[str] | None,
-                 exc: argparse.ArgumentError) -> int:
+def _usage_error(
+    parser: argparse.ArgumentParser, argv: Sequence[str] | None, exc: argparse.ArgumentError
+) -> int:
     """Report a bad option value: one line for a count (``--steps 1e30``), else argparse's usage.
 
     Returns exit status 2 (argparse's own path exits with 2 as well).

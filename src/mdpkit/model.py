@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import numbers
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -47,7 +48,7 @@ def _index_str(k: int, shape: tuple[int, ...]) -> str:
     return "[" + ", ".join(str(int(i)) for i in np.unravel_index(k, shape)) + "]"
 
 
-def _check_finite_nonneg(values: np.ndarray, name: str, locate) -> None:
+def _check_finite_nonneg(values: np.ndarray, name: str, locate: Callable[[int], str]) -> None:
     bad = ~np.isfinite(values)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
@@ -60,7 +61,9 @@ def _check_finite_nonneg(values: np.ndarray, name: str, locate) -> None:
 
 def _real_dtype(dtype: np.dtype, name: str) -> None:
     """Refuse every dtype but integers and floats: no silent loss of an imaginary part."""
-    if dtype == bool or not (np.issubdtype(dtype, np.integer) or np.issubdtype(dtype, np.floating)):
+    if dtype.kind == "b" or not (
+        np.issubdtype(dtype, np.integer) or np.issubdtype(dtype, np.floating)
+    ):
         raise ValidationError(f"{name} must be a numeric array of real numbers, got dtype {dtype}")
 
 
@@ -77,8 +80,11 @@ def _index_array(value: Any, name: str) -> IntArray:
 def _check_compressed(
     indptr: IntArray, indices: IntArray, n_data: int, n_major: int, n_minor: int, name: str
 ) -> None:
-    """Check CSR/CSC structure: ``indptr`` (n_major + 1,) from 0 to nnz, non-decreasing,
-    and every index in ``0..n_minor-1``. Cost ``O(n_major + nnz)``."""
+    """Check compressed (CSR/CSC) structure before any compiled code indexes with it.
+
+    ``indptr`` has ``n_major + 1`` entries from 0 to ``nnz``, never decreasing, and every
+    index lies in ``0..n_minor-1``. Cost ``O(n_major + nnz)``.
+    """
     if indptr.size != n_major + 1:
         raise ValidationError(
             f"{name}.indptr has {indptr.size} entries, expected {n_major + 1} for shape-major "
@@ -187,9 +193,13 @@ def csr_from_arrays(data: Any, indices: Any, indptr: Any, shape: Any) -> sp.csr_
     ...
     mdpkit.errors.ValidationError: P.indices[0] is 5, expected 0..1
     """
-    if not isinstance(shape, tuple) or len(shape) != 2 or not all(
-        isinstance(n, (int, np.integer)) and not isinstance(n, (bool, np.bool_)) and n >= 0
-        for n in shape
+    if (
+        not isinstance(shape, tuple)
+        or len(shape) != 2
+        or not all(
+            isinstance(n, (int, np.integer)) and not isinstance(n, (bool, np.bool_)) and n >= 0
+            for n in shape
+        )
     ):
         raise ValidationError(f"P shape must be two integers >= 0, got {shape!r}")
     values = np.asarray(data)
@@ -200,9 +210,7 @@ def csr_from_arrays(data: Any, indices: Any, indptr: Any, shape: Any) -> sp.csr_
     ptr = _index_array(indptr, "P.indptr")
     n_rows, n_cols = int(shape[0]), int(shape[1])
     _check_compressed(ptr, idx, values.size, n_rows, n_cols, "P")
-    return sp.csr_array(
-        (values.astype(np.float64), idx.copy(), ptr.copy()), shape=(n_rows, n_cols)
-    )
+    return sp.csr_array((values.astype(np.float64), idx.copy(), ptr.copy()), shape=(n_rows, n_cols))
 
 
 def _canonical_P(P: Any) -> tuple[sp.csr_array, int, int]:
@@ -462,7 +470,8 @@ class MDP:
 
     def dense_P(self) -> FloatArray:
         """``P`` as a dense ``(S, A, S)`` array (memory ``S*A*S`` floats: small models only)."""
-        return self.P.toarray().reshape(self.n_states, self.n_actions, self.n_states)
+        dense: FloatArray = self.P.toarray()
+        return dense.reshape(self.n_states, self.n_actions, self.n_states)
 
     def transition(self, a: int) -> sp.csr_array:
         """The ``(S, S)`` CSR matrix ``P_a`` with entries ``P[x, a, y]``."""
@@ -558,11 +567,14 @@ class MDP:
         return y.reshape(shape), rew.reshape(shape)
 
 
-def _sample_rows(indptr, indices, key, rows, u) -> IntArray:
+def _sample_rows(
+    indptr: IntArray, indices: IntArray, key: FloatArray, rows: IntArray, u: FloatArray
+) -> IntArray:
     """Vectorised inverse-CDF sampling of one column per CSR row (no Python loop)."""
     pos = np.searchsorted(key, rows + u, side="right")
     pos = np.clip(pos, indptr[rows], indptr[rows + 1] - 1)
-    return indices[pos].astype(np.int64)
+    out: IntArray = indices[pos].astype(np.int64)
+    return out
 
 
 def _canonical_r(r: Any, S: int, A: int) -> FloatArray:

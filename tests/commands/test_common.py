@@ -12,8 +12,16 @@ from mdpkit.commands._common import MAX_COUNT, count
 
 @pytest.mark.parametrize(
     ("text", "n"),
-    [("1", 1), ("2000000", 2_000_000), ("2_000_000", 2_000_000), ("2e6", 2_000_000),
-     ("2E6", 2_000_000), ("1.5e3", 1500), (" 7 ", 7), ("1e9", 10**9)],
+    [
+        ("1", 1),
+        ("2000000", 2_000_000),
+        ("2_000_000", 2_000_000),
+        ("2e6", 2_000_000),
+        ("2E6", 2_000_000),
+        ("1.5e3", 1500),
+        (" 7 ", 7),
+        ("1e9", 10**9),
+    ],
 )
 def test_count_accepts_whole_numbers(text, n):
     assert count()(text) == n
@@ -71,10 +79,15 @@ def test_every_count_option_uses_the_shared_type():
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["learn", "stochastic", "--algo", "td0", "--steps", "1e30"],
-         "mdpkit learn: error: --steps is 1e30, expected at most 1_000_000_000_000"),
+        (
+            ["learn", "stochastic", "--algo", "td0", "--steps", "1e30"],
+            "mdpkit learn: error: --steps is 1e30, expected at most 1_000_000_000_000",
+        ),
         (["pomdp", "--episodes", "²"], "mdpkit pomdp: error: --episodes '²': expected a whole"),
-        (["pomdp", "--horizon", "1e300"], "mdpkit pomdp: error: --horizon is 1e300, expected at most"),
+        (
+            ["pomdp", "--horizon", "1e300"],
+            "mdpkit pomdp: error: --horizon is 1e300, expected at most",
+        ),
         (["irl", "deterministic", "--demos", "2.5"], "mdpkit irl: error: --demos '2.5'"),
         (["scaling", "--repeats", "1e10"], "mdpkit scaling: error: --repeats is 1e10"),
     ],

@@ -34,9 +34,7 @@ FILE_PARAMS = [pytest.param(f, id=f.name) for f in FILES] or [pytest.param(None,
 HEAD = "discount: 0.9\nvalues: reward\nstates: 2\nactions: 1\nobservations: 1\n"
 MDP_HEAD = "discount: 0.9\nvalues: reward\nstates: 3\nactions: 2\n"
 #: A two-state POMDP: states l r, actions stay go, observations hear see.
-NAMED = (
-    "discount: 0.9\nvalues: reward\nstates: l r\nactions: stay go\nobservations: hear see\n"
-)
+NAMED = "discount: 0.9\nvalues: reward\nstates: l r\nactions: stay go\nobservations: hear see\n"
 
 
 def data_file(name: str) -> Path:
@@ -300,10 +298,14 @@ def test_preamble_after_entries_is_an_error():
 
 # ---------------------------------------------------------------------- references
 def test_names_and_indices_are_interchangeable():
-    by_name = named("T: go : l : r 1\nT: go : r : r 1\nT: stay identity\nO: * : r : see 1\n"
-                    "O: * : l : hear 1\nR: go : l : r : see 5\n")
-    by_index = named("T: 1 : 0 : 1 1\nT: 1 : 1 : 1 1\nT: 0 identity\nO: * : 1 : 1 1\n"
-                     "O: * : 0 : 0 1\nR: 1 : 0 : 1 : 1 5\n")
+    by_name = named(
+        "T: go : l : r 1\nT: go : r : r 1\nT: stay identity\nO: * : r : see 1\n"
+        "O: * : l : hear 1\nR: go : l : r : see 5\n"
+    )
+    by_index = named(
+        "T: 1 : 0 : 1 1\nT: 1 : 1 : 1 1\nT: 0 identity\nO: * : 1 : 1 1\n"
+        "O: * : 0 : 0 1\nR: 1 : 0 : 1 : 1 5\n"
+    )
     np.testing.assert_array_equal(by_name.mdp.dense_P(), by_index.mdp.dense_P())
     np.testing.assert_array_equal(by_name.O, by_index.O)
     np.testing.assert_array_equal(by_name.mdp.r, by_index.mdp.r)
@@ -340,8 +342,10 @@ def test_T_wildcards_in_each_position(entries, P):
 
 
 def test_O_wildcards_in_each_position():
-    m = named("T: * identity\nO: * : * : * 0.5\nO: * : r : see 0.75\nO: stay : r : hear 0.25"
-              "\nO: go : * : hear 1\nO: go : * : see 0\n")
+    m = named(
+        "T: * identity\nO: * : * : * 0.5\nO: * : r : see 0.75\nO: stay : r : hear 0.25"
+        "\nO: go : * : hear 1\nO: go : * : see 0\n"
+    )
     np.testing.assert_array_equal(m.O[:, 0], [[0.5, 0.5], [0.25, 0.75]])
     np.testing.assert_array_equal(m.O[:, 1], [[1, 0], [1, 0]])
 
@@ -356,15 +360,20 @@ def test_O_wildcards_in_each_position():
     ],
 )
 def test_R_wildcards_in_each_position(entry, r):
-    m = named("T: stay identity\nT: go : * : r 1\nO: * : * : see 0.25\nO: * : * : hear 0.75\n"
-              + entry + "\n")
+    m = named(
+        "T: stay identity\nT: go : * : r 1\nO: * : * : see 0.25\nO: * : * : hear 0.75\n"
+        + entry
+        + "\n"
+    )
     np.testing.assert_allclose(m.mdp.r, r, rtol=1e-15)
 
 
 # ---------------------------------------------------- uniform, identity, reset, forms
 def test_uniform_identity_and_reset():
-    m = named("start: 0.2 0.8\nT: stay identity\nT: go uniform\nT: go : r reset\n"
-              "O: stay uniform\nO: go : l uniform\nO: go : r 1 0\n")
+    m = named(
+        "start: 0.2 0.8\nT: stay identity\nT: go uniform\nT: go : r reset\n"
+        "O: stay uniform\nO: go : l uniform\nO: go : r 1 0\n"
+    )
     P = m.mdp.dense_P()
     np.testing.assert_array_equal(P[:, 0], np.eye(2))
     np.testing.assert_array_equal(P[0, 1], [0.5, 0.5])
@@ -566,23 +575,30 @@ def test_last_entry_wins_for_T_O_and_R():
 
 
 def test_a_later_whole_row_replaces_earlier_single_entries():
-    m = named("T: * identity\nT: go : l : r 0.5\nT: go : l : l 0.5\nT: go : l 0 1\n"
-              "T: go : r : l 1\nT: go : r : r 0\nO: * uniform\n")
+    m = named(
+        "T: * identity\nT: go : l : r 0.5\nT: go : l : l 0.5\nT: go : l 0 1\n"
+        "T: go : r : l 1\nT: go : r : r 0\nO: * uniform\n"
+    )
     np.testing.assert_array_equal(m.mdp.dense_P()[:, 1], [[0, 1], [1, 0]])
 
 
 @pytest.mark.parametrize(
     ("row", "ok"),
-    [("0.333333 0.666666", True), ("0.500004 0.500004", True),
-     ("0.3333 0.6666", False), ("0.50001 0.50001", False)],
+    [
+        ("0.333333 0.666666", True),
+        ("0.500004 0.500004", True),
+        ("0.3333 0.6666", False),
+        ("0.50001 0.50001", False),
+    ],
 )
 def test_row_tolerance_1e5_on_both_sides(row, ok):
     text = NAMED + f"T: * identity\nT: go : l {row}\nO: * uniform\n"
     if ok:
         P = parse_pomdp(text).mdp.dense_P()
         assert P[0, 1].sum() == pytest.approx(1.0, abs=1e-15)
-        assert P[0, 1, 1] / P[0, 1, 0] == pytest.approx(float(row.split()[1]) / float(
-            row.split()[0]), rel=1e-12)
+        assert P[0, 1, 1] / P[0, 1, 0] == pytest.approx(
+            float(row.split()[1]) / float(row.split()[0]), rel=1e-12
+        )
     else:
         total = float(np.sum([float(x) for x in row.split()]))
         assert error(text) == (
@@ -692,8 +708,12 @@ def test_MDP_expected_reward_matches_a_dense_oracle():
 _T_OPS = st.lists(
     st.tuples(
         st.sampled_from(["cell", "row", "uniform", "identity", "matrix"]),
-        st.integers(0, 2), st.integers(0, 3), st.integers(0, 3),
-        st.floats(0, 1), st.booleans(), st.booleans(),
+        st.integers(0, 2),
+        st.integers(0, 3),
+        st.integers(0, 3),
+        st.floats(0, 1),
+        st.booleans(),
+        st.booleans(),
     ),
     max_size=25,
 )
@@ -755,10 +775,45 @@ def test_messages_name_the_path_as_given(tmp_path):
 
 # -------------------------------------------------------------------------- fuzzing
 _VOCAB = [
-    "discount", "values", "states", "actions", "observations", "T", "O", "R", "uniform",
-    "identity", "reward", "cost", "start", "include", "exclude", "reset", ":", "*", "+", "-",
-    "0", "1", "2", "3", "0.5", "1.", "1e0", "0.25", "-1", "7", "a", "b", "x-y", "#", "\n",
-    ".5", "1e999", "1.5", "9" * 40,
+    "discount",
+    "values",
+    "states",
+    "actions",
+    "observations",
+    "T",
+    "O",
+    "R",
+    "uniform",
+    "identity",
+    "reward",
+    "cost",
+    "start",
+    "include",
+    "exclude",
+    "reset",
+    ":",
+    "*",
+    "+",
+    "-",
+    "0",
+    "1",
+    "2",
+    "3",
+    "0.5",
+    "1.",
+    "1e0",
+    "0.25",
+    "-1",
+    "7",
+    "a",
+    "b",
+    "x-y",
+    "#",
+    "\n",
+    ".5",
+    "1e999",
+    "1.5",
+    "9" * 40,
 ]
 
 
@@ -854,12 +909,11 @@ def random_pomdp(rng: np.random.Generator, labels: str) -> mdpkit.POMDP:
     r = rng.normal(size=(S, A)) * 10.0 ** rng.integers(-3, 4) * (rng.random((S, A)) < 0.8)
     start = rng.random(S)
     names = {
-        "names": (
-            [f"s{k}-x" for k in range(S)], [f"act_{k}" for k in range(A)], None
-        ),
+        "names": ([f"s{k}-x" for k in range(S)], [f"act_{k}" for k in range(A)], None),
         "default": (None, None, None),
         "unusable": (
-            [f"state {k}" for k in range(S)], ["reset"] + [f"a{k}" for k in range(1, A)],
+            [f"state {k}" for k in range(S)],
+            ["reset"] + [f"a{k}" for k in range(1, A)],
             [f"{k}z" for k in range(Z)],
         ),
     }[labels]
@@ -913,14 +967,20 @@ def test_writer_rejects_wrong_types_and_missing_folders(tmp_path):
 @pytest.mark.parametrize(
     ("text", "match"),
     [
-        ("discount: 0.9 values: reward states: 4000000 actions: 1\nT: 0\n0.5 0.5\n",
-         r"<string>:4:1: expected a probability \(entry 3 of the 16000000000000 of this "
-         r"4000000x4000000 T matrix\), got end of file"),
-        ("discount: 0.9 values: reward states: 2000 actions: 2 observations: 2000\n"
-         "T: * uniform\nO: 0\n1 0 0\n",
-         r"entry 4 of the 4000000 of this 2000x2000 O matrix\), got end of file"),
-        ("discount: 0.9 values: reward states: 3000 actions: 1\nT: 0 : 0\n1 0\n",
-         r"entry 3 of the 3000 of this T row\), got end of file"),
+        (
+            "discount: 0.9 values: reward states: 4000000 actions: 1\nT: 0\n0.5 0.5\n",
+            r"<string>:4:1: expected a probability \(entry 3 of the 16000000000000 of this "
+            r"4000000x4000000 T matrix\), got end of file",
+        ),
+        (
+            "discount: 0.9 values: reward states: 2000 actions: 2 observations: 2000\n"
+            "T: * uniform\nO: 0\n1 0 0\n",
+            r"entry 4 of the 4000000 of this 2000x2000 O matrix\), got end of file",
+        ),
+        (
+            "discount: 0.9 values: reward states: 3000 actions: 1\nT: 0 : 0\n1 0\n",
+            r"entry 3 of the 3000 of this T row\), got end of file",
+        ),
     ],
 )
 def test_huge_declarations_fail_at_the_missing_token_without_allocating(text, match):
@@ -959,11 +1019,14 @@ def brute_force_rewards(A: int, S: int, T: np.ndarray, entries) -> np.ndarray:
     st.integers(1, 4),
     st.integers(1, 4),
     st.lists(
-        st.tuples(st.one_of(st.just("*"), st.integers(0, 3)),
-                  st.one_of(st.just("*"), st.integers(0, 3)),
-                  st.one_of(st.just("*"), st.integers(0, 3)),
-                  st.integers(-5, 5)),
-        min_size=1, max_size=12,
+        st.tuples(
+            st.one_of(st.just("*"), st.integers(0, 3)),
+            st.one_of(st.just("*"), st.integers(0, 3)),
+            st.one_of(st.just("*"), st.integers(0, 3)),
+            st.integers(-5, 5),
+        ),
+        min_size=1,
+        max_size=12,
     ),
     st.integers(0, 2**32 - 1),
 )
@@ -971,8 +1034,11 @@ def test_wildcard_rewards_match_a_brute_force_newest_wins_reading(A, S, raw, see
     rng = np.random.default_rng(seed)
     T = rng.random((A, S, S)) * (rng.random((A, S, S)) < 0.7) + np.eye(S)[None] * 0.1
     T /= T.sum(axis=2, keepdims=True)
-    entries = [tuple(x if x == "*" else x % n for x, n in zip(e[:3], (A, S, S), strict=True))
-               + (float(e[3]),) for e in raw]
+    entries = [
+        tuple(x if x == "*" else x % n for x, n in zip(e[:3], (A, S, S), strict=True))
+        + (float(e[3]),)
+        for e in raw
+    ]
     lines = ["discount: 0.9", "values: reward", f"states: {S}", f"actions: {A}"]
     for a in range(A):
         for s in range(S):
@@ -984,8 +1050,7 @@ def test_wildcard_rewards_match_a_brute_force_newest_wins_reading(A, S, raw, see
 
 
 def test_two_million_actions_and_wildcard_rewards_read_in_proportion():
-    lines = ["discount: 0.9", "values: reward", "states: 2", "actions: 200000",
-             "T: * identity"]
+    lines = ["discount: 0.9", "values: reward", "states: 2", "actions: 200000", "T: * identity"]
     lines += [f"R: * : {k % 2} : * {k}" for k in range(200)]
     m = parse_mdp("\n".join(lines) + "\n")
     assert m.n_actions == 200_000

@@ -26,8 +26,9 @@ def small_pomdp() -> mdpkit.POMDP:
     P /= P.sum(axis=2, keepdims=True)
     Ob = rng.random((3, 2, 4))
     Ob /= Ob.sum(axis=2, keepdims=True)
-    mdp = mdpkit.MDP(P, rng.normal(size=(3, 2)), 0.9, state_labels=["a", "b", "c"],
-                     action_labels=["stay", "go"])
+    mdp = mdpkit.MDP(
+        P, rng.normal(size=(3, 2)), 0.9, state_labels=["a", "b", "c"], action_labels=["stay", "go"]
+    )
     return mdpkit.POMDP(mdp, Ob, start=[0.2, 0.3, 0.5], observation_labels=list("wxyz"))
 
 

@@ -86,15 +86,19 @@ def mutate(arrays: dict[str, np.ndarray], key: str, how: str, value, rng) -> Non
         arrays[key] = np.append(arr, arr[-1:])
 
 
-@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-          HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=250,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 @given(
     base=st.sampled_from(sorted(BASE)),
     edits=st.lists(
         st.tuples(
             st.integers(0, 100),
-            st.sampled_from(["replace", "drop", "astype_float", "astype_complex", "poke",
-                             "truncate", "extend"]),
+            st.sampled_from(
+                ["replace", "drop", "astype_float", "astype_complex", "poke", "truncate", "extend"]
+            ),
             VALUES,
         ),
         min_size=1,

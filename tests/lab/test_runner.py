@@ -17,7 +17,7 @@ import pytest
 
 from mdpkit.cli import main
 from mdpkit.errors import ValidationError
-from mdpkit.lab import runner, run_lab
+from mdpkit.lab import run_lab, runner
 
 SCRIPT = "import sys; from mdpkit.cli import main; sys.exit(main())"
 
@@ -56,8 +56,17 @@ def test_interrupted_reports_leave_the_old_report_or_the_new_one(quick_run, tmp_
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     seen_new = False
     for trial, sig in enumerate((signal.SIGINT, signal.SIGTERM, signal.SIGTERM, signal.SIGINT)):
-        cmd = [sys.executable, "-c", SCRIPT, "lab", "--quick", "--seed", str(trial + 1),
-               "--out", str(out)]
+        cmd = [
+            sys.executable,
+            "-c",
+            SCRIPT,
+            "lab",
+            "--quick",
+            "--seed",
+            str(trial + 1),
+            "--out",
+            str(out),
+        ]
         proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         deadline = time.monotonic() + 60
         while not leftovers(tmp_path, "R") and proc.poll() is None:

@@ -127,7 +127,10 @@ def test_custom_noise_and_layout():
         ({"layout": [".x"]}, r"layout\[0\]\[1\] is 'x'"),
         ({"layout": ["##"]}, "layout has no free cell"),
         ({"layout": [".G"], "success": 0.5}, r"success \+ fail \+ slip = 0.85"),
-        ({"layout": [".G"], "slip": -0.2, "success": 1.0}, "slip must be a finite number >= 0 and <= 1, got -0.2"),
+        (
+            {"layout": [".G"], "slip": -0.2, "success": 1.0},
+            "slip must be a finite number >= 0 and <= 1, got -0.2",
+        ),
     ],
 )
 def test_grid_errors(kwargs, message):

@@ -184,11 +184,17 @@ class _Transitions:
                     r, v = group[ri], sub[ri, c]
                 parts.append((r, c, v, np.full(r.size, -1, dtype=np.int64)))
         if self.single_rows:
-            parts.append(tuple(  # type: ignore[arg-type]
-                np.frombuffer(buf, dtype=dt) for buf, dt in (
-                    (self.single_rows, np.int64), (self.single_cols, np.int64),
-                    (self.single_vals, np.float64), (self.single_seqs, np.int64))
-            ))
+            parts.append(
+                tuple(  # type: ignore[arg-type]
+                    np.frombuffer(buf, dtype=dt)
+                    for buf, dt in (
+                        (self.single_rows, np.int64),
+                        (self.single_cols, np.int64),
+                        (self.single_vals, np.float64),
+                        (self.single_seqs, np.int64),
+                    )
+                )
+            )
         for cell_rows, cell_cols, value, seq in self.cells:
             n = cell_rows.size
             parts.append((cell_rows, cell_cols, np.full(n, value), np.full(n, seq)))
@@ -404,7 +410,8 @@ class _Parser:
                     raise self.fail(key, f"a single '{word}:' line", f"a second {word!r}")
                 if kind == "observation" and self.want == "mdp":
                     raise self.fail(
-                        key, "no 'observations:' line in an MDP file (read it with read_pomdp)",
+                        key,
+                        "no 'observations:' line in an MDP file (read it with read_pomdp)",
                         f"{word!r}",
                     )
                 counts[kind] = self.element_list(kind)
@@ -424,11 +431,15 @@ class _Parser:
         S, A = self.sizes["state"], self.sizes["action"]
         Z = self.sizes.get("observation", 1)
         if S * A > MAX_ROWS:
-            raise self.fail(j, f"at most {MAX_ROWS} pairs (s, a) (limit MAX_ROWS)",
-                            f"{S} states x {A} actions")
+            raise self.fail(
+                j, f"at most {MAX_ROWS} pairs (s, a) (limit MAX_ROWS)", f"{S} states x {A} actions"
+            )
         if self.pomdp and S * A * Z > MAX_ENTRIES:
-            raise self.fail(j, f"at most {MAX_ENTRIES} observation probabilities "
-                            "(limit MAX_ENTRIES)", f"{S} x {A} x {Z}")
+            raise self.fail(
+                j,
+                f"at most {MAX_ENTRIES} observation probabilities (limit MAX_ENTRIES)",
+                f"{S} x {A} x {Z}",
+            )
         self.T = _Transitions(A, S)
         if self.pomdp:
             self.O = np.zeros((A, S, Z))
@@ -519,8 +530,11 @@ class _Parser:
 
     def _budget(self, size: int, key: int) -> None:
         if size > MAX_ENTRIES:
-            raise self.fail(key, f"at most {MAX_ENTRIES} stored probabilities (limit "
-                            "MAX_ENTRIES)", f"{size} after this entry")
+            raise self.fail(
+                key,
+                f"at most {MAX_ENTRIES} stored probabilities (limit MAX_ENTRIES)",
+                f"{size} after this entry",
+            )
 
     def transition(self, key: int) -> None:
         S = self.sizes["state"]
@@ -547,15 +561,21 @@ class _Parser:
                 if self.pomdp:
                     row = self.start
                 elif self.start_index is None:
-                    raise self.fail(j, f"{S} probabilities or 'uniform' ('reset' needs a "
-                                    "'start: <state>' line in an MDP file)")
+                    raise self.fail(
+                        j,
+                        f"{S} probabilities or 'uniform' ('reset' needs a "
+                        "'start: <state>' line in an MDP file)",
+                    )
                 else:
                     row = np.zeros(S)
                     row[self.start_index] = 1.0
                 self._budget(self.T.set_rows(rows, "row", row, tag), key)
             elif self.is_kw(j, "identity"):
-                raise self.fail(j, f"{S} probabilities, 'uniform' or 'reset' ('identity' "
-                                "is only valid for a whole matrix: 'T: <action> identity')")
+                raise self.fail(
+                    j,
+                    f"{S} probabilities, 'uniform' or 'reset' ('identity' "
+                    "is only valid for a whole matrix: 'T: <action> identity')",
+                )
             else:
                 row = self.values(S, "this T row", probs=True)
                 self._budget(self.T.set_rows(rows, "row", row, tag), key)
@@ -569,8 +589,11 @@ class _Parser:
             self.take()
             self._budget(self.T.set_rows(rows, "identity", None, tag), key)
         elif self.is_kw(j, "reset"):
-            raise self.fail(j, f"{S}x{S} probabilities, 'uniform' or 'identity' ('reset' "
-                            "is only valid for one row: 'T: <action> : <state> reset')")
+            raise self.fail(
+                j,
+                f"{S}x{S} probabilities, 'uniform' or 'identity' ('reset' "
+                "is only valid for one row: 'T: <action> : <state> reset')",
+            )
         else:
             matrix = self.values(S * S, f"this {S}x{S} T matrix", probs=True).reshape(S, S)
             self._budget(self.T.set_rows(rows, "matrix", matrix, tag), key)
@@ -613,8 +636,9 @@ class _Parser:
         if self.pomdp:
             Z = self.sizes["observation"]
             if not self.at_colon():
-                raise self.fail(self.i, "':' (the 'R: <action> <matrix>' form is only valid "
-                                "in MDP files)")
+                raise self.fail(
+                    self.i, "':' (the 'R: <action> <matrix>' form is only valid in MDP files)"
+                )
             s = self.ref("state")
             if not self.at_colon():
                 matrix = self.values(S * Z, f"this {S}x{Z} R matrix", probs=False)
@@ -639,8 +663,11 @@ class _Parser:
             return
         s2 = self.ref("state")
         if self.kinds[self.i] == ":":
-            raise self.fail(self.i, "a number (an MDP file has no observations: "
-                            "write 'R: <action> : <state> : <next-state> <value>')")
+            raise self.fail(
+                self.i,
+                "a number (an MDP file has no observations: "
+                "write 'R: <action> : <state> : <next-state> <value>')",
+            )
         value = self.values(1, "this R entry", probs=False)[0]
         self.rewards.append(("value", a, s, s2, None, value))
 
@@ -676,12 +703,21 @@ class _Parser:
         model_rows = (rows % S) * A + rows // S
         P = sp.csr_array((vals, (model_rows, cols)), shape=(S * A, S))
         try:
-            mdp = MDP(P, r, cast(float, self.gamma), state_labels=self.labels["state"],
-                      action_labels=self.labels["action"])
+            mdp = MDP(
+                P,
+                r,
+                cast(float, self.gamma),
+                state_labels=self.labels["state"],
+                action_labels=self.labels["action"],
+            )
             if obs is None:
                 return mdp
-            return POMDP(mdp, obs.transpose(1, 0, 2), start=self.start,
-                         observation_labels=self.labels["observation"])
+            return POMDP(
+                mdp,
+                obs.transpose(1, 0, 2),
+                start=self.start,
+                observation_labels=self.labels["observation"],
+            )
         except ValidationError as exc:
             raise ParseError(f"{self.f}: {exc}") from None
 
@@ -711,8 +747,10 @@ def _expected_reward(
             lens = flat.indptr[orow + 1] - starts
             total = int(lens.sum())
             if total > MAX_ENTRIES:
-                raise ParseError(f"{filename}: the rewards need {total} cells (s, a, s', o) with "
-                                 f"T > 0 and O > 0, expected at most {MAX_ENTRIES} (MAX_ENTRIES)")
+                raise ParseError(
+                    f"{filename}: the rewards need {total} cells (s, a, s', o) with "
+                    f"T > 0 and O > 0, expected at most {MAX_ENTRIES} (MAX_ENTRIES)"
+                )
             rep = np.repeat(np.arange(orow.size), lens)
             pos = np.arange(total) - np.repeat(np.cumsum(lens) - lens - starts, lens)
             ca, cs, cn = ca[rep], cs[rep], cn[rep]
@@ -799,7 +837,7 @@ class _SlabValues:
             self.pair[(a, s)] = (k, value)
 
     def resolve(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per slab ``a*S + s``: the sequence number and value of its newest entry (-1, 0 if none)."""
+        """Per slab ``a*S + s``: sequence number and value of its newest entry (-1 and 0: none)."""
         A, S = self.A, self.S
         seq = np.full(A * S, self.every[0], dtype=np.int64)
         val = np.full(A * S, self.every[1])
@@ -822,7 +860,8 @@ def _ranges(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
     if total == 0:
         return np.zeros(0, dtype=np.int64)
     offsets = np.repeat(np.cumsum(lens) - lens - starts, lens)
-    return np.arange(total, dtype=np.int64) - offsets
+    out: np.ndarray = np.arange(total, dtype=np.int64) - offsets
+    return out
 
 
 # ------------------------------------------------------------------------------ public API
@@ -889,9 +928,8 @@ def read_model(path: str | os.PathLike[str]) -> MDP | POMDP:
 
 def _names(labels: Sequence[str]) -> tuple[str, list[str]]:
     """The preamble list and the names used in entries: labels if usable, else indices."""
-    usable = (
-        len(set(labels)) == len(labels)
-        and all(_IDENT.match(x) and x not in RESERVED for x in labels)
+    usable = len(set(labels)) == len(labels) and all(
+        _IDENT.match(x) and x not in RESERVED for x in labels
     )
     if usable:
         return " ".join(labels), list(labels)
@@ -902,12 +940,14 @@ def _num(values: Any) -> list[str]:
     return [repr(float(v)) for v in np.asarray(values, dtype=np.float64).reshape(-1).tolist()]
 
 
-def _matrix_lines(prefix: str, data: np.ndarray, indices: np.ndarray, n: int,
-                  names: list[str]) -> list[str]:
+def _matrix_lines(
+    prefix: str, data: np.ndarray, indices: np.ndarray, n: int, names: list[str]
+) -> list[str]:
     """One row as ``prefix : name p`` lines (sparse) or as ``prefix p_0 ... p_{n-1}``."""
     if 4 * indices.size <= n:
-        return [f"{prefix} : {names[j]} {v}" for j, v in zip(indices.tolist(), _num(data),
-                                                                strict=True)]
+        return [
+            f"{prefix} : {names[j]} {v}" for j, v in zip(indices.tolist(), _num(data), strict=True)
+        ]
     row = np.zeros(n)
     row[indices] = data
     return [f"{prefix} " + " ".join(_num(row))]
@@ -933,8 +973,9 @@ def _format(mdp: MDP, pomdp: POMDP | None) -> str:
         for s in range(S):
             k = s * A + a
             lo, hi = P.indptr[k], P.indptr[k + 1]
-            lines += _matrix_lines(f"T: {actions[a]} : {states[s]}", P.data[lo:hi],
-                                   P.indices[lo:hi], S, states)
+            lines += _matrix_lines(
+                f"T: {actions[a]} : {states[s]}", P.data[lo:hi], P.indices[lo:hi], S, states
+            )
     if pomdp is not None:
         lines.append("")
         Z = pomdp.n_observations

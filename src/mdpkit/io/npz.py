@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from mdpkit._util import atomic_write
 from mdpkit.errors import MDPKitError, ParseError, ValidationError
@@ -126,7 +125,9 @@ def _read_member(zf: zipfile.ZipFile, key: str, name: str) -> np.ndarray:
     info = zf.getinfo(key + ".npy")
     shape, dtype = _member_header(zf, info)
     if dtype.hasobject:
-        raise ParseError(f"{name}: cannot read key {key!r} (it holds Python objects: pickles are refused)")
+        raise ParseError(
+            f"{name}: cannot read key {key!r} (it holds Python objects: pickles are refused)"
+        )
     declared = math.prod(shape) * dtype.itemsize
     limit = info.compress_size * (MAX_INFLATION if info.compress_type else 1)
     if declared > info.file_size or info.file_size > limit + 1024:
@@ -240,12 +241,19 @@ def load(path: str | os.PathLike[str]) -> MDP | POMDP:
                     elif f.default is dataclasses.MISSING:
                         get(key)
                 geometry = Grid(**fields)
-            mdp = MDP(P, get("r"), gamma[()], state_labels=labels("state_labels"),
-                      action_labels=labels("action_labels"), geometry=geometry)
+            mdp = MDP(
+                P,
+                get("r"),
+                gamma.item(),
+                state_labels=labels("state_labels"),
+                action_labels=labels("action_labels"),
+                geometry=geometry,
+            )
             if kind == "MDP":
                 return mdp
-            return POMDP(mdp, get("O"), start=get("start"),
-                         observation_labels=labels("observation_labels"))
+            return POMDP(
+                mdp, get("O"), start=get("start"), observation_labels=labels("observation_labels")
+            )
         except ParseError:
             raise
         except (MDPKitError, TypeError, ValueError, IndexError) as exc:

@@ -87,18 +87,25 @@ class LabReport:
 
     def results(self) -> dict[str, Any]:
         """The content of ``results.json``: every number the report shows."""
-        return to_jsonable({
-            "mdpkit_version": __version__,
-            "seed": self.seed,
-            "quick": self.quick,
-            "settings": asdict(self.settings),
-            "sections": {
-                s.id: {"title": s.title, "figures": list(s.figures), "numbers": s.numbers,
-                       "seconds": s.seconds}
-                for s in self.sections
-            },
-            "seconds": self.seconds,
-        })
+        out: dict[str, Any] = to_jsonable(
+            {
+                "mdpkit_version": __version__,
+                "seed": self.seed,
+                "quick": self.quick,
+                "settings": asdict(self.settings),
+                "sections": {
+                    s.id: {
+                        "title": s.title,
+                        "figures": list(s.figures),
+                        "numbers": s.numbers,
+                        "seconds": s.seconds,
+                    }
+                    for s in self.sections
+                },
+                "seconds": self.seconds,
+            }
+        )
+        return out
 
 
 def _check_args(
@@ -114,9 +121,7 @@ def _check_args(
     out = Path(text)
     if out.exists() and not out.is_dir():
         raise ValidationError(f"output folder {str(out)!r} exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not any(
-        (out / f).is_file() for f in REPORT_FILES
-    ):
+    if out.is_dir() and any(out.iterdir()) and not any((out / f).is_file() for f in REPORT_FILES):
         raise ValidationError(
             f"output folder {str(out)!r} is not empty and holds no mdpkit report "
             f"({', '.join(REPORT_FILES)}); it would be replaced: give a new or empty folder"
@@ -207,19 +212,33 @@ def run_lab(
         sections = []
         for k, spec in enumerate(specs, start=1):
             begin = time.perf_counter()
-            bar = (progress(spec.units(settings), f"[{k}/{len(specs)}] {spec.id} {spec.title}")
-                   if progress is not None else contextlib.nullcontext(_ignore))
+            bar = (
+                progress(spec.units(settings), f"[{k}/{len(specs)}] {spec.id} {spec.title}")
+                if progress is not None
+                else contextlib.nullcontext(_ignore)
+            )
             with bar as advance:
                 ctx.advance = advance
                 blocks, numbers = spec.build(ctx)
-            section = Section(id=spec.id, title=spec.title, blocks=tuple(blocks),
-                              figures=_figures(blocks), numbers=numbers,
-                              seconds=time.perf_counter() - begin)
+            section = Section(
+                id=spec.id,
+                title=spec.title,
+                blocks=tuple(blocks),
+                figures=_figures(blocks),
+                numbers=numbers,
+                seconds=time.perf_counter() - begin,
+            )
             sections.append(section)
             if on_section is not None:
                 on_section(k, len(specs), section)
-        report = LabReport(out_dir=build, sections=tuple(sections), settings=settings,
-                           seed=seed, quick=quick, seconds=time.perf_counter() - start)
+        report = LabReport(
+            out_dir=build,
+            sections=tuple(sections),
+            settings=settings,
+            seed=seed,
+            quick=quick,
+            seconds=time.perf_counter() - start,
+        )
         _write(report)
     return dataclasses.replace(report, out_dir=out)
 
@@ -229,8 +248,18 @@ def run_lab(
 #: asked; SIGINT (Python's KeyboardInterrupt) removes it and raises KeyboardInterrupt.
 _FATAL_SIGNALS = tuple(
     getattr(signal, name)
-    for name in ("SIGTERM", "SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2", "SIGALRM", "SIGXCPU",
-                 "SIGXFSZ", "SIGVTALRM", "SIGPROF")
+    for name in (
+        "SIGTERM",
+        "SIGHUP",
+        "SIGQUIT",
+        "SIGUSR1",
+        "SIGUSR2",
+        "SIGALRM",
+        "SIGXCPU",
+        "SIGXFSZ",
+        "SIGVTALRM",
+        "SIGPROF",
+    )
     if hasattr(signal, name)
 )
 
@@ -266,8 +295,7 @@ def _staging(out: Path) -> Iterator[Path]:
     blocked, so ``out`` holds the old report or the new one.
     """
     with _signals_blocked():
-        build = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".building",
-                                      dir=out.parent))
+        build = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".building", dir=out.parent))
     interrupted = []
 
     def on_signal(signum: int, frame: Any) -> None:
@@ -330,10 +358,12 @@ def _swap(build: Path, out: Path) -> None:
 
 def _write(report: LabReport) -> None:
     n = len(report.sections)
-    meta = (f"mdpkit {__version__} · seed {report.seed} · "
-            f"{'quick' if report.quick else 'default'} settings · {n} assignment"
-            f"{'s' if n != 1 else ''} in {report.seconds:.1f} s · every number shown is also in "
-            "`results.json`")
+    meta = (
+        f"mdpkit {__version__} · seed {report.seed} · "
+        f"{'quick' if report.quick else 'default'} settings · {n} assignment"
+        f"{'s' if n != 1 else ''} in {report.seconds:.1f} s · every number shown is also in "
+        "`results.json`"
+    )
     files = {
         report.results_json: json.dumps(report.results(), indent=1, allow_nan=False) + "\n",
         report.report_md: to_markdown(report.sections, title=TITLE, meta=meta),
