@@ -62,7 +62,8 @@ def corrupt_csr(draw):
     kind = draw(st.sampled_from(CORRUPTIONS))
     k = draw(st.integers(0, max(data.size - 1, 0)))
     if kind == "index_high":
-        indices[k] = S + draw(st.integers(0, 2**40))
+        minor = S * A if fmt == "csc" else S  # CSC indices are rows, CSR ones columns
+        indices[k] = minor + draw(st.integers(0, 2**40))
     elif kind == "index_negative":
         indices[k] = -draw(st.integers(1, 2**40))
     elif kind == "indptr_decreasing" and indptr.size > 2:

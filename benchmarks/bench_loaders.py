@@ -1,0 +1,129 @@
+"""Cassandra reader and grid builder at scale: seconds and peak memory, each case in a fresh process.
+
+Cases (issue 10, items 4 and 9):
+
+- ``wildcards``: a 3.6 KB ``.MDP`` file with 2,000,000 actions, ``T: * identity`` and 200
+  wildcard reward lines ``R: * : s : * v``;
+- ``big``: a ~160 MB ``.MDP`` file written by ``write_mdp`` for a 505 x 505 grid world
+  (255,025 states, 5.3 million transition entries), read back;
+- ``huge-declaration``: a 100-byte file declaring 4,000,000 states and a matrix form (must fail
+  at once, without allocating);
+- ``grid``: ``worlds.grid`` on a 1000 x 1000 map, and the refusal of a 3000 x 3000 map.
+
+Each case runs in its own interpreter, so the peak resident set size (``ru_maxrss``) is the
+case's own; the model's size is printed next to it. Generated files go to a temporary folder.
+
+    python benchmarks/bench_loaders.py [--cases wildcards,big,huge-declaration,grid] [--grid N]
+
+About 2 minutes on a quiet 2-core machine, most of it writing and reading the 160 MB file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import textwrap
+from pathlib import Path
+
+CASES = ("wildcards", "big", "huge-declaration", "grid")
+
+
+FOOTER = """
+import json, resource
+result["peak_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps(result))
+"""
+
+
+def run(code: str) -> dict[str, float]:
+    """Run ``code`` (which sets ``result``) in a fresh interpreter; add its own peak RSS."""
+    proc = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code) + FOOTER],
+        capture_output=True, text=True, check=True,
+    )
+    out: dict[str, float] = json.loads(proc.stdout.strip().splitlines()[-1])
+    return out
+
+
+def read_case(path: Path) -> str:
+    """Code that reads ``path`` and records seconds and the model's array bytes."""
+    return (
+        "import time, mdpkit\n"
+        "t = time.perf_counter()\n"
+        f"m = mdpkit.io.read_mdp({str(path)!r})\n"
+        "seconds = time.perf_counter() - t\n"
+        "nbytes = m.P.data.nbytes + m.P.indices.nbytes + m.P.indptr.nbytes + m.r.nbytes\n"
+        "result = {'seconds': seconds, 'model_MB': nbytes / 2**20}\n"
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", default=",".join(CASES))
+    parser.add_argument("--grid", type=int, default=505, help="side of the big file's grid")
+    args = parser.parse_args()
+    cases = [c for c in args.cases.split(",") if c]
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        for case in cases:
+            if case == "wildcards":
+                lines = ["discount: 0.9", "values: reward", "states: 4", "actions: 2000000"]
+                lines += ["T: * identity"]
+                lines += [f"R: * : {k % 4} : * {k * 0.5 + 1}" for k in range(200)]
+                path = d / "wild.MDP"
+                path.write_text("\n".join(lines) + "\n")
+                code = read_case(path)
+            elif case == "big":
+                path = d / "big.MDP"
+                n = args.grid
+                subprocess.run(
+                    [sys.executable, "-c",
+                     "import sys, mdpkit\n"
+                     f"m = mdpkit.worlds.grid(['.' * {n}] * {n - 1} + ['.' * {n - 1} + 'G'])\n"
+                     f"mdpkit.io.write_mdp(m, {str(path)!r})"],
+                    check=True,
+                )
+                code = read_case(path)
+                print(f"big: file {path.stat().st_size / 2**20:.0f} MiB")
+            elif case == "huge-declaration":
+                path = d / "huge.MDP"
+                path.write_text("discount: 0.9\nvalues: reward\nstates: 4000000\nactions: 1\n"
+                                "T: 0\n0.5 0.5\n")
+                code = (
+                    "import time, mdpkit\n"
+                    "t = time.perf_counter()\n"
+                    "try:\n"
+                    f"    mdpkit.io.read_mdp({str(path)!r})\n"
+                    "except mdpkit.MDPKitError as exc:\n"
+                    "    msg = str(exc)\n"
+                    "result = {'seconds': time.perf_counter() - t, 'error': msg[-70:]}\n"
+                )
+            elif case == "grid":
+                code = """
+                    import json, time, mdpkit
+                    t = time.perf_counter()
+                    m = mdpkit.worlds.grid(['.' * 1000] * 1000)
+                    built = time.perf_counter() - t
+                    t = time.perf_counter()
+                    try:
+                        mdpkit.worlds.grid(['.' * 3000] * 3000)
+                    except mdpkit.MDPKitError:
+                        pass
+                    nbytes = m.P.data.nbytes + m.P.indices.nbytes + m.P.indptr.nbytes
+                    result = {"seconds": built, "refuse_3000_seconds":
+                              time.perf_counter() - t, "model_MB": nbytes / 2**20}
+                """
+            else:
+                parser.error(f"unknown case {case!r}; valid: {', '.join(CASES)}")
+            result = run(code)
+            print(case + ": " + ", ".join(
+                f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in result.items()
+            ), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
