@@ -152,7 +152,9 @@ def test_only_mdpkit_errors_escape_and_accepted_models_are_in_bounds(case):
         return
     # A COO has no indptr, and scipy's own setter casts ``.col`` to integers on assignment.
     coo_only = ("float_indptr", "float_indices", "bool_indices", "object_indices")
-    harmless = ("none", "duplicate") + (
+    # A changed shape can still describe a valid model (e.g. (2, 1) -> (2, 2)): the checks
+    # below then compare it entry by entry with the arrays.
+    harmless = ("none", "duplicate", "shape_rows", "shape_cols") + (
         tuple(c for c in CORRUPTIONS if c.startswith("indptr")) + coo_only if fmt == "coo" else ()
     )
     assert kind in harmless or (kind == "indptr_decreasing" and np.size(indptr) <= 2), (

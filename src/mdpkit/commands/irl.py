@@ -11,7 +11,13 @@ from typing import Any
 
 import numpy as np
 
-from mdpkit.commands._common import add_world_argument, check_plot_path, count, emit_json, load_world
+from mdpkit.commands._common import (
+    add_world_argument,
+    check_plot_path,
+    count,
+    emit_json,
+    load_world,
+)
 from mdpkit.irl import lp_irl_result, maxent_irl_result, ml_irl, sample_demonstrations
 from mdpkit.irl.lp import DEFAULT_L1
 from mdpkit.irl.ml import DEFAULT_PSEUDO_COUNT

@@ -9,7 +9,13 @@ import numpy as np
 
 from mdpkit._progress import progress
 from mdpkit._result import Progress
-from mdpkit.commands._common import add_world_argument, check_plot_path, count, emit_json, load_world
+from mdpkit.commands._common import (
+    add_world_argument,
+    check_plot_path,
+    count,
+    emit_json,
+    load_world,
+)
 from mdpkit.errors import ValidationError
 from mdpkit.learning import EpsilonGreedy, q_learning, rtdp, td0, td_lambda
 from mdpkit.planning import evaluate_policy, greedy, policy_iteration, q_from_v
