@@ -1,4 +1,4 @@
-"""Cassandra reader and grid builder at scale: seconds and peak memory, each case in a fresh process.
+"""Cassandra reader and grid builder at scale: seconds and peak memory, one process per case.
 
 Cases (issue 10, items 4 and 9):
 
@@ -42,7 +42,9 @@ def run(code: str) -> dict[str, float]:
     """Run ``code`` (which sets ``result``) in a fresh interpreter; add its own peak RSS."""
     proc = subprocess.run(
         [sys.executable, "-c", textwrap.dedent(code) + FOOTER],
-        capture_output=True, text=True, check=True,
+        capture_output=True,
+        text=True,
+        check=True,
     )
     out: dict[str, float] = json.loads(proc.stdout.strip().splitlines()[-1])
     return out
@@ -80,18 +82,22 @@ def main() -> int:
                 path = d / "big.MDP"
                 n = args.grid
                 subprocess.run(
-                    [sys.executable, "-c",
-                     "import sys, mdpkit\n"
-                     f"m = mdpkit.worlds.grid(['.' * {n}] * {n - 1} + ['.' * {n - 1} + 'G'])\n"
-                     f"mdpkit.io.write_mdp(m, {str(path)!r})"],
+                    [
+                        sys.executable,
+                        "-c",
+                        "import sys, mdpkit\n"
+                        f"m = mdpkit.worlds.grid(['.' * {n}] * {n - 1} + ['.' * {n - 1} + 'G'])\n"
+                        f"mdpkit.io.write_mdp(m, {str(path)!r})",
+                    ],
                     check=True,
                 )
                 code = read_case(path)
                 print(f"big: file {path.stat().st_size / 2**20:.0f} MiB")
             elif case == "huge-declaration":
                 path = d / "huge.MDP"
-                path.write_text("discount: 0.9\nvalues: reward\nstates: 4000000\nactions: 1\n"
-                                "T: 0\n0.5 0.5\n")
+                path.write_text(
+                    "discount: 0.9\nvalues: reward\nstates: 4000000\nactions: 1\nT: 0\n0.5 0.5\n"
+                )
                 code = (
                     "import time, mdpkit\n"
                     "t = time.perf_counter()\n"
@@ -119,9 +125,15 @@ def main() -> int:
             else:
                 parser.error(f"unknown case {case!r}; valid: {', '.join(CASES)}")
             result = run(code)
-            print(case + ": " + ", ".join(
-                f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in result.items()
-            ), flush=True)
+            print(
+                case
+                + ": "
+                + ", ".join(
+                    f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}"
+                    for k, v in result.items()
+                ),
+                flush=True,
+            )
     return 0
 
 
