@@ -103,7 +103,7 @@ def test_plot_writes_the_learning_curve(tmp_path, capsys):
         ),
         (
             ["--algo", "q-learning", "--episode-length", "0"],
-            "episode_length must be an integer >= 1",
+            "--episode-length is 0, expected at least 1",
         ),
         (["--algo", "td0", "--plot", "curve.jpg"], "--plot file must end in .png"),
     ],

@@ -9,7 +9,13 @@ import argparse
 
 import numpy as np
 
-from mdpkit.commands._common import add_world_argument, check_plot_path, emit_json, load_world
+from mdpkit.commands._common import (
+    add_world_argument,
+    check_plot_path,
+    count,
+    emit_json,
+    load_world,
+)
 from mdpkit.irl.compare import DEMOS_PER_STATE, IRL_METHODS, IRLComparison, compare_irl
 from mdpkit.irl.lp import DEFAULT_L1
 from mdpkit.model import MDP
@@ -71,7 +77,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument(
         "--demos",
-        type=int,
+        type=count(),
         default=None,
         metavar="N",
         help=f"ml/maxent: number of demonstrated pairs (default {DEMOS_PER_STATE} "

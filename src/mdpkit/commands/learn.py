@@ -8,7 +8,13 @@ from typing import Any
 
 from mdpkit._progress import progress
 from mdpkit._result import Progress
-from mdpkit.commands._common import add_world_argument, check_plot_path, emit_json, load_world
+from mdpkit.commands._common import (
+    add_world_argument,
+    check_plot_path,
+    count,
+    emit_json,
+    load_world,
+)
 from mdpkit.errors import ValidationError
 from mdpkit.learning import EpsilonGreedy, compare_with_exact
 from mdpkit.plot.text import policy_text, values_text
@@ -33,7 +39,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--algo", required=True, choices=ALGOS, help="the learner")
     p.add_argument(
         "--steps",
-        default=str(DEFAULT_STEPS),
+        type=count(maximum=10**12),
+        default=DEFAULT_STEPS,
         metavar="N",
         help=f"samples, one update each (default {DEFAULT_STEPS:_}; 2e6 and 2_000_000 "
         "are accepted)",
@@ -54,7 +61,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument(
         "--episode-length",
-        type=int,
+        type=count(),
         metavar="T",
         help="restart from a uniformly random state every T samples (default 10)",
     )
@@ -97,7 +104,7 @@ def _side_by_side(left: str, right: str, titles: tuple[str, str]) -> str:
 
 def _run(args: argparse.Namespace) -> int:
     plot_path = check_plot_path(args.plot)
-    n_steps = parse_steps(args.steps)
+    n_steps = args.steps
     _check_options(args)
     mdp = load_world(args.world)
     is_td = args.algo in ("td0", "td-lambda")

@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from mdpkit._progress import progress
-from mdpkit.commands._common import check_plot_path, emit_json, load_world
+from mdpkit.commands._common import check_plot_path, count, emit_json, load_world
 from mdpkit.scaling import ScalingResult, planners, scaling_study
 from mdpkit.worlds import LAB_WORLDS
 
@@ -31,11 +31,11 @@ def register(subparsers: Any) -> None:
         help=f"base world: {', '.join(LAB_WORLDS)} or a model file (default: deterministic)",
     )
     p.add_argument(
-        "--max-goals", type=int, default=10, metavar="K", help="longest task length (default: 10)"
+        "--max-goals", type=count(), default=10, metavar="K", help="longest task length (default: 10)"
     )
     p.add_argument(
         "--repeats",
-        type=int,
+        type=count(),
         default=5,
         metavar="R",
         help="random goal sequences per length (default: 5)",

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import os
 import re
+from array import array
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, cast
@@ -110,6 +111,10 @@ class _Transitions:
         self.templates: list[tuple[str, Any]] = []
         self.tag = np.zeros(n, dtype=np.int64)  # token index + 1 of the last entry, 0 if none
         self.cells: list[tuple[Any, Any, Any, int]] = []
+        self.single_rows = array("q")
+        self.single_cols = array("q")
+        self.single_vals = array("d")
+        self.single_seqs = array("q")
         self.n_cells = 0
         self.size = 0
         self.seq = 0
@@ -137,7 +142,10 @@ class _Transitions:
     def set_cells(self, rows: Any, cols: Any, value: float, tag: int) -> int:
         """Set ``T`` at every (row, column) pair of ``rows x cols`` (ints or index arrays)."""
         if isinstance(rows, int) and isinstance(cols, int):
-            self.cells.append((rows, cols, value, self.seq))
+            self.single_rows.append(rows)
+            self.single_cols.append(cols)
+            self.single_vals.append(value)
+            self.single_seqs.append(self.seq)
             self.n_cells += 1
         else:
             r = np.repeat(np.atleast_1d(rows), np.size(cols))
@@ -175,15 +183,21 @@ class _Transitions:
                     ri, c = np.nonzero(sub)
                     r, v = group[ri], sub[ri, c]
                 parts.append((r, c, v, np.full(r.size, -1, dtype=np.int64)))
-        if self.cells:
-            singles = [cell for cell in self.cells if isinstance(cell[0], int)]
-            if singles:
-                sr, sc, sv, sq = (np.array(x) for x in zip(*singles, strict=True))
-                parts.append((sr.astype(np.int64), sc.astype(np.int64), sv.astype(np.float64), sq))
-            for cell_rows, cell_cols, value, seq in self.cells:
-                if not isinstance(cell_rows, int):
-                    n = cell_rows.size
-                    parts.append((cell_rows, cell_cols, np.full(n, value), np.full(n, seq)))
+        if self.single_rows:
+            parts.append(
+                tuple(  # type: ignore[arg-type]
+                    np.frombuffer(buf, dtype=dt)
+                    for buf, dt in (
+                        (self.single_rows, np.int64),
+                        (self.single_cols, np.int64),
+                        (self.single_vals, np.float64),
+                        (self.single_seqs, np.int64),
+                    )
+                )
+            )
+        for cell_rows, cell_cols, value, seq in self.cells:
+            n = cell_rows.size
+            parts.append((cell_rows, cell_cols, np.full(n, value), np.full(n, seq)))
         if not parts:
             empty = np.zeros(0, dtype=np.int64)
             return empty, empty, np.zeros(0)
@@ -284,6 +298,7 @@ class _Parser:
         """Read exactly ``n`` probabilities (or signed numbers) forming ``what``."""
         kinds = self.kinds
         j = self.i
+        left = len(kinds) - 1 - j  # tokens before end of file: a bound on what can be read
         if probs and all(k in _NUMBER for k in kinds[j : j + n]) and len(kinds) > j + n:
             out = np.array(self.texts[j : j + n], dtype=np.float64)
             bad = np.flatnonzero(~(out <= 1.0))
@@ -291,7 +306,7 @@ class _Parser:
                 raise self.fail(j + int(bad[0]), "a probability (a number from 0 to 1)")
             self.i = j + n
         else:
-            out = np.empty(n)
+            out = np.empty(min(n, left + 1))  # a file that declares more fails before the end
             for k in range(n):
                 j = self.i
                 kind = kinds[j]
@@ -367,12 +382,13 @@ class _Parser:
                 elif word == "start":
                     hint = " ('start' must come right after the preamble)"
                 raise self.fail(j, f"a 'T:', 'O:' or 'R:' entry{hint}")
+        self.kinds, self.texts = [], []  # positions are recomputed from the text if needed
         return self.build()
 
     def preamble(self) -> None:
         self.gamma: float | None = None
         self.cost: bool | None = None
-        counts: dict[str, tuple[int, dict[str, int], tuple[str, ...]]] = {}
+        counts: dict[str, tuple[int, dict[str, int], Sequence[Any]]] = {}
         while self.is_kw(self.i, *_PREAMBLE):
             key = self.take()
             word = self.texts[key]
@@ -394,7 +410,8 @@ class _Parser:
                     raise self.fail(key, f"a single '{word}:' line", f"a second {word!r}")
                 if kind == "observation" and self.want == "mdp":
                     raise self.fail(
-                        key, "no 'observations:' line in an MDP file (read it with read_pomdp)",
+                        key,
+                        "no 'observations:' line in an MDP file (read it with read_pomdp)",
                         f"{word!r}",
                     )
                 counts[kind] = self.element_list(kind)
@@ -414,18 +431,22 @@ class _Parser:
         S, A = self.sizes["state"], self.sizes["action"]
         Z = self.sizes.get("observation", 1)
         if S * A > MAX_ROWS:
-            raise self.fail(j, f"at most {MAX_ROWS} pairs (s, a) (limit MAX_ROWS)",
-                            f"{S} states x {A} actions")
+            raise self.fail(
+                j, f"at most {MAX_ROWS} pairs (s, a) (limit MAX_ROWS)", f"{S} states x {A} actions"
+            )
         if self.pomdp and S * A * Z > MAX_ENTRIES:
-            raise self.fail(j, f"at most {MAX_ENTRIES} observation probabilities "
-                            "(limit MAX_ENTRIES)", f"{S} x {A} x {Z}")
+            raise self.fail(
+                j,
+                f"at most {MAX_ENTRIES} observation probabilities (limit MAX_ENTRIES)",
+                f"{S} x {A} x {Z}",
+            )
         self.T = _Transitions(A, S)
         if self.pomdp:
             self.O = np.zeros((A, S, Z))
             self.O_token = np.zeros((A, S), dtype=np.int64)
         self.rewards: list[tuple[str, int | None, int | None, int | None, int | None, Any]] = []
 
-    def element_list(self, kind: str) -> tuple[int, dict[str, int], tuple[str, ...]]:
+    def element_list(self, kind: str) -> tuple[int, dict[str, int], Sequence[Any]]:
         j = self.take()
         if self.kinds[j] == "int":
             n = _int(self.texts[j])
@@ -433,7 +454,7 @@ class _Parser:
                 raise self.fail(j, f"a positive number of {kind}s")
             if n > MAX_ROWS:
                 raise self.fail(j, f"at most {MAX_ROWS} {kind}s (limit MAX_ROWS)")
-            return n, {}, tuple(str(k) for k in range(n))
+            return n, {}, range(n)  # labels "0", "1", ... made only with the model
         if self.kinds[j] != "name":
             raise self.fail(j, f"a number of {kind}s or a list of {kind} names")
         names = {self.texts[j]: 0}
@@ -509,8 +530,11 @@ class _Parser:
 
     def _budget(self, size: int, key: int) -> None:
         if size > MAX_ENTRIES:
-            raise self.fail(key, f"at most {MAX_ENTRIES} stored probabilities (limit "
-                            "MAX_ENTRIES)", f"{size} after this entry")
+            raise self.fail(
+                key,
+                f"at most {MAX_ENTRIES} stored probabilities (limit MAX_ENTRIES)",
+                f"{size} after this entry",
+            )
 
     def transition(self, key: int) -> None:
         S = self.sizes["state"]
@@ -537,15 +561,21 @@ class _Parser:
                 if self.pomdp:
                     row = self.start
                 elif self.start_index is None:
-                    raise self.fail(j, f"{S} probabilities or 'uniform' ('reset' needs a "
-                                    "'start: <state>' line in an MDP file)")
+                    raise self.fail(
+                        j,
+                        f"{S} probabilities or 'uniform' ('reset' needs a "
+                        "'start: <state>' line in an MDP file)",
+                    )
                 else:
                     row = np.zeros(S)
                     row[self.start_index] = 1.0
                 self._budget(self.T.set_rows(rows, "row", row, tag), key)
             elif self.is_kw(j, "identity"):
-                raise self.fail(j, f"{S} probabilities, 'uniform' or 'reset' ('identity' "
-                                "is only valid for a whole matrix: 'T: <action> identity')")
+                raise self.fail(
+                    j,
+                    f"{S} probabilities, 'uniform' or 'reset' ('identity' "
+                    "is only valid for a whole matrix: 'T: <action> identity')",
+                )
             else:
                 row = self.values(S, "this T row", probs=True)
                 self._budget(self.T.set_rows(rows, "row", row, tag), key)
@@ -559,8 +589,11 @@ class _Parser:
             self.take()
             self._budget(self.T.set_rows(rows, "identity", None, tag), key)
         elif self.is_kw(j, "reset"):
-            raise self.fail(j, f"{S}x{S} probabilities, 'uniform' or 'identity' ('reset' "
-                            "is only valid for one row: 'T: <action> : <state> reset')")
+            raise self.fail(
+                j,
+                f"{S}x{S} probabilities, 'uniform' or 'identity' ('reset' "
+                "is only valid for one row: 'T: <action> : <state> reset')",
+            )
         else:
             matrix = self.values(S * S, f"this {S}x{S} T matrix", probs=True).reshape(S, S)
             self._budget(self.T.set_rows(rows, "matrix", matrix, tag), key)
@@ -603,8 +636,9 @@ class _Parser:
         if self.pomdp:
             Z = self.sizes["observation"]
             if not self.at_colon():
-                raise self.fail(self.i, "':' (the 'R: <action> <matrix>' form is only valid "
-                                "in MDP files)")
+                raise self.fail(
+                    self.i, "':' (the 'R: <action> <matrix>' form is only valid in MDP files)"
+                )
             s = self.ref("state")
             if not self.at_colon():
                 matrix = self.values(S * Z, f"this {S}x{Z} R matrix", probs=False)
@@ -629,8 +663,11 @@ class _Parser:
             return
         s2 = self.ref("state")
         if self.kinds[self.i] == ":":
-            raise self.fail(self.i, "a number (an MDP file has no observations: "
-                            "write 'R: <action> : <state> : <next-state> <value>')")
+            raise self.fail(
+                self.i,
+                "a number (an MDP file has no observations: "
+                "write 'R: <action> : <state> : <next-state> <value>')",
+            )
         value = self.values(1, "this R entry", probs=False)[0]
         self.rewards.append(("value", a, s, s2, None, value))
 
@@ -666,12 +703,21 @@ class _Parser:
         model_rows = (rows % S) * A + rows // S
         P = sp.csr_array((vals, (model_rows, cols)), shape=(S * A, S))
         try:
-            mdp = MDP(P, r, cast(float, self.gamma), state_labels=self.labels["state"],
-                      action_labels=self.labels["action"])
+            mdp = MDP(
+                P,
+                r,
+                cast(float, self.gamma),
+                state_labels=self.labels["state"],
+                action_labels=self.labels["action"],
+            )
             if obs is None:
                 return mdp
-            return POMDP(mdp, obs.transpose(1, 0, 2), start=self.start,
-                         observation_labels=self.labels["observation"])
+            return POMDP(
+                mdp,
+                obs.transpose(1, 0, 2),
+                start=self.start,
+                observation_labels=self.labels["observation"],
+            )
         except ValidationError as exc:
             raise ParseError(f"{self.f}: {exc}") from None
 
@@ -701,8 +747,10 @@ def _expected_reward(
             lens = flat.indptr[orow + 1] - starts
             total = int(lens.sum())
             if total > MAX_ENTRIES:
-                raise ParseError(f"{filename}: the rewards need {total} cells (s, a, s', o) with "
-                                 f"T > 0 and O > 0, expected at most {MAX_ENTRIES} (MAX_ENTRIES)")
+                raise ParseError(
+                    f"{filename}: the rewards need {total} cells (s, a, s', o) with "
+                    f"T > 0 and O > 0, expected at most {MAX_ENTRIES} (MAX_ENTRIES)"
+                )
             rep = np.repeat(np.arange(orow.size), lens)
             pos = np.arange(total) - np.repeat(np.cumsum(lens) - lens - starts, lens)
             ca, cs, cn = ca[rep], cs[rep], cn[rep]
@@ -714,18 +762,26 @@ def _expected_reward(
     ptr = np.searchsorted(slab, np.arange(A * S + 1))
     by_next: tuple[np.ndarray, np.ndarray] | None = None
     val = np.zeros(w.size)
-    for kind, a, s, s2, o, value in entries:
-        acts = range(A) if a is None else (a,)
+    seq = np.full(w.size, -1, dtype=np.int64)
+    slabs_of = _SlabValues(A, S)
+    all_actions = np.arange(A, dtype=np.int64)
+    for k, (kind, a, s, s2, o, value) in enumerate(entries):
+        if kind == "value" and s2 is None and o is None:
+            slabs_of.set(k, a, s, value)
+            continue
+        acts = all_actions if a is None else np.array([a], dtype=np.int64)
         n_filter = s2
         if s is not None:
-            idx = np.concatenate([np.arange(ptr[x * S + s], ptr[x * S + s + 1]) for x in acts])
+            slabs = acts * S + s
+            idx = _ranges(ptr[slabs], ptr[slabs + 1])
         elif s2 is not None:
             if by_next is None:
                 key = ca * S + cn
                 perm = np.argsort(key, kind="stable")
                 by_next = perm, np.searchsorted(key[perm], np.arange(A * S + 1))
             perm, ptr2 = by_next
-            idx = np.concatenate([perm[ptr2[x * S + s2] : ptr2[x * S + s2 + 1]] for x in acts])
+            slabs = acts * S + s2
+            idx = perm[_ranges(ptr2[slabs], ptr2[slabs + 1])]
             n_filter = None
         elif a is None:
             idx = np.arange(w.size)
@@ -735,6 +791,7 @@ def _expected_reward(
             idx = idx[cn[idx] == n_filter]
         if o is not None:
             idx = idx[co[idx] == o]
+        seq[idx] = k
         if kind == "value":
             val[idx] = value
         elif kind == "obs":
@@ -745,8 +802,66 @@ def _expected_reward(
             val[idx] = value[cn[idx]]
         else:
             val[idx] = value[cs[idx], cn[idx]]
+    slab_seq, slab_val = slabs_of.resolve()
+    own = seq > slab_seq[slab]
+    val = np.where(own, val, slab_val[slab])
     r = np.bincount(slab, weights=w * val, minlength=A * S)
     return r.reshape(A, S).T.copy()
+
+
+class _SlabValues:
+    """``R`` entries that give one number to whole slabs ``(a, s)`` (``s'`` and ``o`` are ``*``).
+
+    Such an entry costs ``O(1)`` however many actions or states its wildcards cover: it is
+    recorded under its pattern (``a`` and ``s`` given, only ``s``, only ``a``, neither) with its
+    sequence number, and :meth:`resolve` picks the newest pattern per slab in ``O(A * S)``.
+    """
+
+    def __init__(self, A: int, S: int) -> None:
+        self.A, self.S = A, S
+        self.pair: dict[tuple[int, int], tuple[int, float]] = {}
+        self.state_seq = np.full(S, -1, dtype=np.int64)
+        self.state_val = np.zeros(S)
+        self.action_seq = np.full(A, -1, dtype=np.int64)
+        self.action_val = np.zeros(A)
+        self.every: tuple[int, float] = (-1, 0.0)
+
+    def set(self, k: int, a: int | None, s: int | None, value: float) -> None:
+        if a is None and s is None:
+            self.every = (k, value)
+        elif a is None:
+            self.state_seq[s], self.state_val[s] = k, value
+        elif s is None:
+            self.action_seq[a], self.action_val[a] = k, value
+        else:
+            self.pair[(a, s)] = (k, value)
+
+    def resolve(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per slab ``a*S + s``: sequence number and value of its newest entry (-1 and 0: none)."""
+        A, S = self.A, self.S
+        seq = np.full(A * S, self.every[0], dtype=np.int64)
+        val = np.full(A * S, self.every[1])
+        for cand_seq, cand_val in (
+            (np.tile(self.state_seq, A), np.tile(self.state_val, A)),
+            (np.repeat(self.action_seq, S), np.repeat(self.action_val, S)),
+        ):
+            newer = cand_seq > seq
+            seq[newer], val[newer] = cand_seq[newer], cand_val[newer]
+        for (a, s), (k, value) in self.pair.items():
+            if k > seq[a * S + s]:
+                seq[a * S + s], val[a * S + s] = k, value
+        return seq, val
+
+
+def _ranges(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """``concatenate([arange(b, e) for b, e in zip(starts, stops)])`` without a Python loop."""
+    lens = stops - starts
+    total = int(lens.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    offsets = np.repeat(np.cumsum(lens) - lens - starts, lens)
+    out: np.ndarray = np.arange(total, dtype=np.int64) - offsets
+    return out
 
 
 # ------------------------------------------------------------------------------ public API
@@ -813,9 +928,8 @@ def read_model(path: str | os.PathLike[str]) -> MDP | POMDP:
 
 def _names(labels: Sequence[str]) -> tuple[str, list[str]]:
     """The preamble list and the names used in entries: labels if usable, else indices."""
-    usable = (
-        len(set(labels)) == len(labels)
-        and all(_IDENT.match(x) and x not in RESERVED for x in labels)
+    usable = len(set(labels)) == len(labels) and all(
+        _IDENT.match(x) and x not in RESERVED for x in labels
     )
     if usable:
         return " ".join(labels), list(labels)
@@ -826,12 +940,14 @@ def _num(values: Any) -> list[str]:
     return [repr(float(v)) for v in np.asarray(values, dtype=np.float64).reshape(-1).tolist()]
 
 
-def _matrix_lines(prefix: str, data: np.ndarray, indices: np.ndarray, n: int,
-                  names: list[str]) -> list[str]:
+def _matrix_lines(
+    prefix: str, data: np.ndarray, indices: np.ndarray, n: int, names: list[str]
+) -> list[str]:
     """One row as ``prefix : name p`` lines (sparse) or as ``prefix p_0 ... p_{n-1}``."""
     if 4 * indices.size <= n:
-        return [f"{prefix} : {names[j]} {v}" for j, v in zip(indices.tolist(), _num(data),
-                                                                strict=True)]
+        return [
+            f"{prefix} : {names[j]} {v}" for j, v in zip(indices.tolist(), _num(data), strict=True)
+        ]
     row = np.zeros(n)
     row[indices] = data
     return [f"{prefix} " + " ".join(_num(row))]
@@ -857,8 +973,9 @@ def _format(mdp: MDP, pomdp: POMDP | None) -> str:
         for s in range(S):
             k = s * A + a
             lo, hi = P.indptr[k], P.indptr[k + 1]
-            lines += _matrix_lines(f"T: {actions[a]} : {states[s]}", P.data[lo:hi],
-                                   P.indices[lo:hi], S, states)
+            lines += _matrix_lines(
+                f"T: {actions[a]} : {states[s]}", P.data[lo:hi], P.indices[lo:hi], S, states
+            )
     if pomdp is not None:
         lines.append("")
         Z = pomdp.n_observations
