@@ -65,7 +65,7 @@ def test_vi_and_pi_agree_on_lab_worlds(lab_world):
     assert np.max(np.abs(vi.V - pi.V)) <= 1e-8  # the documented guarantee, not just 1e-6
     np.testing.assert_array_equal(vi.policy, pi.policy)
     assert pi.residual <= 1e-8 and vi.residual <= 1e-8
-    assert vi.Q.shape == (m.n_states, 5) and vi.iterations > pi.iterations
+    assert vi.Q.shape == (m.n_states, 5) and vi.error_bound <= 1e-8
 
 
 @settings(max_examples=60, deadline=None)
@@ -141,7 +141,7 @@ def test_solution_summary_and_timings():
 def test_callback_sees_every_sweep():
     seen = []
     sol = mdpkit.value_iteration(
-        worlds.lab("deterministic"), callback=lambda info: seen.append(info.residual)
+        worlds.lab("deterministic"), stopping="supnorm", callback=lambda info: seen.append(info.residual)
     )
     assert len(seen) == sol.iterations and seen[-1] * 19 < 1e-8
     steps = []
@@ -178,9 +178,9 @@ def test_other_parameter_errors():
     m = worlds.lab("deterministic")
     with pytest.raises(MDPKitError, match="method must be 'exact' or 'iterative'"):
         mdpkit.evaluate_policy(m, np.zeros(16, int), "magic")
-    with pytest.raises(MDPKitError, match="tol must be > 0"):
+    with pytest.raises(MDPKitError, match="tol must be a finite number > 0"):
         mdpkit.value_iteration(m, tol=0)
-    with pytest.raises(MDPKitError, match="max_iter must be >= 1"):
+    with pytest.raises(MDPKitError, match="max_iter must be an integer >= 1"):
         mdpkit.value_iteration(m, max_iter=0)
     with pytest.raises(MDPKitError, match=r"V0 must have shape \(16,\)"):
         mdpkit.value_iteration(m, V0=np.zeros(3))

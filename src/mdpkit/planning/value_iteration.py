@@ -1,23 +1,33 @@
-"""Value iteration on Q (eq. 5), assignment 2.2."""
+"""Value iteration (eq. 5, assignment 2.2) and Gauss-Seidel value iteration."""
 
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from mdpkit._result import Progress, notify
-from mdpkit._typing import FloatArray
-from mdpkit.errors import ConvergenceWarning, ValidationError
+from mdpkit._validate import choice
 from mdpkit.model import MDP
-from mdpkit._validate import require_discounted
-from mdpkit.planning.kernels import q_values, row_max
+from mdpkit.planning._loops import (
+    check_finite,
+    common_options,
+    csr,
+    finish,
+    readonly,
+    span_loop,
+    start_values,
+)
+from mdpkit.planning._numba import bellman_sweep_stats, gauss_seidel_sweep
 from mdpkit.planning.result import Solution
+from mdpkit.planning.stopping import bound_corrected, error_bound, macqueen_bounds, supnorm_bound
 
-__all__ = ["value_iteration"]
+__all__ = ["STOPPING_RULES", "gauss_seidel", "value_iteration"]
+
+#: The stopping rules of :func:`value_iteration`.
+STOPPING_RULES = ("span", "supnorm")
 
 
 def value_iteration(
@@ -25,82 +35,198 @@ def value_iteration(
     *,
     tol: float = 1e-8,
     max_iter: int = 1_000_000,
-    V0: FloatArray | None = None,
+    V0: Any = None,
+    stopping: str = "span",
     callback: Callable[[Progress], Any] | None = None,
 ) -> Solution:
     r"""Optimal values and policy by value iteration on Q (eq. 5).
 
-    .. math:: Q^{(k+1)}(x,a) = r(x,a) + \gamma \sum_y P(x,a,y) \max_b Q^{(k)}(y,b)
+    .. math:: V_{k+1}(x) = \max_a r(x,a) + \gamma \sum_y P(x,a,y) V_k(y)
 
-    Stops when :math:`\frac{\gamma}{1-\gamma}\|V_{k+1} - V_k\|_\infty < tol`, which guarantees
-    :math:`\|V_{k+1} - V^*\|_\infty \le tol` (Puterman 1994, Thm 6.3.1) — a bound on the
-    values themselves, not only on the change between iterates. Each sweep is one sparse
-    mat-vec plus a row maximum: cost ``O(nnz(P) + S*A)``, memory ``O(S*A)``.
+    With ``stopping="span"`` (default) it stops when the MacQueen-Porteus bounds
+    :math:`\frac{\gamma}{1-\gamma}[\min d, \max d]` on :math:`V^* - V_{k+1}`, with
+    :math:`d = V_{k+1} - V_k`, are narrower than ``2 * tol``, and returns the midpoint
+    estimate :math:`V_{k+1} + \frac{\gamma}{1-\gamma}\frac{\min d + \max d}{2}` (Puterman
+    1994, §6.6.3). With ``stopping="supnorm"`` it runs the handout's loop: stop when
+    :math:`\frac{\gamma}{1-\gamma}\|d\|_\infty < tol` and return :math:`V_{k+1}` itself
+    (Puterman 1994, Thm 6.3.1). Either way ``error_bound`` certifies
+    :math:`\|V - V^*\|_\infty`. Each sweep is one parallel numba pass over the CSR arrays
+    with the row maximum on the fly: cost ``O(nnz(P) + S*A)``, memory ``O(S)``.
 
     Parameters
     ----------
     mdp : MDP
+        A discounted model (``gamma < 1``).
     tol : float
-        Bound on the sup-norm error of the returned ``V``.
+        Bound on ``max |V - V*|`` of the returned ``V`` (> 0).
     max_iter : int
-        At most this many sweeps; if reached, ``converged=False`` and a
+        At most this many sweeps (>= 1); if reached, ``converged=False`` and one
         :class:`~mdpkit.errors.ConvergenceWarning` is issued.
     V0 : (S,) array, optional
-        Starting values (default 0).
+        Starting values (default 0), finite.
+    stopping : {'span', 'supnorm'}
+        The stopping rule (see above).
     callback : callable, optional
         Called as ``callback(info)`` with a :class:`~mdpkit.Progress` after each sweep
-        (``info.value`` is ``V``, ``info.residual`` the sup-norm change); returning ``True``
+        (``info.value`` is ``V``, ``info.residual`` the sup-norm change
+        :math:`\|d\|_\infty`, ``info.error_bound`` the current bound); returning ``True``
         stops the run.
 
     Returns
     -------
     Solution
-        ``policy`` is greedy in the final ``Q``, ties (within ``2 * tol``, the resolution
-        of ``Q``) broken toward the lowest action index.
+        ``method="value_iteration"``.
+
+    Raises
+    ------
+    ValidationError
+        On a bad argument (naming it), or ``gamma = 1``.
+    SolverError
+        As soon as an iterate is not finite (overflowing rewards).
+
+    References
+    ----------
+    Puterman, M. L. (1994). *Markov Decision Processes*, §6.3 and §6.6.
 
     Examples
     --------
     >>> from mdpkit import worlds
     >>> sol = value_iteration(worlds.lab("deterministic"))
-    >>> int(sol.policy[15]), sol.residual < 1e-8
-    (4, True)
+    >>> int(sol.policy[15]), sol.error_bound <= 1e-8, sol.iterations < 100
+    (4, True, True)
+    >>> value_iteration(worlds.lab("deterministic"), stopping="supnorm").iterations
+    418
     """
-    require_discounted(mdp, "value_iteration")
-    if not tol > 0:
-        raise ValidationError(f"tol must be > 0, got {tol!r}")
-    if max_iter < 1:
-        raise ValidationError(f"max_iter must be >= 1, got {max_iter}")
-    g = mdp.gamma
-    factor = g / (1.0 - g)
-    V = np.zeros(mdp.n_states) if V0 is None else np.array(V0, dtype=np.float64)
-    if V.shape != (mdp.n_states,):
-        raise ValidationError(f"V0 must have shape ({mdp.n_states},), got {V.shape}")
+    method = "value_iteration"
+    m, tol, max_iter = common_options(mdp, tol, max_iter, callback, method)
+    rule = choice(stopping, "stopping", STOPPING_RULES)
+    V = start_values(m, V0)
     start = time.perf_counter()
+    if rule == "span":
+        V, _, bound, k, converged = span_loop(
+            m, V, tol=tol, max_iter=max_iter, method=method, callback=callback, start=start
+        )
+        return finish(
+            m, V, tol=tol, iterations=k, max_iter=max_iter, start=start, converged=converged, method=method,
+            bound=bound, sweeps=k, what="MacQueen bounds",
+        )
+    ip, ix, dt, r = csr(m)
+    g, A = m.gamma, m.n_actions
+    W = np.empty_like(V)
+    pol = np.empty(m.n_states, dtype=np.int64)
     converged = False
+    bound = np.inf
     k = 0
     while k < max_iter:
-        V_new = row_max(q_values(mdp, V))
-        delta = float(np.max(np.abs(V_new - V)))
-        V = V_new
+        dmin, dmax, bad = bellman_sweep_stats(ip, ix, dt, r, g, V, A, W, pol)
         k += 1
-        info = Progress(
-            "value_iteration", k, max_iter, delta, factor * delta, time.perf_counter() - start, V
-        )
+        check_finite(bad, method, k)
+        V, W = W, V
+        delta = max(abs(dmin), abs(dmax))
+        bound = supnorm_bound(dmin, dmax, g)
+        info = Progress(method, k, max_iter, delta, bound, time.perf_counter() - start, readonly(V))
         stop = notify(callback, info)
-        if factor * delta < tol:
+        if bound < tol:
             converged = True
             break
         if stop:
             break
-    Q = q_values(mdp, V)
-    seconds = time.perf_counter() - start
-    if not converged:
-        warnings.warn(
-            f"value_iteration stopped at max_iter={max_iter}; error bound {factor * delta:.3g} "
-            f"> tol={tol:g}",
-            ConvergenceWarning,
-            stacklevel=2,
+    return finish(
+        m, V, tol=tol, iterations=k, max_iter=max_iter, start=start, converged=converged, method=method,
+        bound=bound, sweeps=k, what="sup-norm rule",
+    )
+
+
+def gauss_seidel(
+    mdp: MDP,
+    *,
+    tol: float = 1e-8,
+    max_iter: int = 1_000_000,
+    V0: Any = None,
+    callback: Callable[[Progress], Any] | None = None,
+) -> Solution:
+    r"""Gauss-Seidel value iteration: in-place Bellman sweeps in state order.
+
+    .. math:: V(x) \leftarrow \max_a r(x,a) + \gamma \sum_y P(x,a,y) V(y),
+              \quad x = 0, 1, \dots, S-1
+
+    States later in the sweep already see the new values of earlier ones, which speeds up
+    propagation along the state order (Puterman 1994, §6.3.3). The sweep is sequential
+    (one thread). Once the span of the in-place changes suggests convergence, one Jacobi
+    sweep certifies the result with the MacQueen bounds (:mod:`mdpkit.planning.stopping`)
+    and the bound-corrected values are returned. Cost per sweep ``O(nnz(P) + S*A)``.
+
+    Parameters
+    ----------
+    mdp : MDP
+        A discounted model (``gamma < 1``).
+    tol : float
+        Certified bound on ``max |V - V*|`` (> 0).
+    max_iter : int
+        At most this many sweeps (>= 1).
+    V0 : (S,) array, optional
+        Starting values (default 0).
+    callback : callable, optional
+        ``callback(info)`` with a :class:`~mdpkit.Progress` after each sweep; ``True`` stops.
+
+    Returns
+    -------
+    Solution
+        ``method="gauss_seidel"``; ``iterations`` counts in-place and certifying sweeps.
+
+    Raises
+    ------
+    ValidationError
+        On a bad argument, or ``gamma = 1``.
+    SolverError
+        As soon as an iterate is not finite.
+
+    References
+    ----------
+    Puterman, M. L. (1994). *Markov Decision Processes*, §6.3.3.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> sol = gauss_seidel(worlds.lab("stochastic"))
+    >>> int(sol.policy[15]), sol.error_bound <= 1e-8
+    (4, True)
+    """
+    method = "gauss_seidel"
+    m, tol, max_iter = common_options(mdp, tol, max_iter, callback, method)
+    V = start_values(m, V0)
+    ip, ix, dt, r = csr(m)
+    g, A = m.gamma, m.n_actions
+    pol = np.empty(m.n_states, dtype=np.int64)
+    W = np.empty_like(V)
+    start = time.perf_counter()
+    bound = np.inf
+    k = 0
+    gap, next_check = 1, 0
+    converged = False
+    while k < max_iter:
+        dmin, dmax, bad = gauss_seidel_sweep(ip, ix, dt, r, g, V, A, pol)
+        k += 1
+        check_finite(bad, method, k)
+        guess = error_bound(*macqueen_bounds(dmin, dmax, g))
+        if (guess <= tol and k >= next_check) or k == max_iter:
+            dmin, dmax, bad = bellman_sweep_stats(ip, ix, dt, r, g, V, A, W, pol)
+            k += 1
+            check_finite(bad, method, k)
+            lo, hi = macqueen_bounds(dmin, dmax, g)
+            bound = error_bound(lo, hi)
+            V = bound_corrected(W, lo, hi)
+            if bound <= tol:
+                converged = True
+                break
+            next_check, gap = k + gap, 2 * gap
+        info = Progress(
+            method, k, max_iter, max(abs(dmin), abs(dmax)), bound,
+            time.perf_counter() - start, readonly(V),
         )
-    return Solution.from_values(
-        V, Q, tol=tol, iterations=k, seconds=seconds, converged=converged, method="value_iteration"
+        if notify(callback, info):
+            break
+    return finish(
+        m, V, tol=tol, iterations=k, max_iter=max_iter, start=start, converged=converged, method=method,
+        bound=bound, sweeps=k, what="MacQueen bounds",
     )

@@ -1,0 +1,135 @@
+"""Shared pieces of the sweep-based planners: CSR views, the non-finite check, the span loop."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from mdpkit._result import Progress, notify, warn_not_converged
+from mdpkit._typing import FloatArray, IntArray
+from mdpkit._validate import callback as check_callback
+from mdpkit._validate import finite_array, integer, positive, require_discounted, require_mdp
+from mdpkit.errors import SolverError
+from mdpkit.model import MDP
+from mdpkit.planning._numba import bellman_sweep_stats
+from mdpkit.planning.stopping import bound_corrected, error_bound, macqueen_bounds
+
+__all__ = [
+    "check_finite", "common_options", "csr", "finish", "readonly", "span_loop", "start_values",
+]
+
+
+def csr(mdp: MDP) -> tuple[np.ndarray, np.ndarray, np.ndarray, FloatArray]:
+    """``(indptr, indices, data, r_flat)`` of ``mdp`` for the numba kernels (no copies)."""
+    P = mdp.P
+    return P.indptr, P.indices, P.data, np.ascontiguousarray(mdp.r).reshape(-1)
+
+
+def common_options(
+    mdp: Any, tol: Any, max_iter: Any, callback: Any, method: str
+) -> tuple[MDP, float, int]:
+    """Validate the arguments every discounted planner shares; ``(mdp, tol, max_iter)``."""
+    m = require_mdp(mdp)
+    require_discounted(m, method)
+    check_callback(callback)
+    return m, positive(tol, "tol"), integer(max_iter, "max_iter", minimum=1)
+
+
+def finish(
+    mdp: MDP,
+    V: FloatArray,
+    *,
+    tol: float,
+    iterations: int,
+    max_iter: int,
+    start: float,
+    converged: bool,
+    method: str,
+    bound: float,
+    sweeps: int,
+    what: str,
+) -> Any:
+    """The :class:`Solution` of ``V``, warning once (``warn_not_converged``) if not converged."""
+    from mdpkit.planning.kernels import q_values
+    from mdpkit.planning.result import Solution
+
+    Q = q_values(mdp, V)
+    seconds = time.perf_counter() - start
+    if converged:
+        message = f"{what}: error bound {bound:.3g} <= tol={tol:g}"
+    else:
+        why = f"max_iter={max_iter}" if iterations >= max_iter else "the callback"
+        message = f"stopped by {why}; error bound {bound:.3g} > tol={tol:g}"
+        warn_not_converged(method, message, stacklevel=4)
+    return Solution.from_values(
+        V, Q, tol=tol, iterations=iterations, seconds=seconds, converged=converged,
+        method=method, error_bound=bound, message=message, sweeps=sweeps,
+    )
+
+
+def start_values(mdp: MDP, V0: Any) -> FloatArray:
+    """A fresh float64 ``(S,)`` starting iterate: zeros, or ``V0`` checked finite."""
+    if V0 is None:
+        return np.zeros(mdp.n_states)
+    return finite_array(V0, "V0", (mdp.n_states,))
+
+
+def readonly(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (handed to callbacks)."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
+def check_finite(n_bad: int, method: str, k: int) -> None:
+    """Raise a :class:`SolverError` as soon as an iterate holds a NaN or an infinity."""
+    if n_bad:
+        raise SolverError(
+            f"{method}: the iterate became non-finite at sweep {k} ({int(n_bad)} states); "
+            "check r, V0 and gamma for values that overflow"
+        )
+
+
+def span_loop(
+    mdp: MDP,
+    V: FloatArray,
+    *,
+    tol: float,
+    max_iter: int,
+    method: str,
+    callback: Callable[[Progress], Any] | None,
+    start: float,
+) -> tuple[FloatArray, IntArray, float, int, bool]:
+    """Jacobi Bellman sweeps from ``V`` until the MacQueen bound is ``<= tol``.
+
+    Returns ``(V_corrected, policy, error_bound, sweeps, converged)``; ``V`` is overwritten.
+    """
+    ip, ix, dt, r = csr(mdp)
+    g, A = mdp.gamma, mdp.n_actions
+    W = np.empty_like(V)
+    pol = np.empty(mdp.n_states, dtype=np.int64)
+    bound = np.inf
+    lo = hi = 0.0
+    k = 0
+    converged = False
+    while k < max_iter:
+        dmin, dmax, bad = bellman_sweep_stats(ip, ix, dt, r, g, V, A, W, pol)
+        k += 1
+        check_finite(bad, method, k)
+        V, W = W, V
+        lo, hi = macqueen_bounds(dmin, dmax, g)
+        bound = error_bound(lo, hi)
+        info = Progress(
+            method, k, max_iter, max(abs(dmin), abs(dmax)), bound,
+            time.perf_counter() - start, readonly(V),
+        )
+        stop = notify(callback, info)
+        if bound <= tol:
+            converged = True
+            break
+        if stop:
+            break
+    return bound_corrected(V, lo, hi), pol, bound, k, converged
