@@ -18,10 +18,14 @@ from mdpkit.irl import (
 from mdpkit.learning import EpsilonGreedy, Estimate, q_learning, rtdp, td0, td_lambda
 from mdpkit.model import MDP, POMDP, Grid
 from mdpkit.planning import (
+    AverageRewardSolution,
+    FiniteHorizonSolution,
     Solution,
     evaluate_policy,
+    finite_horizon,
     policy_iteration,
     q_from_v,
+    relative_value_iteration,
     solve,
     value_iteration,
 )
@@ -65,9 +69,12 @@ __all__ = [
     "MDPKitError",
     "ParseError",
     "Solution",
+    "AverageRewardSolution",
+    "FiniteHorizonSolution",
     "SolverError",
     "ValidationError",
     "evaluate_policy",
+    "finite_horizon",
     "lp_irl",
     "lp_irl_result",
     "maxent_irl",
@@ -76,6 +83,7 @@ __all__ = [
     "policy_iteration",
     "q_from_v",
     "q_learning",
+    "relative_value_iteration",
     "rtdp",
     "sample_demonstrations",
     "solve",

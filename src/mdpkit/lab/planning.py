@@ -156,8 +156,8 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         m = ctx.world(name)
         star = ctx.optimal(name)
         deltas: list[float] = []
-        value_iteration(m, callback=collect(deltas, "residual"))
-        sol, seconds = timed(value_iteration, reps, m)
+        value_iteration(m, stopping="supnorm", callback=collect(deltas, "residual"))
+        sol, seconds = timed(value_iteration, reps, m, stopping="supnorm")
         ax.semilogy(np.arange(1, len(deltas) + 1), deltas, lw=1.6, label=name)
         out[name] = {**_vi_numbers(sol, seconds, star), "deltas_every_10": deltas[::10]}
         rows.append((f"`{name}`", str(sol.iterations), f"{seconds * 1e3:.2f}",
@@ -208,7 +208,7 @@ def build_2_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         policy_iteration(m, callback=collect(steps, "policy"))
         changes = [int(np.count_nonzero(a != b)) for a, b in zip(steps, steps[1:], strict=False)]
         pi, pi_s = timed(policy_iteration, reps, m)
-        vi, vi_s = timed(value_iteration, reps, m)
+        vi, vi_s = timed(value_iteration, reps, m, stopping="supnorm")
         same = bool(np.array_equal(vi.policy, pi.policy))
         diff = float(np.max(np.abs(vi.V - pi.V)))
         out[name] = {

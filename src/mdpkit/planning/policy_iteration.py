@@ -1,24 +1,47 @@
-"""Policy iteration with exact evaluation, assignment 2.3."""
+"""Policy iteration (assignment 2.3) and modified policy iteration."""
 
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from mdpkit._result import Progress, notify
-from mdpkit.errors import ConvergenceWarning, ValidationError
+from mdpkit._typing import FloatArray, IntArray
+from mdpkit._validate import as_policy, integer
+from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
-from mdpkit._validate import require_discounted
-from mdpkit.planning.evaluation import solve_linear
-from mdpkit.planning.kernels import greedy, policy_model, q_values
-from mdpkit._validate import as_policy
+from mdpkit.planning._loops import (
+    check_finite,
+    common_options,
+    csr,
+    finish,
+    readonly,
+    span_loop,
+    start_values,
+)
+from mdpkit.planning._numba import bellman_sweep_stats, policy_sweep
+from mdpkit.planning.evaluation import LU_MAX_STATES, evaluate_deterministic
+from mdpkit.planning.kernels import greedy, q_values, row_max
 from mdpkit.planning.result import Solution
+from mdpkit.planning.stopping import bound_corrected, error_bound, macqueen_bounds
 
-__all__ = ["policy_iteration"]
+__all__ = ["modified_policy_iteration", "policy_iteration"]
+
+#: Certifying sweeps allowed after the policy is stable (each one shrinks the bound).
+_POLISH_SWEEPS = 200
+
+
+def _start_policy(mdp: MDP, policy0: Any) -> IntArray:
+    """``policy0`` checked deterministic, or the policy greedy in the immediate reward."""
+    if policy0 is None:
+        return greedy(np.asarray(mdp.r), 0.0)
+    given = as_policy(mdp, policy0, "policy0")
+    if given.ndim != 1:
+        raise ValidationError(f"policy0 must be deterministic, shape (S,) = ({mdp.n_states},)")
+    return given.astype(np.int64)
 
 
 def policy_iteration(
@@ -31,66 +54,194 @@ def policy_iteration(
 ) -> Solution:
     r"""Optimal values and policy by policy iteration (Howard; Puterman 1994, §6.4).
 
-    Repeats: evaluate :math:`v_\pi = (I - \gamma P_\pi)^{-1} r_\pi` exactly (sparse LU), then
-    improve :math:`\pi(x) \leftarrow \arg\max_a Q_{v_\pi}(x, a)`, keeping the current action
-    unless another beats it by more than ``tol`` (this prevents cycling between tied actions).
-    Terminates in finitely many steps; cost per step is one sparse factorisation plus
-    ``O(nnz(P) + S*A)``.
+    Repeats: evaluate :math:`v_\pi = (I - \gamma P_\pi)^{-1} r_\pi`, then improve
+    :math:`\pi(x) \leftarrow \arg\max_a Q_{v_\pi}(x, a)`, keeping the current action unless
+    another beats it by more than ``tol`` (this prevents cycling between tied actions).
+    Evaluation is a sparse LU solve up to ``LU_MAX_STATES`` states (it returns within about
+    a second there) and a Jacobi-preconditioned GMRES solve above, warm-started from the
+    previous values. Once the policy is stable the result is certified from one Bellman
+    sweep: the Bellman-residual bound :math:`\|TV - V\|_\infty / (1-\gamma)` on the exact
+    ``V``, or, if that exceeds ``tol``, the MacQueen bounds of further sweeps.
+    Cost per step: one sparse solve plus ``O(nnz(P) + S*A)``.
 
     Parameters
     ----------
+    mdp : MDP
+        A discounted model (``gamma < 1``).
     policy0 : (S,) int array, optional
         Starting policy (default: greedy in the immediate reward ``r``).
     tol : float
-        Improvement threshold and tie tolerance.
+        Improvement threshold, tie tolerance and bound on ``max |V - V*|`` (> 0).
+    max_iter : int
+        At most this many improvement steps (>= 1).
+    callback : callable, optional
+        ``callback(info)`` with a :class:`~mdpkit.Progress` after each evaluation
+        (``info.value`` is :math:`v_\pi`, ``info.policy`` is :math:`\pi`, ``info.residual``
+        the number of improvable states); ``True`` stops.
 
     Returns
     -------
     Solution
-        ``policy`` is greedy in the final ``Q``, ties within ``2 * tol`` broken toward the
-        lowest action index (the same rule as :func:`value_iteration`).
+        ``method="policy_iteration"``; ``policy`` is greedy in the final ``Q``, ties
+        within ``2 * tol`` broken toward the lowest action index.
+
+    Raises
+    ------
+    ValidationError
+        On a bad argument (naming it), or ``gamma = 1``.
+    SolverError
+        If an evaluation is not finite.
+
+    References
+    ----------
+    Puterman, M. L. (1994). *Markov Decision Processes*, §6.4.
 
     Examples
     --------
     >>> from mdpkit import worlds
     >>> sol = policy_iteration(worlds.lab("stochastic"))
-    >>> int(sol.policy[15]), sol.iterations < 10
-    (4, True)
+    >>> int(sol.policy[15]), sol.iterations < 10, sol.error_bound <= 1e-8
+    (4, True, True)
     """
-    require_discounted(mdp, "policy_iteration")
-    if not tol > 0:
-        raise ValidationError(f"tol must be > 0, got {tol!r}")
-    S = mdp.n_states
-    if policy0 is None:
-        pol = greedy(np.asarray(mdp.r), 0.0)
-    else:
-        given = as_policy(mdp, policy0, "policy0")
-        if given.ndim != 1:
-            raise ValidationError("policy0 must be deterministic, shape (S,)")
-        pol = given.astype(np.int64)
+    method = "policy_iteration"
+    m, tol, max_iter = common_options(mdp, tol, max_iter, callback, method)
+    pol = _start_policy(m, policy0)
+    S = m.n_states
     start = time.perf_counter()
     converged = False
     k = 0
+    sweeps = 0
+    V: FloatArray | None = None
+    Q = np.empty((S, m.n_actions))
     while k < max_iter:
-        P_pi, r_pi = policy_model(mdp, pol)
-        V = solve_linear(P_pi, r_pi, mdp.gamma)
-        Q = q_values(mdp, V)
+        V, n_mv = evaluate_deterministic(m, pol, V0=V, tol=tol)
+        sweeps += n_mv
+        check_finite(int(np.count_nonzero(~np.isfinite(V))), method, k + 1)
+        Q = q_values(m, V)
         k += 1
         current = Q[np.arange(S), pol]
-        better = Q.max(axis=1) > current + tol
+        better = row_max(Q) > current + tol
         info = Progress(
-            "policy_iteration", k, max_iter, float(np.count_nonzero(better)), seconds=
-            time.perf_counter() - start, value=V, policy=pol
+            method, k, max_iter, float(np.count_nonzero(better)),
+            seconds=time.perf_counter() - start, value=readonly(V), policy=readonly(pol),
         )
-        if notify(callback, info) or not better.any():
-            converged = not better.any()
+        stable = not better.any()
+        if notify(callback, info) or stable:
+            converged = stable
             break
         pol = np.where(better, greedy(Q, 0.0), pol)
-    seconds = time.perf_counter() - start
-    if not converged:
-        warnings.warn(
-            f"policy_iteration stopped at max_iter={max_iter}", ConvergenceWarning, stacklevel=2
+    assert V is not None
+    d = row_max(Q) - V
+    bound = float(np.max(np.abs(d))) / (1.0 - m.gamma)
+    if converged and bound > tol:
+        V, _, bound, n, converged = span_loop(
+            m, V.copy(), tol=tol, max_iter=_POLISH_SWEEPS, method=method, callback=None,
+            start=start,
         )
-    return Solution.from_values(
-        V, Q, tol=tol, iterations=k, seconds=seconds, converged=converged, method="policy_iteration"
+        sweeps += n
+    return finish(
+        m, V, tol=tol, iterations=k, max_iter=max_iter, start=start, converged=converged,
+        method=method, bound=bound, sweeps=sweeps, what="stable policy",
+    )
+
+
+def modified_policy_iteration(
+    mdp: MDP,
+    *,
+    n_eval: int = 20,
+    tol: float = 1e-8,
+    max_iter: int = 100_000,
+    V0: Any = None,
+    callback: Callable[[Progress], Any] | None = None,
+) -> Solution:
+    r"""Modified (optimistic) policy iteration (Puterman & Shin 1978; Puterman 1994, §6.5).
+
+    Each step is one Bellman sweep :math:`V \leftarrow T V` (which also gives the greedy
+    policy :math:`\pi` and the MacQueen bounds of :mod:`mdpkit.planning.stopping`),
+    followed by ``n_eval`` evaluation sweeps :math:`V \leftarrow r_\pi + \gamma P_\pi V`.
+    It stops when the bounds of an improvement sweep certify ``tol`` and returns the
+    bound-corrected values. An evaluation sweep reads only the chosen action's row, so it
+    costs ``O(nnz(P) / A)``: about ``A`` times cheaper than a Bellman sweep, which pays
+    where value iteration mixes slowly (large ``gamma``, local structure).
+
+    Parameters
+    ----------
+    mdp : MDP
+        A discounted model (``gamma < 1``).
+    n_eval : int
+        Evaluation sweeps per improvement (>= 0; 0 is value iteration).
+    tol : float
+        Certified bound on ``max |V - V*|`` (> 0).
+    max_iter : int
+        At most this many improvement steps (>= 1).
+    V0 : (S,) array, optional
+        Starting values (default 0).
+    callback : callable, optional
+        ``callback(info)`` with a :class:`~mdpkit.Progress` after each improvement sweep;
+        ``True`` stops.
+
+    Returns
+    -------
+    Solution
+        ``method="modified_policy_iteration"``; ``sweeps`` counts both kinds of sweep.
+
+    Raises
+    ------
+    ValidationError
+        On a bad argument, or ``gamma = 1``.
+    SolverError
+        As soon as an iterate is not finite.
+
+    References
+    ----------
+    Puterman, M. L. and Shin, M. C. (1978). Modified policy iteration algorithms for
+    discounted Markov decision problems. *Management Science* 24(11).
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> sol = modified_policy_iteration(worlds.lab("stochastic"))
+    >>> int(sol.policy[15]), sol.error_bound <= 1e-8
+    (4, True)
+    """
+    method = "modified_policy_iteration"
+    m, tol, max_iter = common_options(mdp, tol, max_iter, callback, method)
+    n_eval = integer(n_eval, "n_eval", minimum=0)
+    V = start_values(m, V0)
+    ip, ix, dt, r = csr(m)
+    g, A = m.gamma, m.n_actions
+    W = np.empty_like(V)
+    pol = np.empty(m.n_states, dtype=np.int64)
+    start = time.perf_counter()
+    converged = False
+    bound = np.inf
+    lo = hi = 0.0
+    k = sweeps = 0
+    while k < max_iter:
+        dmin, dmax, bad = bellman_sweep_stats(ip, ix, dt, r, g, V, A, W, pol)
+        k += 1
+        sweeps += 1
+        check_finite(bad, method, k)
+        V, W = W, V
+        lo, hi = macqueen_bounds(dmin, dmax, g)
+        bound = error_bound(lo, hi)
+        info = Progress(
+            method, k, max_iter, max(abs(dmin), abs(dmax)), bound,
+            time.perf_counter() - start, readonly(V), readonly(pol),
+        )
+        stop = notify(callback, info)
+        if bound <= tol:
+            converged = True
+            break
+        if stop or k >= max_iter:
+            break
+        for _ in range(n_eval):
+            policy_sweep(ip, ix, dt, r, g, V, A, pol, W)
+            V, W = W, V
+        sweeps += n_eval
+        if n_eval:
+            check_finite(int(np.count_nonzero(~np.isfinite(V))), method, k)
+    return finish(
+        m, bound_corrected(V, lo, hi), tol=tol, iterations=k, max_iter=max_iter, start=start,
+        converged=converged, method=method, bound=bound, sweeps=sweeps, what="MacQueen bounds",
     )
