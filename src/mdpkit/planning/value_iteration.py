@@ -203,13 +203,10 @@ def gauss_seidel(
     bound = np.inf
     k = 0
     gap, next_check = 1, 0
+    check = False
     converged = False
     while k < max_iter:
-        dmin, dmax, bad = gauss_seidel_sweep(ip, ix, dt, r, g, V, A, pol)
-        k += 1
-        check_finite(bad, method, k)
-        guess = error_bound(*macqueen_bounds(dmin, dmax, g))
-        if (guess <= tol and k >= next_check) or k == max_iter:
+        if check or k + 1 == max_iter:
             dmin, dmax, bad = bellman_sweep_stats(ip, ix, dt, r, g, V, A, W, pol)
             k += 1
             check_finite(bad, method, k)
@@ -219,7 +216,13 @@ def gauss_seidel(
             if bound <= tol:
                 converged = True
                 break
-            next_check, gap = k + gap, 2 * gap
+            next_check, gap, check = k + gap, 2 * gap, False
+        else:
+            dmin, dmax, bad = gauss_seidel_sweep(ip, ix, dt, r, g, V, A, pol)
+            k += 1
+            check_finite(bad, method, k)
+            guess = error_bound(*macqueen_bounds(dmin, dmax, g))
+            check = guess <= tol and k >= next_check
         info = Progress(
             method, k, max_iter, max(abs(dmin), abs(dmax)), bound,
             time.perf_counter() - start, readonly(V),

@@ -1,4 +1,4 @@
-"""Policy evaluation, value iteration, policy iteration and the dispatcher (src/mdpkit/planning)."""
+"""Policy evaluation, and the behaviour VI and PI share on the lab worlds (planning/evaluation.py)."""
 
 from __future__ import annotations
 
@@ -15,16 +15,6 @@ from mdpkit.planning import bellman_residual, greedy, policy_model, q_values
 from mdpkit.testing import random_mdp
 
 
-def dense_exact(m: MDP, policy) -> np.ndarray:
-    """Independent oracle: dense (I - gamma P_pi)^-1 r_pi with numpy."""
-    P = m.dense_P()
-    S, A = m.n_states, m.n_actions
-    pi = np.eye(A)[policy] if np.ndim(policy) == 1 else np.asarray(policy)
-    P_pi = np.einsum("xa,xay->xy", pi, P)
-    r_pi = (pi * m.r).sum(axis=1)
-    return np.linalg.solve(np.eye(S) - m.gamma * P_pi, r_pi)
-
-
 def test_two_state_chain_by_hand():
     # One action; x0 -> x1 w.p. p, x1 -> x0 w.p. q; reward 1 in x0. Solving the 2x2 system:
     # V0 = (1 - g(1-q)) / ((1 - g(1-p))(1 - g(1-q)) - g^2 p q), V1 = g q V0 / (1 - g(1-q)).
@@ -37,13 +27,13 @@ def test_two_state_chain_by_hand():
         np.testing.assert_allclose(mdpkit.evaluate_policy(m, [0, 0], method), [V0, V1], atol=1e-8)
 
 
-def test_exact_and_iterative_evaluation_agree(lab_world, rng):
+def test_exact_and_iterative_evaluation_agree(lab_world, rng, oracle):
     _, m = lab_world
     arbitrary = rng.integers(0, 5, m.n_states)
     stochastic = rng.dirichlet(np.ones(5), m.n_states)
     for pol in (arbitrary, stochastic, mdpkit.policy_iteration(m).policy):
         exact = mdpkit.evaluate_policy(m, pol)
-        np.testing.assert_allclose(exact, dense_exact(m, pol), atol=1e-10)
+        np.testing.assert_allclose(exact, oracle.exact(m, pol), atol=1e-10)
         it = mdpkit.evaluate_policy(m, pol, "iterative", tol=1e-9)
         assert np.max(np.abs(it - exact)) <= 1e-9
 
@@ -76,23 +66,23 @@ def test_vi_and_pi_agree_on_lab_worlds(lab_world):
     gamma=st.floats(0.0, 0.97),
     seed=st.integers(0, 2**31),
 )
-def test_vi_and_pi_agree_on_random_sparse_mdps(S, A, k, gamma, seed):
+def test_vi_and_pi_agree_on_random_sparse_mdps(S, A, k, gamma, seed, oracle):
     m = random_mdp(S, A, k, seed, gamma=gamma)
     vi = mdpkit.value_iteration(m)
     pi = mdpkit.policy_iteration(m)
     assert np.max(np.abs(vi.V - pi.V)) <= 1e-8
     np.testing.assert_array_equal(vi.policy, pi.policy)
-    np.testing.assert_allclose(pi.V, dense_exact(m, pi.policy), atol=1e-9)
+    np.testing.assert_allclose(pi.V, oracle.exact(m, pi.policy), atol=1e-9)
     # no deterministic policy beats PI's anywhere (optimality by a one-step check)
     assert np.all(q_values(m, pi.V).max(axis=1) <= pi.V + 1e-9)
 
 
 @settings(max_examples=30, deadline=None)
 @given(S=st.integers(1, 20), A=st.integers(1, 4), seed=st.integers(0, 2**31))
-def test_stochastic_policy_evaluation_matches_dense_oracle(S, A, seed):
+def test_stochastic_policy_evaluation_matches_dense_oracle(S, A, seed, oracle):
     m = random_mdp(S, A, 3, seed)
     pol = np.random.default_rng(seed).dirichlet(np.ones(A), S)
-    np.testing.assert_allclose(mdpkit.evaluate_policy(m, pol), dense_exact(m, pol), atol=1e-9)
+    np.testing.assert_allclose(mdpkit.evaluate_policy(m, pol), oracle.exact(m, pol), atol=1e-9)
     P_pi, r_pi = policy_model(m, pol)
     np.testing.assert_allclose(P_pi.sum(axis=1), 1.0)
 
@@ -176,7 +166,7 @@ def test_policy_validation(policy, message):
 
 def test_other_parameter_errors():
     m = worlds.lab("deterministic")
-    with pytest.raises(MDPKitError, match="method must be 'exact' or 'iterative'"):
+    with pytest.raises(MDPKitError, match="method must be one of exact, iterative; got 'magic'"):
         mdpkit.evaluate_policy(m, np.zeros(16, int), "magic")
     with pytest.raises(MDPKitError, match="tol must be a finite number > 0"):
         mdpkit.value_iteration(m, tol=0)

@@ -1,0 +1,78 @@
+"""Policy iteration (LU and Krylov evaluation) and modified PI (planning/policy_iteration.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse.linalg as spla
+
+import mdpkit
+import mdpkit.planning
+from mdpkit import ConvergenceWarning, MDPKitError, worlds
+from mdpkit.planning import evaluation, modified_policy_iteration
+from mdpkit.testing import random_mdp
+
+
+def test_krylov_evaluation_above_the_lu_limit(monkeypatch, oracle):
+    m = random_mdp(120, 3, 4, 7, gamma=0.97)
+    V_star, _ = oracle.optimum(m)
+    lu = mdpkit.policy_iteration(m)
+
+    def no_lu(*args, **kwargs):
+        raise AssertionError("sparse LU called above LU_MAX_STATES")
+
+    monkeypatch.setattr(evaluation, "LU_MAX_STATES", 50)
+    monkeypatch.setattr(spla, "spsolve", no_lu)
+    kr = mdpkit.policy_iteration(m)
+    assert kr.converged and np.max(np.abs(kr.V - V_star)) <= kr.error_bound <= 1e-8
+    np.testing.assert_array_equal(kr.policy, lu.policy)
+    assert kr.sweeps > kr.iterations  # mat-vecs of the Krylov solves
+    pol = kr.policy
+    np.testing.assert_allclose(mdpkit.evaluate_policy(m, pol), oracle.exact(m, pol), atol=1e-8)
+
+
+def test_lu_limit_keeps_factorisations_small():
+    assert evaluation.LU_MAX_STATES <= 5_000
+
+
+def test_policy_iteration_from_a_given_policy_and_max_iter():
+    m = worlds.lab("stochastic")
+    best = mdpkit.policy_iteration(m)
+    warm = mdpkit.policy_iteration(m, policy0=best.policy)
+    assert warm.iterations == 1
+    with pytest.warns(ConvergenceWarning, match="max_iter=1"):
+        cold = mdpkit.policy_iteration(m, max_iter=1)
+    assert not cold.converged
+    with pytest.raises(MDPKitError, match="max_iter must be an integer >= 1, got 0"):
+        mdpkit.policy_iteration(m, max_iter=0)
+    with pytest.raises(MDPKitError, match=r"policy0\[0\] is 7"):
+        mdpkit.policy_iteration(m, policy0=np.full(16, 7))
+
+
+def test_policy_iteration_sees_every_step():
+    steps = []
+    pi = mdpkit.policy_iteration(
+        worlds.lab("stochastic"), callback=lambda info: steps.append(info.policy.copy())
+    )
+    assert len(steps) == pi.iterations
+    assert mdpkit.planning.policy_optimal(pi.Q, steps[-1]).all()  # last iterate: optimal
+
+
+@pytest.mark.parametrize("n_eval", [0, 1, 5, 50])
+def test_modified_pi_for_any_number_of_evaluation_sweeps(n_eval, oracle):
+    m = random_mdp(80, 3, 3, n_eval, gamma=0.98)
+    V_star, _ = oracle.optimum(m)
+    sol = modified_policy_iteration(m, n_eval=n_eval, tol=1e-9)
+    assert sol.converged and np.max(np.abs(sol.V - V_star)) <= sol.error_bound <= 1e-9
+    assert sol.sweeps >= sol.iterations
+
+
+def test_modified_pi_options():
+    m = worlds.lab("stochastic")
+    with pytest.raises(MDPKitError, match="n_eval must be an integer >= 0, got -1"):
+        modified_policy_iteration(m, n_eval=-1)
+    with pytest.warns(ConvergenceWarning):
+        sol = modified_policy_iteration(m, max_iter=2)
+    assert sol.iterations == 2
+    V_star = mdpkit.policy_iteration(m).V
+    assert np.max(np.abs(sol.V - V_star)) <= sol.error_bound
