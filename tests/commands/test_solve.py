@@ -124,3 +124,55 @@ def test_a_model_file_without_a_grid_lists_actions_by_label(capsys, pomdp_data):
     policy_lines = out.split("Policy:\n")[1].splitlines()[:2]
     assert [line.split()[0] for line in policy_lines] == ["tiger-left", "tiger-right"]
     assert all(line.split()[1] in ("listen", "open-left", "open-right") for line in policy_lines)
+
+
+@pytest.mark.parametrize(
+    ("method", "name"),
+    [
+        ("auto", "policy_iteration"),
+        ("vi", "value_iteration"),
+        ("gs", "gauss_seidel"),
+        ("pi", "policy_iteration"),
+        ("mpi", "modified_policy_iteration"),
+        ("lp", "linear_program"),
+        ("modified_policy_iteration", "modified_policy_iteration"),
+    ],
+)
+def test_every_method_is_accepted(capsys, method, name):
+    assert main(["solve", "stochastic", "--method", method, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    exact = mdpkit.policy_iteration(worlds.lab("stochastic"))
+    assert data["method"] == name and data["converged"]
+    np.testing.assert_allclose(data["V"], exact.V, atol=1e-8)
+    assert data["error_bound"] <= 1e-8 and data["policy"] == exact.policy.tolist()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--method", "simplex"], "unknown method 'simplex'; valid: auto, vi, gs, pi, mpi, lp"),
+        (["--tol", "0"], "tol must be a finite number > 0, got 0.0"),
+        (["--tol=-1e-3"], "tol must be a finite number > 0, got -0.001"),
+        (["--max-iter", "0"], "max_iter must be an integer >= 1, got 0"),
+        (["--method", "lp", "--max-iter", "-2"], "max_iter must be an integer >= 1, got -2"),
+    ],
+)
+def test_bad_options_are_one_clear_line(capsys, args, message):
+    assert main(["solve", "stochastic", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+
+
+@pytest.mark.parametrize("method", ["vi", "gs", "pi", "mpi", "lp", "auto"])
+def test_gamma_one_refused_by_every_discounted_method(tmp_path, capsys, method):
+    from mdpkit import io
+
+    io.save(worlds.lab("deterministic").with_gamma(1.0), tmp_path / "undiscounted.npz")
+    assert main(["solve", str(tmp_path / "undiscounted.npz"), "--method", method]) == 2
+    assert "gamma = 1 is not supported" in capsys.readouterr().err
+
+
+def test_text_output_reports_the_certified_bound(capsys):
+    assert main(["solve", "soft_obstacle", "--method", "mpi"]) == 0
+    out = capsys.readouterr().out
+    assert "Running modified policy iteration... Done." in out and "certified max |V - V*|" in out

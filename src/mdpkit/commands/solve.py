@@ -1,4 +1,5 @@
-"""``mdpkit solve WORLD [--method vi|pi] [--goals 10,16] [--json] [--plot FILE]``."""
+"""``mdpkit solve WORLD [--method auto|vi|gs|pi|mpi|lp] [--goals 10,16] [--tol T] [--max-iter N]
+[--json] [--plot FILE]``."""
 
 from __future__ import annotations
 
@@ -7,22 +8,25 @@ import argparse
 from mdpkit.commands._common import add_world_argument, check_plot_path, emit_json, load_world
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
-from mdpkit.planning import solve
+from mdpkit.planning import ALIASES, METHODS, solve
 from mdpkit.plot.text import policy_text, values_text
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "solve",
-        help="solve a lab world or model file (value or policy iteration)",
+        help="solve a lab world or model file (any planner: vi, gs, pi, mpi, lp, auto)",
         description="Solve an MDP, print the handout-style summary and the policy on the grid.",
     )
     add_world_argument(p)
     p.add_argument(
         "--method",
-        choices=("vi", "pi"),
         default="vi",
-        help="value iteration (default) or policy iteration",
+        metavar="METHOD",
+        help=(
+            f"one of auto, {', '.join(METHODS)} (or {', '.join(ALIASES)}); default vi, "
+            "value iteration"
+        ),
     )
     p.add_argument(
         "--goals",
@@ -30,6 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="visit these cells (lab labels, 1-based) in order, then stop (assignment 1.3)",
     )
     p.add_argument("--tol", type=float, default=1e-8, help="bound on max |V - V*| (default 1e-8)")
+    p.add_argument(
+        "--max-iter", type=int, default=None, metavar="N", help="iteration budget of the solver"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--plot", metavar="FILE.png", help="write the policy drawn on the grid")
     p.set_defaults(run=_run)
@@ -66,11 +73,12 @@ def _model(args: argparse.Namespace) -> MDP:
 def _run(args: argparse.Namespace) -> int:
     plot_path = check_plot_path(args.plot)
     mdp = _model(args)
-    sol = solve(mdp, args.method, tol=args.tol)
+    options = {} if args.max_iter is None else {"max_iter": args.max_iter}
+    sol = solve(mdp, args.method, tol=args.tol, **options)
     if plot_path is not None:
         from mdpkit import plot
 
-        title = f"{args.world}: optimal policy ({args.method.upper()})"
+        title = f"{args.world}: optimal policy ({sol.method.replace('_', ' ')})"
         plot.save(plot.policy(mdp, sol.policy, title=title), plot_path)
     if args.json:
         emit_json(
@@ -88,7 +96,9 @@ def _run(args: argparse.Namespace) -> int:
                 "seconds": sol.seconds,
                 "seconds_per_iteration": sol.seconds_per_iteration,
                 "residual": sol.residual,
+                "error_bound": sol.error_bound,
                 "converged": sol.converged,
+                "message": sol.message,
                 "plot": None if plot_path is None else str(plot_path),
             }
         )
@@ -100,7 +110,10 @@ def _run(args: argparse.Namespace) -> int:
         f"gamma = {mdp.gamma:g})"
     )
     print(sol.summary())
-    print(f"Bellman residual: {sol.residual:.3g} (tolerance: max |V - V*| <= {args.tol:g})")
+    print(
+        f"Bellman residual: {sol.residual:.3g}; certified max |V - V*| <= {sol.error_bound:.3g} "
+        f"(tolerance {args.tol:g})"
+    )
     print()
     print("Policy (↑ N  ↓ S  → E  ← W  ○ NoOp):" if mdp.geometry is not None else "Policy:")
     print(policy_text(mdp, sol.policy))
