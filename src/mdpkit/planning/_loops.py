@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import time
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any, TypeVar
 
+import numba
 import numpy as np
 
 from mdpkit._result import Progress, notify, warn_not_converged
@@ -18,8 +21,42 @@ from mdpkit.planning._numba import bellman_sweep_stats
 from mdpkit.planning.stopping import bound_corrected, error_bound, macqueen_bounds
 
 __all__ = [
-    "check_finite", "common_options", "csr", "finish", "readonly", "span_loop", "start_values",
+    "PARALLEL_MIN_STATES",
+    "check_finite",
+    "kernel_threads",
+    "threaded", "common_options", "csr", "finish", "readonly", "span_loop", "start_values",
 ]
+
+
+#: Below this many states the kernels run on one thread: waking the pool costs more than the
+#: sweep (a 1,000-state sweep takes about 50 microseconds).
+PARALLEL_MIN_STATES = 20_000
+
+
+@contextmanager
+def kernel_threads(n_states: int) -> Iterator[None]:
+    """Run the enclosed numba kernels on one thread for small models, on all threads above."""
+    saved = numba.get_num_threads()
+    numba.set_num_threads(1 if n_states < PARALLEL_MIN_STATES else numba.config.NUMBA_NUM_THREADS)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(saved)
+
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def threaded(fn: F) -> F:
+    """Decorate a planner ``fn(mdp, ...)`` to run its kernels under :func:`kernel_threads`."""
+
+    @functools.wraps(fn)
+    def wrapper(mdp: Any, *args: Any, **kwargs: Any) -> Any:
+        n = mdp.n_states if isinstance(mdp, MDP) else 0
+        with kernel_threads(n):
+            return fn(mdp, *args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
 
 
 def csr(mdp: MDP) -> tuple[np.ndarray, np.ndarray, np.ndarray, FloatArray]:

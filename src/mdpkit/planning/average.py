@@ -12,13 +12,14 @@ from mdpkit._result import Progress, notify, warn_not_converged
 from mdpkit._validate import callback as check_callback
 from mdpkit._validate import integer, positive, real, require_mdp
 from mdpkit.model import MDP
-from mdpkit.planning._loops import check_finite, csr, readonly, start_values
+from mdpkit.planning._loops import check_finite, csr, readonly, start_values, threaded
 from mdpkit.planning._numba import bellman_sweep_stats
 from mdpkit.planning.result import AverageRewardSolution
 
 __all__ = ["relative_value_iteration"]
 
 
+@threaded
 def relative_value_iteration(
     mdp: MDP,
     *,

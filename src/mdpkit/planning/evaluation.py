@@ -10,7 +10,14 @@ import scipy.sparse.linalg as spla
 
 from mdpkit._result import warn_not_converged
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import choice, finite_array, integer, positive, require_discounted, require_mdp
+from mdpkit._validate import (
+    choice,
+    finite_array,
+    integer,
+    positive,
+    require_discounted,
+    require_mdp,
+)
 from mdpkit.errors import SolverError
 from mdpkit.model import MDP
 from mdpkit.planning._loops import start_values

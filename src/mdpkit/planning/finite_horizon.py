@@ -9,13 +9,14 @@ import numpy as np
 
 from mdpkit._validate import finite_array, integer, require_mdp
 from mdpkit.model import MDP
-from mdpkit.planning._loops import check_finite, csr
+from mdpkit.planning._loops import check_finite, csr, threaded
 from mdpkit.planning._numba import bellman_sweep
 from mdpkit.planning.result import FiniteHorizonSolution
 
 __all__ = ["finite_horizon"]
 
 
+@threaded
 def finite_horizon(mdp: MDP, horizon: int, terminal: Any = None) -> FiniteHorizonSolution:
     r"""Optimal time-dependent values and policy over ``horizon`` steps by backward induction.
 

@@ -11,7 +11,7 @@ from scipy.optimize import linprog
 
 from mdpkit.errors import SolverError
 from mdpkit.model import MDP
-from mdpkit.planning._loops import common_options, finish, span_loop
+from mdpkit.planning._loops import common_options, finish, span_loop, threaded
 from mdpkit.planning.result import Solution
 
 __all__ = ["linear_program"]
@@ -20,6 +20,7 @@ __all__ = ["linear_program"]
 _POLISH_SWEEPS = 1_000
 
 
+@threaded
 def linear_program(mdp: MDP, *, tol: float = 1e-8, max_iter: int = _POLISH_SWEEPS) -> Solution:
     r"""Optimal values by the primal linear program (Puterman 1994, §6.9), solved by HiGHS.
 

@@ -21,6 +21,7 @@ from mdpkit.planning._loops import (
     readonly,
     span_loop,
     start_values,
+    threaded,
 )
 from mdpkit.planning._numba import bellman_sweep_stats, policy_sweep
 from mdpkit.planning.evaluation import LU_MAX_STATES, evaluate_deterministic
@@ -44,6 +45,7 @@ def _start_policy(mdp: MDP, policy0: Any) -> IntArray:
     return given.astype(np.int64)
 
 
+@threaded
 def policy_iteration(
     mdp: MDP,
     *,
@@ -145,6 +147,7 @@ def policy_iteration(
     )
 
 
+@threaded
 def modified_policy_iteration(
     mdp: MDP,
     *,

@@ -19,6 +19,7 @@ from mdpkit.planning._loops import (
     readonly,
     span_loop,
     start_values,
+    threaded,
 )
 from mdpkit.planning._numba import bellman_sweep_stats, gauss_seidel_sweep
 from mdpkit.planning.result import Solution
@@ -30,6 +31,7 @@ __all__ = ["STOPPING_RULES", "gauss_seidel", "value_iteration"]
 STOPPING_RULES = ("span", "supnorm")
 
 
+@threaded
 def value_iteration(
     mdp: MDP,
     *,
@@ -137,6 +139,7 @@ def value_iteration(
     )
 
 
+@threaded
 def gauss_seidel(
     mdp: MDP,
     *,
