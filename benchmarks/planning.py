@@ -177,7 +177,9 @@ def mdpkit_runs(m: MDP, V_star: np.ndarray, budget: float) -> dict[str, dict[str
     return out
 
 
-def mdpsolver_runs(m: MDP, V_star: np.ndarray, budget: float) -> dict[str, dict[str, Any]]:
+def mdpsolver_runs(
+    m: MDP, V_star: np.ndarray, budget: float, parallel: bool
+) -> dict[str, dict[str, Any]]:
     try:
         import mdpsolver
     except ImportError:
@@ -198,7 +200,8 @@ def mdpsolver_runs(m: MDP, V_star: np.ndarray, budget: float) -> dict[str, dict[
                 mdl.mdp(discount=m.gamma, rewards=np.asarray(m.r).tolist(),
                         tranMatProbs=probs, tranMatColumns=cols)
                 del probs, cols
-                mdl.solve(algorithm=alg, update=upd, tolerance=tol, verbose=False)
+                mdl.solve(algorithm=alg, update=upd, tolerance=tol, verbose=False,
+                          parallel=parallel and upd == "standard")
                 return np.array(mdl.getValueVector()), 0
 
             res = measure(run, V_star)
@@ -279,7 +282,9 @@ def warm_up() -> float:
     return time.perf_counter() - t
 
 
-def bench(family: str, size: int, peers: bool, budget: float, repeats: int) -> dict[str, Any]:
+def bench(
+    family: str, size: int, peers: bool, budget: float, repeats: int, parallel: bool
+) -> dict[str, Any]:
     t = time.perf_counter()
     m = build(family, size)
     built = time.perf_counter() - t
@@ -288,7 +293,7 @@ def bench(family: str, size: int, peers: bool, budget: float, repeats: int) -> d
         V_star = mdpkit.solve(m, "mpi", tol=1e-10, max_iter=10**6).V
     runs = mdpkit_runs(m, V_star, budget)
     if peers:
-        runs.update(mdpsolver_runs(m, V_star, budget))
+        runs.update(mdpsolver_runs(m, V_star, budget, parallel))
         runs.update(toolbox_runs(m, V_star, budget))
         runs.update(scipy_vi(m, V_star))
     return {
@@ -332,11 +337,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--budget", type=float, default=120.0, help="seconds per run before it stops")
     p.add_argument("--repeats", type=int, default=5, help="repeats of the kernel timings")
     p.add_argument("--out", default="planning-bench.json", help="JSON output file")
+    p.add_argument("--serial-peers", action="store_true",
+                   help="run mdpsolver on one thread (its thread pool spins on a loaded machine)")
     args = p.parse_args(argv)
     sizes = args.sizes or ([1000, 10000] if args.quick else [1000, 10000, 100000])
     with open("/proc/loadavg") as f:
         load = f.read().split()[:3]
-    meta = {"python": sys.version.split()[0], "machine": platform.machine(),
+    meta = {"serial_peers": args.serial_peers, "python": sys.version.split()[0], "machine": platform.machine(),
             "cpus": os.cpu_count(), "numba_threads": numba.config.NUMBA_NUM_THREADS,
             "loadavg_start": load, "mdpkit": mdpkit.__version__}
     print(f"load average {' '.join(load)}; {os.cpu_count()} CPUs; "
@@ -346,7 +353,8 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     for size in sizes:
         for family in args.family:
-            entry = bench(family, size, not args.no_peers, args.budget, args.repeats)
+            entry = bench(family, size, not args.no_peers, args.budget, args.repeats,
+                          not args.serial_peers)
             print(table(entry), flush=True)
             results.append(entry)
             with open(args.out, "w") as f:

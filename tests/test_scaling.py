@@ -91,7 +91,7 @@ def test_medians():
         ({"method": "auto"}, r"unknown method 'auto'; valid: vi, value_iteration, pi"),
         ({"rng": None}, r"rng must be a numpy\.random\.Generator or an int seed"),
         ({"rng": -1}, r"rng seed must be >= 0, got -1"),
-        ({"tol": 0.0}, r"tol must be > 0, got 0\.0"),
+        ({"tol": 0.0}, r"tol must be a finite number > 0, got 0\.0"),
     ],
 )
 def test_bad_arguments(kwargs, match):
