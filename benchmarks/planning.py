@@ -40,6 +40,7 @@ from typing import Any
 
 import numba
 import numpy as np
+import scipy.sparse as sp
 
 import mdpkit
 from mdpkit import MDP, worlds
@@ -140,8 +141,7 @@ def kernel_figures(m: MDP, repeats: int) -> dict[str, float]:
     for threads in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
         numba.set_num_threads(threads)
         bellman_sweep_stats(ip, ix, dt, r, m.gamma, V, A, W, pol)
-        t = median_time(lambda: bellman_sweep_stats(ip, ix, dt, r, m.gamma, V, A, W, pol),
-                        repeats)
+        t = median_time(lambda: bellman_sweep_stats(ip, ix, dt, r, m.gamma, V, A, W, pol), repeats)
         fig[f"sweep_{threads}t_s"] = t
         fig[f"sweep_{threads}t_multiple"] = t / kernel
     numba.set_num_threads(saved)
@@ -159,7 +159,7 @@ def mdpkit_runs(m: MDP, V_star: np.ndarray, budget: float) -> dict[str, dict[str
         start = time.perf_counter()
         options: dict[str, Any] = {"tol": TARGET}
         if key != "lp":
-            options["callback"] = lambda info: time.perf_counter() - start > budget
+            options["callback"] = lambda info, t0=start: time.perf_counter() - t0 > budget
 
         def run(key: str = key, options: dict[str, Any] = options) -> tuple[np.ndarray, int]:
             with warnings.catch_warnings():
@@ -187,21 +187,39 @@ def mdpsolver_runs(
     S, A = m.n_states, m.n_actions
     ip, ix, dt, r = csr(m)
     out: dict[str, dict[str, Any]] = {}
-    for name, alg, upd in (("vi", "vi", "standard"), ("gs", "vi", "gs"),
-                           ("mpi", "mpi", "standard"), ("pi", "pi", "standard")):
+    for name, alg, upd in (
+        ("vi", "vi", "standard"),
+        ("gs", "vi", "gs"),
+        ("mpi", "mpi", "standard"),
+        ("pi", "pi", "standard"),
+    ):
         best: dict[str, Any] | None = None
         for tol in PEER_TOLS:
+
             def run(tol: float = tol, alg: str = alg, upd: str = upd) -> tuple[np.ndarray, int]:
-                probs = [[dt[ip[x * A + a]:ip[x * A + a + 1]].tolist() for a in range(A)]
-                         for x in range(S)]
-                cols = [[ix[ip[x * A + a]:ip[x * A + a + 1]].tolist() for a in range(A)]
-                        for x in range(S)]
+                probs = [
+                    [dt[ip[x * A + a] : ip[x * A + a + 1]].tolist() for a in range(A)]
+                    for x in range(S)
+                ]
+                cols = [
+                    [ix[ip[x * A + a] : ip[x * A + a + 1]].tolist() for a in range(A)]
+                    for x in range(S)
+                ]
                 mdl = mdpsolver.model()
-                mdl.mdp(discount=m.gamma, rewards=np.asarray(m.r).tolist(),
-                        tranMatProbs=probs, tranMatColumns=cols)
+                mdl.mdp(
+                    discount=m.gamma,
+                    rewards=np.asarray(m.r).tolist(),
+                    tranMatProbs=probs,
+                    tranMatColumns=cols,
+                )
                 del probs, cols
-                mdl.solve(algorithm=alg, update=upd, tolerance=tol, verbose=False,
-                          parallel=parallel and upd == "standard")
+                mdl.solve(
+                    algorithm=alg,
+                    update=upd,
+                    tolerance=tol,
+                    verbose=False,
+                    parallel=parallel and upd == "standard",
+                )
                 return np.array(mdl.getValueVector()), 0
 
             res = measure(run, V_star)
@@ -230,8 +248,9 @@ def toolbox_runs(m: MDP, V_star: np.ndarray, budget: float) -> dict[str, dict[st
             continue
         best: dict[str, Any] | None = None
         for tol in PEER_TOLS if name == "vi" else (None,):
+
             def run(tol: float | None = tol, name: str = name) -> tuple[np.ndarray, int]:
-                P = [m.P[a::A].tocsr() for a in range(A)]
+                P = [sp.csr_matrix(m.P[a::A]) for a in range(A)]
                 R = np.asarray(m.r)
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
@@ -242,13 +261,18 @@ def toolbox_runs(m: MDP, V_star: np.ndarray, budget: float) -> dict[str, dict[st
                     solver.run()
                 return np.asarray(solver.V, dtype=np.float64), int(solver.iter)
 
-            res = measure(run, V_star)
+            try:
+                res = measure(run, V_star)
+            except Exception as exc:  # a peer's failure is reported, not fatal
+                res = {"skipped": f"failed: {type(exc).__name__}: {exc}"}
+                best = res
+                break
             res["tolerance"] = tol
             best = res
             if res["error"] <= TARGET or res["seconds"] > budget:
                 break
         assert best is not None
-        if best["error"] > TARGET:
+        if best.get("error", 0.0) > TARGET:
             best["note"] = "did not reach 1e-6 of V* (its stop certifies the policy, not V)"
         out[f"pymdptoolbox {name}"] = best
     return out
@@ -297,9 +321,15 @@ def bench(
         runs.update(toolbox_runs(m, V_star, budget))
         runs.update(scipy_vi(m, V_star))
     return {
-        "family": family, "n_states": m.n_states, "n_actions": m.n_actions, "nnz": m.nnz,
-        "gamma": m.gamma, "build_seconds": built, "auto_choice": auto_method(m),
-        "kernel": kernel_figures(m, repeats), "runs": runs,
+        "family": family,
+        "n_states": m.n_states,
+        "n_actions": m.n_actions,
+        "nnz": m.nnz,
+        "gamma": m.gamma,
+        "build_seconds": built,
+        "auto_choice": auto_method(m),
+        "kernel": kernel_figures(m, repeats),
+        "runs": runs,
     }
 
 
@@ -310,9 +340,12 @@ def table(entry: dict[str, Any]) -> str:
         f"\n{entry['family']}: S = {entry['n_states']:,}, A = {entry['n_actions']}, "
         f"nnz(P) = {entry['nnz']:,}, gamma = {entry['gamma']:g}, auto -> {entry['auto_choice']}",
         f"  unavoidable kernel (1 thread): {k['kernel_s'] * 1e3:.2f} ms; mdpkit Bellman sweep "
-        + ", ".join(f"{t} thread{'s' if t > 1 else ''}: {k[f'sweep_{t}t_s'] * 1e3:.2f} ms "
-                    f"({k[f'sweep_{t}t_multiple']:.2f}x kernel)"
-                    for t in (1, 2) if f"sweep_{t}t_s" in k),
+        + ", ".join(
+            f"{t} thread{'s' if t > 1 else ''}: {k[f'sweep_{t}t_s'] * 1e3:.2f} ms "
+            f"({k[f'sweep_{t}t_multiple']:.2f}x kernel)"
+            for t in (1, 2)
+            if f"sweep_{t}t_s" in k
+        ),
         f"  {'run':24s} {'seconds':>9s} {'sweeps':>7s} {'peak MB':>8s} {'max|V-V*|':>10s} "
         f"{'x auto':>7s}",
     ]
@@ -337,24 +370,36 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--budget", type=float, default=120.0, help="seconds per run before it stops")
     p.add_argument("--repeats", type=int, default=5, help="repeats of the kernel timings")
     p.add_argument("--out", default="planning-bench.json", help="JSON output file")
-    p.add_argument("--serial-peers", action="store_true",
-                   help="run mdpsolver on one thread (its thread pool spins on a loaded machine)")
+    p.add_argument(
+        "--serial-peers",
+        action="store_true",
+        help="run mdpsolver on one thread (its thread pool spins on a loaded machine)",
+    )
     args = p.parse_args(argv)
     sizes = args.sizes or ([1000, 10000] if args.quick else [1000, 10000, 100000])
     with open("/proc/loadavg") as f:
         load = f.read().split()[:3]
-    meta = {"serial_peers": args.serial_peers, "python": sys.version.split()[0], "machine": platform.machine(),
-            "cpus": os.cpu_count(), "numba_threads": numba.config.NUMBA_NUM_THREADS,
-            "loadavg_start": load, "mdpkit": mdpkit.__version__}
-    print(f"load average {' '.join(load)}; {os.cpu_count()} CPUs; "
-          f"numba threads {numba.config.NUMBA_NUM_THREADS}")
+    meta = {
+        "serial_peers": args.serial_peers,
+        "python": sys.version.split()[0],
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "numba_threads": numba.config.NUMBA_NUM_THREADS,
+        "loadavg_start": load,
+        "mdpkit": mdpkit.__version__,
+    }
+    print(
+        f"load average {' '.join(load)}; {os.cpu_count()} CPUs; "
+        f"numba threads {numba.config.NUMBA_NUM_THREADS}"
+    )
     meta["warm_up_seconds"] = warm_up()
     print(f"kernels loaded in {meta['warm_up_seconds']:.2f} s (not timed below)")
     results = []
     for size in sizes:
         for family in args.family:
-            entry = bench(family, size, not args.no_peers, args.budget, args.repeats,
-                          not args.serial_peers)
+            entry = bench(
+                family, size, not args.no_peers, args.budget, args.repeats, not args.serial_peers
+            )
             print(table(entry), flush=True)
             results.append(entry)
             with open(args.out, "w") as f:

@@ -131,11 +131,15 @@ def test_solution_summary_and_timings():
 def test_callback_sees_every_sweep():
     seen = []
     sol = mdpkit.value_iteration(
-        worlds.lab("deterministic"), stopping="supnorm", callback=lambda info: seen.append(info.residual)
+        worlds.lab("deterministic"),
+        stopping="supnorm",
+        callback=lambda info: seen.append(info.residual),
     )
     assert len(seen) == sol.iterations and seen[-1] * 19 < 1e-8
     steps = []
-    pi = mdpkit.policy_iteration(worlds.lab("stochastic"), callback=lambda info: steps.append(info.iteration))
+    pi = mdpkit.policy_iteration(
+        worlds.lab("stochastic"), callback=lambda info: steps.append(info.iteration)
+    )
     assert steps == list(range(1, pi.iterations + 1))
 
 

@@ -53,7 +53,9 @@ def test_lowest_maximising_action_and_non_finite_count():
 
 def test_remapped_columns_read_a_longer_V():
     # a shard with 2 local states whose columns index a 5-entry V (local + ghost values)
-    rows = np.array([[0.5, 0, 0, 0.5, 0], [0, 0, 0, 0, 1.0], [0, 1.0, 0, 0, 0], [0, 0, 0.5, 0, 0.5]])
+    rows = np.array(
+        [[0.5, 0, 0, 0.5, 0], [0, 0, 0, 0, 1.0], [0, 1.0, 0, 0, 0], [0, 0, 0.5, 0, 0.5]]
+    )
     P = sp.csr_array(rows)
     r = np.array([0.0, 1.0, 2.0, 0.0])
     V = np.array([1.0, 2.0, 3.0, 4.0, 5.0])

@@ -1,5 +1,8 @@
-"""``mdpkit solve WORLD [--method auto|vi|gs|pi|mpi|lp] [--goals 10,16] [--tol T] [--max-iter N]
-[--json] [--plot FILE]``."""
+"""``mdpkit solve WORLD [--method M] [--goals 10,16] [--tol T] [--max-iter N] [--json]``.
+
+``M`` is ``auto`` or any planner of :data:`mdpkit.planning.METHODS`; ``--plot FILE`` draws
+the policy.
+"""
 
 from __future__ import annotations
 
@@ -13,6 +16,7 @@ from mdpkit.plot.text import policy_text, values_text
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``solve`` subcommand to ``sub``."""
     p = sub.add_parser(
         "solve",
         help="solve a lab world or model file (any planner: vi, gs, pi, mpi, lp, auto)",

@@ -1,5 +1,8 @@
-"""Planning on the sparse model: evaluation, VI, Gauss-Seidel, PI, MPI, LP, average reward,
-finite horizon, and the ``solve`` dispatcher with its public method table."""
+"""Planning on the sparse model.
+
+Evaluation, VI, Gauss-Seidel, PI, MPI, LP, average reward, finite horizon, and the
+``solve`` dispatcher with its public method table.
+"""
 
 from __future__ import annotations
 

@@ -6,7 +6,7 @@ import functools
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numba
 import numpy as np
@@ -20,11 +20,20 @@ from mdpkit.model import MDP
 from mdpkit.planning._numba import bellman_sweep_stats
 from mdpkit.planning.stopping import bound_corrected, error_bound, macqueen_bounds
 
+if TYPE_CHECKING:
+    from mdpkit.planning.result import Solution
+
 __all__ = [
     "PARALLEL_MIN_STATES",
     "check_finite",
     "kernel_threads",
-    "threaded", "common_options", "csr", "finish", "readonly", "span_loop", "start_values",
+    "threaded",
+    "common_options",
+    "csr",
+    "finish",
+    "readonly",
+    "span_loop",
+    "start_values",
 ]
 
 
@@ -37,7 +46,7 @@ PARALLEL_MIN_STATES = 20_000
 def kernel_threads(n_states: int) -> Iterator[None]:
     """Run the enclosed numba kernels on one thread for small models, on all threads above."""
     saved = numba.get_num_threads()
-    numba.set_num_threads(1 if n_states < PARALLEL_MIN_STATES else numba.config.NUMBA_NUM_THREADS)
+    numba.set_num_threads(1 if n_states < PARALLEL_MIN_STATES else numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
     try:
         yield
     finally:
@@ -88,8 +97,8 @@ def finish(
     bound: float,
     sweeps: int,
     what: str,
-) -> Any:
-    """The :class:`Solution` of ``V``, warning once (``warn_not_converged``) if not converged."""
+) -> Solution:
+    """Build the :class:`Solution` of ``V``, warning once (``warn_not_converged``) if not converged."""
     from mdpkit.planning.kernels import q_values
     from mdpkit.planning.result import Solution
 
@@ -102,20 +111,28 @@ def finish(
         message = f"stopped by {why}; error bound {bound:.3g} > tol={tol:g}"
         warn_not_converged(method, message, stacklevel=4)
     return Solution.from_values(
-        V, Q, tol=tol, iterations=iterations, seconds=seconds, converged=converged,
-        method=method, error_bound=bound, message=message, sweeps=sweeps,
+        V,
+        Q,
+        tol=tol,
+        iterations=iterations,
+        seconds=seconds,
+        converged=converged,
+        method=method,
+        error_bound=bound,
+        message=message,
+        sweeps=sweeps,
     )
 
 
 def start_values(mdp: MDP, V0: Any) -> FloatArray:
-    """A fresh float64 ``(S,)`` starting iterate: zeros, or ``V0`` checked finite."""
+    """Return a fresh float64 ``(S,)`` starting iterate: zeros, or ``V0`` checked finite."""
     if V0 is None:
         return np.zeros(mdp.n_states)
     return finite_array(V0, "V0", (mdp.n_states,))
 
 
 def readonly(a: np.ndarray) -> np.ndarray:
-    """A read-only view of ``a`` (handed to callbacks)."""
+    """Return a read-only view of ``a`` (handed to callbacks)."""
     v = a.view()
     v.flags.writeable = False
     return v
@@ -160,8 +177,13 @@ def span_loop(
         lo, hi = macqueen_bounds(dmin, dmax, g)
         bound = error_bound(lo, hi)
         info = Progress(
-            method, k, max_iter, max(abs(dmin), abs(dmax)), bound,
-            time.perf_counter() - start, readonly(V),
+            method,
+            k,
+            max_iter,
+            max(abs(dmin), abs(dmax)),
+            bound,
+            time.perf_counter() - start,
+            readonly(V),
         )
         stop = notify(callback, info)
         if bound <= tol:

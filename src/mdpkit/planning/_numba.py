@@ -25,7 +25,7 @@ _CHUNKS = 256
 
 
 @njit(cache=True, parallel=True)
-def bellman_sweep(indptr, indices, data, r_flat, gamma, V, n_actions, V_out, pol_out):  # type: ignore[no-untyped-def]
+def bellman_sweep(indptr, indices, data, r_flat, gamma, V, n_actions, V_out, pol_out):  # type: ignore[no-untyped-def]  # noqa: E501
     """``V_out[i] = max_a r[i*A+a] + gamma * sum_k data[k] V[indices[k]]``; lowest argmax."""
     S = V_out.shape[0]
     for i in prange(S):
@@ -46,7 +46,7 @@ def bellman_sweep(indptr, indices, data, r_flat, gamma, V, n_actions, V_out, pol
 
 
 @njit(cache=True, parallel=True)
-def policy_sweep(indptr, indices, data, r_flat, gamma, V, n_actions, pol, V_out):  # type: ignore[no-untyped-def]
+def policy_sweep(indptr, indices, data, r_flat, gamma, V, n_actions, pol, V_out):  # type: ignore[no-untyped-def]  # noqa: E501
     """``V_out[i] = r[i*A+pol[i]] + gamma * sum_k data[k] V[indices[k]]`` over row ``i*A+pol[i]``."""
     S = V_out.shape[0]
     for i in prange(S):
@@ -58,7 +58,7 @@ def policy_sweep(indptr, indices, data, r_flat, gamma, V, n_actions, pol, V_out)
 
 
 @njit(cache=True, parallel=True)
-def bellman_sweep_stats(indptr, indices, data, r_flat, gamma, V, n_actions, V_out, pol_out):  # type: ignore[no-untyped-def]
+def bellman_sweep_stats(indptr, indices, data, r_flat, gamma, V, n_actions, V_out, pol_out):  # type: ignore[no-untyped-def]  # noqa: E501
     """:func:`bellman_sweep` fused with ``(min, max)`` of ``V_out - V[:S]`` and a non-finite count.
 
     Returns ``(dmin, dmax, n_bad)``; ``n_bad`` counts states whose new value is not finite.
@@ -103,7 +103,7 @@ def bellman_sweep_stats(indptr, indices, data, r_flat, gamma, V, n_actions, V_ou
 
 
 @njit(cache=True, parallel=True)
-def policy_sweep_stats(indptr, indices, data, r_flat, gamma, V, n_actions, pol, V_out):  # type: ignore[no-untyped-def]
+def policy_sweep_stats(indptr, indices, data, r_flat, gamma, V, n_actions, pol, V_out):  # type: ignore[no-untyped-def]  # noqa: E501
     """:func:`policy_sweep` fused with ``(min, max)`` of ``V_out - V[:S]`` and a non-finite count."""
     S = V_out.shape[0]
     n_chunks = min(_CHUNKS, S)
@@ -137,7 +137,7 @@ def policy_sweep_stats(indptr, indices, data, r_flat, gamma, V, n_actions, pol, 
 
 
 @njit(cache=True)
-def gauss_seidel_sweep(indptr, indices, data, r_flat, gamma, V, n_actions, pol_out):  # type: ignore[no-untyped-def]
+def gauss_seidel_sweep(indptr, indices, data, r_flat, gamma, V, n_actions, pol_out):  # type: ignore[no-untyped-def]  # noqa: E501
     """In-place Bellman sweep in state order (Gauss-Seidel); returns ``(dmin, dmax, n_bad)``."""
     S = pol_out.shape[0]
     cl = np.inf
@@ -169,8 +169,8 @@ def gauss_seidel_sweep(indptr, indices, data, r_flat, gamma, V, n_actions, pol_o
 
 
 @njit(cache=True)
-def row_sums(indptr, indices, data, V, out):  # type: ignore[no-untyped-def]
-    """The unavoidable kernel, one thread: ``out[j] = sum_k data[k] V[indices[k]]`` per CSR row."""
+def row_sums(indptr, indices, data, V, out):  # type: ignore[no-untyped-def]  # noqa: E501
+    """Compute the unavoidable kernel on one thread: ``out[j] = sum_k data[k] V[indices[k]]`` per CSR row."""
     for j in range(out.shape[0]):
         acc = 0.0
         for k in range(indptr[j], indptr[j + 1]):

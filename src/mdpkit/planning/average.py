@@ -112,8 +112,14 @@ def relative_value_iteration(
         lo, hi = float(d.min()) / tau, float(d.max()) / tau
         np.subtract(w, w[ref], out=h)
         info = Progress(
-            method, k, max_iter, hi - lo, 0.5 * (hi - lo), time.perf_counter() - start,
-            readonly(h), readonly(pol),
+            method,
+            k,
+            max_iter,
+            hi - lo,
+            0.5 * (hi - lo),
+            time.perf_counter() - start,
+            readonly(h),
+            readonly(pol),
         )
         stop = notify(callback, info)
         if 0.5 * (hi - lo) <= tol:
@@ -129,7 +135,14 @@ def relative_value_iteration(
         message = f"stopped by {why}; gain bounds [{lo:.6g}, {hi:.6g}] wider than 2*tol"
         warn_not_converged(method, message)
     return AverageRewardSolution(
-        gain=0.5 * (lo + hi), gain_bounds=(lo, hi), V=h, policy=pol, error_bound=bound,
-        iterations=k, seconds=time.perf_counter() - start, converged=converged,
-        method=method, message=message,
+        gain=0.5 * (lo + hi),
+        gain_bounds=(lo, hi),
+        V=h,
+        policy=pol,
+        error_bound=bound,
+        iterations=k,
+        seconds=time.perf_counter() - start,
+        converged=converged,
+        method=method,
+        message=message,
     )

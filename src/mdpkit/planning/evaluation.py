@@ -71,8 +71,16 @@ def solve_krylov(
 
     x0 = None if V0 is None else np.asarray(V0, dtype=np.float64)
     v, _info = spla.gmres(
-        M, r_pi, x0=x0, rtol=1e-14, atol=atol, restart=_RESTART, maxiter=max(50, S // _RESTART),
-        M=precond, callback=step, callback_type="pr_norm",
+        M,
+        r_pi,
+        x0=x0,
+        rtol=1e-14,
+        atol=atol,
+        restart=_RESTART,
+        maxiter=max(50, S // _RESTART),
+        M=precond,
+        callback=step,
+        callback_type="pr_norm",
     )
     return np.asarray(v, dtype=np.float64), count[0]
 
@@ -163,14 +171,12 @@ def evaluate_policy(
             )
         if factor * delta < tol:
             return V
-    warn_not_converged(
-        "evaluate_policy", f"stopped at max_iter={max_iter} with change {delta:.3g}"
-    )
+    warn_not_converged("evaluate_policy", f"stopped at max_iter={max_iter} with change {delta:.3g}")
     return V
 
 
 def q_from_v(mdp: MDP, V: Any) -> FloatArray:
-    r"""Action values :math:`Q(x, a) = r(x, a) + \gamma \sum_y P(x, a, y) V(y)` (eq. 4).
+    r"""Return the action values :math:`Q(x, a) = r(x, a) + \gamma \sum_y P(x, a, y) V(y)` (eq. 4).
 
     Parameters
     ----------
@@ -197,5 +203,3 @@ def q_from_v(mdp: MDP, V: Any) -> FloatArray:
     """
     m = require_mdp(mdp)
     return q_values(m, finite_array(V, "V", (m.n_states,)))
-
-

@@ -69,6 +69,4 @@ def finite_horizon(mdp: MDP, horizon: int, terminal: Any = None) -> FiniteHorizo
     for t in range(T - 1, -1, -1):
         bellman_sweep(ip, ix, dt, r, m.gamma, V[t + 1], m.n_actions, V[t], pol[t])
         check_finite(int(np.count_nonzero(~np.isfinite(V[t]))), "finite_horizon", T - t)
-    return FiniteHorizonSolution(
-        V=V, policy=pol, iterations=T, seconds=time.perf_counter() - start
-    )
+    return FiniteHorizonSolution(V=V, policy=pol, iterations=T, seconds=time.perf_counter() - start)

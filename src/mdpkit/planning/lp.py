@@ -74,16 +74,33 @@ def linear_program(mdp: MDP, *, tol: float = 1e-8, max_iter: int = _POLISH_SWEEP
     )
     A_ub = sp.csr_array(m.gamma * m.P - E)
     res: Any = linprog(
-        np.ones(S), A_ub=A_ub, b_ub=-np.asarray(m.r).reshape(-1), bounds=(None, None),
+        np.ones(S),
+        A_ub=A_ub,
+        b_ub=-np.asarray(m.r).reshape(-1),
+        bounds=(None, None),
         method="highs",
     )
     if res.status != 0 or res.x is None:
         raise SolverError(f"{method}: HiGHS did not find the optimum: {res.message}")
     V, _, bound, k, converged = span_loop(
-        m, np.array(res.x, dtype=np.float64), tol=tol, max_iter=max_iter, method=method,
-        callback=None, start=start,
+        m,
+        np.array(res.x, dtype=np.float64),
+        tol=tol,
+        max_iter=max_iter,
+        method=method,
+        callback=None,
+        start=start,
     )
     return finish(
-        m, V, tol=tol, iterations=1 + k, max_iter=1 + max_iter, start=start,
-        converged=converged, method=method, bound=bound, sweeps=k, what="HiGHS, then MacQueen bounds",
+        m,
+        V,
+        tol=tol,
+        iterations=1 + k,
+        max_iter=1 + max_iter,
+        start=start,
+        converged=converged,
+        method=method,
+        bound=bound,
+        sweeps=k,
+        what="HiGHS, then MacQueen bounds",
     )

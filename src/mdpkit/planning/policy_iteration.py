@@ -24,7 +24,7 @@ from mdpkit.planning._loops import (
     threaded,
 )
 from mdpkit.planning._numba import bellman_sweep_stats, policy_sweep
-from mdpkit.planning.evaluation import LU_MAX_STATES, evaluate_deterministic
+from mdpkit.planning.evaluation import evaluate_deterministic
 from mdpkit.planning.kernels import greedy, q_values, row_max
 from mdpkit.planning.result import Solution
 from mdpkit.planning.stopping import bound_corrected, error_bound, macqueen_bounds
@@ -124,8 +124,13 @@ def policy_iteration(
         current = Q[np.arange(S), pol]
         better = row_max(Q) > current + tol
         info = Progress(
-            method, k, max_iter, float(np.count_nonzero(better)),
-            seconds=time.perf_counter() - start, value=readonly(V), policy=readonly(pol),
+            method,
+            k,
+            max_iter,
+            float(np.count_nonzero(better)),
+            seconds=time.perf_counter() - start,
+            value=readonly(V),
+            policy=readonly(pol),
         )
         stable = not better.any()
         if notify(callback, info) or stable:
@@ -137,13 +142,27 @@ def policy_iteration(
     bound = float(np.max(np.abs(d))) / (1.0 - m.gamma)
     if converged and bound > tol:
         V, _, bound, n, converged = span_loop(
-            m, V.copy(), tol=tol, max_iter=_POLISH_SWEEPS, method=method, callback=None,
+            m,
+            V.copy(),
+            tol=tol,
+            max_iter=_POLISH_SWEEPS,
+            method=method,
+            callback=None,
             start=start,
         )
         sweeps += n
     return finish(
-        m, V, tol=tol, iterations=k, max_iter=max_iter, start=start, converged=converged,
-        method=method, bound=bound, sweeps=sweeps, what="stable policy",
+        m,
+        V,
+        tol=tol,
+        iterations=k,
+        max_iter=max_iter,
+        start=start,
+        converged=converged,
+        method=method,
+        bound=bound,
+        sweeps=sweeps,
+        what="stable policy",
     )
 
 
@@ -157,7 +176,7 @@ def modified_policy_iteration(
     V0: Any = None,
     callback: Callable[[Progress], Any] | None = None,
 ) -> Solution:
-    r"""Modified (optimistic) policy iteration (Puterman & Shin 1978; Puterman 1994, §6.5).
+    r"""Solve by modified (optimistic) policy iteration (Puterman & Shin 1978; §6.5).
 
     Each step is one Bellman sweep :math:`V \leftarrow T V` (which also gives the greedy
     policy :math:`\pi` and the MacQueen bounds of :mod:`mdpkit.planning.stopping`),
@@ -229,8 +248,14 @@ def modified_policy_iteration(
         lo, hi = macqueen_bounds(dmin, dmax, g)
         bound = error_bound(lo, hi)
         info = Progress(
-            method, k, max_iter, max(abs(dmin), abs(dmax)), bound,
-            time.perf_counter() - start, readonly(V), readonly(pol),
+            method,
+            k,
+            max_iter,
+            max(abs(dmin), abs(dmax)),
+            bound,
+            time.perf_counter() - start,
+            readonly(V),
+            readonly(pol),
         )
         stop = notify(callback, info)
         if bound <= tol:
@@ -245,6 +270,15 @@ def modified_policy_iteration(
         if n_eval:
             check_finite(int(np.count_nonzero(~np.isfinite(V))), method, k)
     return finish(
-        m, bound_corrected(V, lo, hi), tol=tol, iterations=k, max_iter=max_iter, start=start,
-        converged=converged, method=method, bound=bound, sweeps=sweeps, what="MacQueen bounds",
+        m,
+        bound_corrected(V, lo, hi),
+        tol=tol,
+        iterations=k,
+        max_iter=max_iter,
+        start=start,
+        converged=converged,
+        method=method,
+        bound=bound,
+        sweeps=sweeps,
+        what="MacQueen bounds",
     )

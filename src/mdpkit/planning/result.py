@@ -1,5 +1,6 @@
 """The result types of the planners: :class:`Solution` (discounted), and the average-reward
-and finite-horizon results."""
+and finite-horizon results.
+"""
 
 from __future__ import annotations
 
@@ -62,6 +63,7 @@ class Solution:
     sweeps: int = 0
 
     def __post_init__(self) -> None:
+        """Make the arrays read-only."""
         freeze(self)
 
     @classmethod
@@ -104,7 +106,7 @@ class Solution:
         return self.seconds / max(self.iterations, 1)
 
     def summary(self) -> str:
-        """The handout's report: total running time, iterations, average iteration time."""
+        """Return the handout's report: total running time, iterations, average iteration time."""
         name = self.method.replace("_", " ")
         return (
             f"Running {name}... Done.\n"
@@ -147,6 +149,7 @@ class AverageRewardSolution:
     message: str = ""
 
     def __post_init__(self) -> None:
+        """Make the arrays read-only."""
         freeze(self)
 
 
@@ -176,4 +179,5 @@ class FiniteHorizonSolution:
     message: str = "exact backward induction"
 
     def __post_init__(self) -> None:
+        """Make the arrays read-only."""
         freeze(self)

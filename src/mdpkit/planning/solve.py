@@ -35,13 +35,13 @@ ALIASES: dict[str, str] = {
 
 
 def method_options(key: str) -> tuple[str, ...]:
-    """The keyword options the solver ``METHODS[key]`` accepts, from its signature."""
+    """Return the keyword options the solver ``METHODS[key]`` accepts, from its signature."""
     params = inspect.signature(METHODS[key]).parameters.values()
     return tuple(p.name for p in params if p.kind is inspect.Parameter.KEYWORD_ONLY)
 
 
 def auto_method(mdp: MDP) -> str:
-    """The rule of ``method='auto'``: a short name of :data:`METHODS` for ``mdp``.
+    """Apply the rule of ``method='auto'``: a short name of :data:`METHODS` for ``mdp``.
 
     Up to ``LU_MAX_STATES`` states, policy iteration (a sparse LU per step returns in well
     under a second there, and it needs few steps); above, modified policy iteration with the

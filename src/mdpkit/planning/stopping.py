@@ -53,7 +53,7 @@ def macqueen_bounds(dmin: float, dmax: float, gamma: float) -> tuple[float, floa
 
 
 def bound_corrected(V_new: FloatArray, lo: float, hi: float) -> FloatArray:
-    """The midpoint estimate ``V_new + (lo + hi) / 2`` (a new ``(S,)`` array).
+    """Return the midpoint estimate ``V_new + (lo + hi) / 2`` (a new ``(S,)`` array).
 
     Examples
     --------

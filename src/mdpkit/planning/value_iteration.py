@@ -109,8 +109,17 @@ def value_iteration(
             m, V, tol=tol, max_iter=max_iter, method=method, callback=callback, start=start
         )
         return finish(
-            m, V, tol=tol, iterations=k, max_iter=max_iter, start=start, converged=converged, method=method,
-            bound=bound, sweeps=k, what="MacQueen bounds",
+            m,
+            V,
+            tol=tol,
+            iterations=k,
+            max_iter=max_iter,
+            start=start,
+            converged=converged,
+            method=method,
+            bound=bound,
+            sweeps=k,
+            what="MacQueen bounds",
         )
     ip, ix, dt, r = csr(m)
     g, A = m.gamma, m.n_actions
@@ -134,8 +143,17 @@ def value_iteration(
         if stop:
             break
     return finish(
-        m, V, tol=tol, iterations=k, max_iter=max_iter, start=start, converged=converged, method=method,
-        bound=bound, sweeps=k, what="sup-norm rule",
+        m,
+        V,
+        tol=tol,
+        iterations=k,
+        max_iter=max_iter,
+        start=start,
+        converged=converged,
+        method=method,
+        bound=bound,
+        sweeps=k,
+        what="sup-norm rule",
     )
 
 
@@ -227,12 +245,26 @@ def gauss_seidel(
             guess = error_bound(*macqueen_bounds(dmin, dmax, g))
             check = guess <= tol and k >= next_check
         info = Progress(
-            method, k, max_iter, max(abs(dmin), abs(dmax)), bound,
-            time.perf_counter() - start, readonly(V),
+            method,
+            k,
+            max_iter,
+            max(abs(dmin), abs(dmax)),
+            bound,
+            time.perf_counter() - start,
+            readonly(V),
         )
         if notify(callback, info):
             break
     return finish(
-        m, V, tol=tol, iterations=k, max_iter=max_iter, start=start, converged=converged, method=method,
-        bound=bound, sweeps=k, what="MacQueen bounds",
+        m,
+        V,
+        tol=tol,
+        iterations=k,
+        max_iter=max_iter,
+        start=start,
+        converged=converged,
+        method=method,
+        bound=bound,
+        sweeps=k,
+        what="MacQueen bounds",
     )
