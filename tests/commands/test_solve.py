@@ -129,7 +129,7 @@ def test_a_model_file_without_a_grid_lists_actions_by_label(capsys, pomdp_data):
 @pytest.mark.parametrize(
     ("method", "name"),
     [
-        ("auto", "policy_iteration"),
+        ("auto", "modified_policy_iteration"),
         ("vi", "value_iteration"),
         ("gs", "gauss_seidel"),
         ("pi", "policy_iteration"),

@@ -59,7 +59,9 @@ def test_lp_equals_pi_on_random_models():
 
 def test_auto_rule_is_recorded_and_documented():
     small = worlds.lab("stochastic")
-    assert mdpkit.solve(small).method == "policy_iteration" and auto_method(small) == "pi"
+    assert mdpkit.solve(small).method == "modified_policy_iteration"
+    assert auto_method(small) == "mpi" and auto_method(small.with_gamma(0.9995)) == "pi"
+    assert mdpkit.solve(small.with_gamma(0.9995)).method == "policy_iteration"
     big = random_mdp(3000, 3, 3, 0)
     assert auto_method(big) == "mpi"
     sol = mdpkit.solve(big, tol=1e-6)

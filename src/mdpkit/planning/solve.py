@@ -43,13 +43,17 @@ def method_options(key: str) -> tuple[str, ...]:
 def auto_method(mdp: MDP) -> str:
     """Apply the rule of ``method='auto'``: a short name of :data:`METHODS` for ``mdp``.
 
-    Up to ``LU_MAX_STATES`` states, policy iteration (a sparse LU per step returns in well
-    under a second there, and it needs few steps); above, modified policy iteration with the
-    MacQueen stopping rule, which matches value iteration on fast-mixing models and beats it
-    several times where value iteration mixes slowly (large ``gamma``, local structure),
-    at ``O(nnz(P))`` per step and no factorisation.
+    Modified policy iteration with the MacQueen stopping rule, except for small models
+    (up to ``LU_MAX_STATES`` states) with ``gamma >= 0.999``, where sweeps contract too
+    slowly and a sparse LU per policy-iteration step (well under a second there) is
+    cheaper. Measured (``benchmarks/planning.py``): on fast-mixing models MPI costs about
+    what value iteration does, and where value iteration mixes slowly (``gamma = 0.99``,
+    grids) its evaluation sweeps, each ``nnz(P) / A``, do most of the work; policy
+    iteration with LU is 100 times slower already at 1,000 states.
     """
-    return "pi" if mdp.n_states <= LU_MAX_STATES else "mpi"
+    if mdp.n_states <= LU_MAX_STATES and mdp.gamma >= 0.999:
+        return "pi"
+    return "mpi"
 
 
 def solve(mdp: MDP, method: str = "auto", **options: Any) -> Solution:
@@ -84,7 +88,7 @@ def solve(mdp: MDP, method: str = "auto", **options: Any) -> Solution:
     >>> sol.method, sol.error_bound <= 1e-9
     ('modified_policy_iteration', True)
     >>> solve(worlds.lab("stochastic")).method
-    'policy_iteration'
+    'modified_policy_iteration'
     """
     m = require_mdp(mdp)
     if not isinstance(method, str):
