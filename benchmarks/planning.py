@@ -153,8 +153,8 @@ def mdpkit_runs(m: MDP, V_star: np.ndarray, budget: float) -> dict[str, dict[str
     out: dict[str, dict[str, Any]] = {}
     keys = ["auto", *METHODS]
     for key in keys:
-        if key == "lp" and m.n_states * m.n_actions > 60_000:
-            out[key] = {"skipped": "LP above 60,000 state-action pairs"}
+        if key == "lp" and m.n_states * m.n_actions > 10_000:
+            out[key] = {"skipped": "LP above 10,000 state-action pairs"}
             continue
         start = time.perf_counter()
         options: dict[str, Any] = {"tol": TARGET}

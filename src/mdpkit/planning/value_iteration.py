@@ -27,6 +27,9 @@ from mdpkit.planning.stopping import bound_corrected, error_bound, macqueen_boun
 
 __all__ = ["STOPPING_RULES", "gauss_seidel", "value_iteration"]
 
+#: Gauss-Seidel certifies with a Jacobi sweep at least this often (about 6% extra work).
+_CHECK_EVERY = 16
+
 #: The stopping rules of :func:`value_iteration`.
 STOPPING_RULES = ("span", "supnorm")
 
@@ -174,7 +177,7 @@ def gauss_seidel(
     States later in the sweep already see the new values of earlier ones, which speeds up
     propagation along the state order (Puterman 1994, §6.3.3). The sweep is sequential
     (one thread). Once the span of the in-place changes suggests convergence, one Jacobi
-    sweep certifies the result with the MacQueen bounds (:mod:`mdpkit.planning.stopping`)
+    sweep (and one every 16 sweeps in any case) certifies the result with the MacQueen bounds (:mod:`mdpkit.planning.stopping`)
     and the bound-corrected values are returned. Cost per sweep ``O(nnz(P) + S*A)``.
 
     Parameters
@@ -243,7 +246,7 @@ def gauss_seidel(
             k += 1
             check_finite(bad, method, k)
             guess = error_bound(*macqueen_bounds(dmin, dmax, g))
-            check = guess <= tol and k >= next_check
+            check = (guess <= tol and k >= next_check) or k % _CHECK_EVERY == 0
         info = Progress(
             method,
             k,
