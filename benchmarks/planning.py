@@ -268,8 +268,9 @@ def toolbox_runs(m: MDP, V_star: np.ndarray, budget: float) -> dict[str, dict[st
                 best = res
                 break
             res["tolerance"] = tol
+            stalled = best is not None and res["error"] > 0.1 * best.get("error", np.inf)
             best = res
-            if res["error"] <= TARGET or res["seconds"] > budget:
+            if res["error"] <= TARGET or res["seconds"] > budget or stalled:
                 break
         assert best is not None
         if best.get("error", 0.0) > TARGET:
