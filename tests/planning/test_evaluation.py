@@ -145,7 +145,7 @@ def test_callback_sees_every_sweep():
 
 def test_solve_dispatcher():
     m = worlds.lab("soft_obstacle")
-    assert mdpkit.solve(m).method == "policy_iteration"
+    assert mdpkit.solve(m).method == "modified_policy_iteration"
     assert mdpkit.solve(m, "vi").method == "value_iteration"
     assert mdpkit.solve(m, "policy_iteration", tol=1e-10).method == "policy_iteration"
     with pytest.raises(MDPKitError, match="unknown method 'simplex'"):
