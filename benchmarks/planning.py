@@ -241,7 +241,7 @@ def toolbox_runs(m: MDP, V_star: np.ndarray, budget: float) -> dict[str, dict[st
         return {"pymdptoolbox": {"skipped": "not installed (pip install pymdptoolbox)"}}
     S, A = m.n_states, m.n_actions
     out: dict[str, dict[str, Any]] = {}
-    limit = {"vi": 2_000_000, "pi": 5_000}  # its PI evaluates with a dense S x S solve
+    limit = {"vi": 50_000, "pi": 5_000}  # above, over 2 minutes; its PI solves densely
     for name in ("vi", "pi"):
         if S > limit[name]:
             out[f"pymdptoolbox {name}"] = {"skipped": f"above {limit[name]:,} states"}
