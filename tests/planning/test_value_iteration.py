@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import mdpkit
-from mdpkit import ConvergenceWarning, MDP, MDPKitError, worlds
+from mdpkit import MDP, ConvergenceWarning, MDPKitError, worlds
 from mdpkit.errors import SolverError
 from mdpkit.planning import gauss_seidel, q_values, row_max
 from mdpkit.testing import random_mdp
