@@ -1,4 +1,4 @@
-"""Policy evaluation, and the behaviour VI and PI share on the lab worlds (planning/evaluation.py)."""
+"""Policy evaluation, and what VI and PI share on the lab worlds (planning/evaluation.py)."""
 
 from __future__ import annotations
 
