@@ -77,7 +77,7 @@ def policy_figure(
 
 
 def _vi(m: MDP) -> Callable[[], Solution]:
-    return lambda: value_iteration(m)
+    return lambda: value_iteration(m, stopping="supnorm")
 
 
 def _pi(m: MDP) -> Callable[[], Solution]:
@@ -286,7 +286,7 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         m = ctx.world(name)
         star = ctx.optimal(name)
         deltas: list[float] = []
-        value_iteration(m, callback=collect(deltas, "residual"))
+        value_iteration(m, stopping="supnorm", callback=collect(deltas, "residual"))
         curves.append(deltas)
         sol, seconds = sols[(name, "vi")], secs[(name, "vi")]
         ax.semilogy(
