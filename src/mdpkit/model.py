@@ -20,7 +20,7 @@ from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import as_generator
 from mdpkit.errors import ValidationError
 
-__all__ = ["MDP", "POMDP", "ROW_SUM_TOL", "Grid"]
+__all__ = ["MDP", "POMDP", "ROW_SUM_TOL", "Grid", "canonical_block"]
 
 #: Absolute tolerance on every row sum of ``P`` (and of ``O``): ``|sum - 1| <= ROW_SUM_TOL``.
 ROW_SUM_TOL = 1e-9
@@ -97,15 +97,50 @@ def _canonical_P(P: Any) -> tuple[sp.csr_array, int, int]:
     return csr, S, A
 
 
-def _check_rows(csr: sp.csr_array, S: int, A: int, name: str = "P") -> None:
+def _check_rows(csr: sp.csr_array, S: int, A: int, name: str = "P", start: int = 0) -> None:
     sums = np.asarray(csr.sum(axis=1), dtype=np.float64).reshape(-1)
     bad = np.abs(sums - 1.0) > ROW_SUM_TOL
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
         raise ValidationError(
-            f"{name}[{k // A}, {k % A}, :] sums to {sums[k]:.10g}, expected 1 "
+            f"{name}[{start + k // A}, {k % A}, :] sums to {sums[k]:.10g}, expected 1 "
             f"(tolerance {ROW_SUM_TOL:g})"
         )
+
+
+def canonical_block(
+    P: Any, r: Any, start: int, n_states: int, n_actions: int
+) -> tuple[sp.csr_array, FloatArray]:
+    """Validate the rows of states ``start .. start+n-1`` of a model too big for one process.
+
+    ``P`` is a sparse ``(n*A, S)`` block of the ``(S*A, S)`` matrix (global columns) and ``r``
+    its ``(n, A)`` rewards; the same invariants as :class:`MDP` are checked, with messages
+    naming global state indices. Returns the canonical float64 CSR (duplicates summed,
+    indices sorted, zeros dropped) and a read-only ``r``.
+    """
+    A = n_actions
+    if not sp.issparse(P) or P.ndim != 2 or P.shape[1] != n_states or P.shape[0] % A:
+        shape = getattr(P, "shape", None)
+        raise ValidationError(
+            f"P block must be a sparse (n*A, S) matrix with S = {n_states}, A = {A}, "
+            f"got {type(P).__name__} of shape {shape}"
+        )
+    n = P.shape[0] // A
+    csr = sp.csr_array(P, dtype=np.float64, copy=True)
+    csr.sum_duplicates()
+    csr.sort_indices()
+
+    def locate(k: int) -> str:
+        row = int(np.searchsorted(csr.indptr, k, side="right") - 1)
+        return f"[{start + row // A}, {row % A}, {int(csr.indices[k])}]"
+
+    _check_finite_nonneg(csr.data, "P", locate)
+    csr.eliminate_zeros()
+    _check_rows(csr, n_states, A, start=start)
+    reward = _canonical_r(r, n, A)
+    for arr in (csr.data, csr.indices, csr.indptr):
+        _readonly(arr)
+    return csr, _readonly(reward)
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,8 @@
 ``read_pomdp`` / ``write_pomdp`` and ``read_mdp`` / ``write_mdp`` read and write the
 text format of pomdp-solve (see :mod:`mdpkit.io.cassandra` for the rules and choices);
 ``save`` / ``load`` keep a model exactly, grid geometry included (:mod:`mdpkit.io.npz`);
-``from_gymnasium`` imports a Gymnasium toy-text environment (:mod:`mdpkit.io.gym`).
+``save_sharded`` / ``load_sharded`` split a model into per-block files for MPI
+(:mod:`mdpkit.io.shard`); ``from_gymnasium`` imports a Gymnasium toy-text environment (:mod:`mdpkit.io.gym`).
 """
 
 from __future__ import annotations
@@ -21,18 +22,21 @@ from mdpkit.io.cassandra import (
 )
 from mdpkit.io.gym import from_gymnasium
 from mdpkit.io.npz import load, save
+from mdpkit.io.shard import load_sharded, save_sharded
 
 __all__ = [
     "format_mdp",
     "format_pomdp",
     "from_gymnasium",
     "load",
+    "load_sharded",
     "parse_mdp",
     "parse_pomdp",
     "read_mdp",
     "read_model",
     "read_pomdp",
     "save",
+    "save_sharded",
     "write_mdp",
     "write_pomdp",
 ]

@@ -12,10 +12,11 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.sparse as sp
 
+from mdpkit._typing import FloatArray, IntArray
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, Grid
 
-__all__ = ["grid", "ACTIONS", "MOVES"]
+__all__ = ["grid", "ACTIONS", "MOVES", "check_noise", "transition_entries"]
 
 ACTIONS: tuple[str, ...] = ("N", "S", "E", "W", "NoOp")
 #: (row, column) displacement of each action.
@@ -39,6 +40,62 @@ def _parse_layout(layout: Sequence[str] | str) -> tuple[str, ...]:
     if all(c == "#" for row in rows for c in row):
         raise ValidationError("layout has no free cell")
     return rows
+
+
+def check_noise(success: float, fail: float, slip: float) -> None:
+    """Raise unless ``success, fail, slip`` are probabilities summing to 1 (tolerance 1e-9)."""
+    for name, v in (("success", success), ("fail", fail), ("slip", slip)):
+        if not np.isfinite(v) or v < 0:
+            raise ValidationError(f"{name} is {v!r}, expected a probability >= 0")
+    total = success + fail + slip
+    if abs(total - 1.0) > 1e-9:
+        raise ValidationError(f"success + fail + slip = {total:.10g}, expected 1 (tolerance 1e-09)")
+
+
+def transition_entries(
+    index: IntArray, cells: IntArray, success: float, fail: float, slip: float
+) -> tuple[IntArray, IntArray, FloatArray]:
+    """The noise model of :func:`grid` as COO entries ``(row, column, probability)``.
+
+    ``index`` maps map cells to state numbers (``-1`` for an obstacle); it may be a window of
+    the map holding every column next to ``cells``, so that a cell outside the window is
+    outside the map. ``cells`` are the ``(n, 2)`` window coordinates of the states whose rows
+    are wanted; row ``i*A + a`` of the result is action ``a`` in ``cells[i]``, columns are the
+    state numbers from ``index``. Cost ``O(n)``, vectorised.
+    """
+    n_rows, n_cols = index.shape
+    n, A = cells.shape[0], len(MOVES)
+    x = index[cells[:, 0], cells[:, 1]]
+    targets = np.empty((4, n), dtype=np.int64)
+    for m, (di, dj) in enumerate(MOVES[:4]):
+        i, j = cells[:, 0] + di, cells[:, 1] + dj
+        inside = (i >= 0) & (i < n_rows) & (j >= 0) & (j < n_cols)
+        y = np.full(n, -1, dtype=np.int64)
+        y[inside] = index[i[inside], j[inside]]
+        targets[m] = np.where(y >= 0, y, x)
+    moved = targets != x
+    count = moved.sum(axis=0)
+    share = np.where(count > 0, slip / np.maximum(count, 1), 0.0)
+    base = np.arange(n, dtype=np.int64) * A
+    row_parts, col_parts, val_parts = [], [], []
+    for a in range(4):
+        k = base + a
+        row_parts += [k, k]
+        col_parts += [targets[a], x]
+        val_parts += [np.full(n, success), np.full(n, fail)]
+        for m in range(4):
+            keep = moved[m]
+            row_parts.append(k[keep])
+            col_parts.append(targets[m][keep])
+            val_parts.append(share[keep])
+        alone = count == 0
+        row_parts.append(k[alone])
+        col_parts.append(x[alone])
+        val_parts.append(np.full(int(alone.sum()), slip))
+    row_parts.append(base + 4)
+    col_parts.append(x)
+    val_parts.append(np.ones(n))
+    return np.concatenate(row_parts), np.concatenate(col_parts), np.concatenate(val_parts)
 
 
 def grid(
@@ -76,12 +133,7 @@ def grid(
     (4, ('1', '2', '3', '4'))
     """
     rows = _parse_layout(layout)
-    for name, v in (("success", success), ("fail", fail), ("slip", slip)):
-        if not np.isfinite(v) or v < 0:
-            raise ValidationError(f"{name} is {v!r}, expected a probability >= 0")
-    total = success + fail + slip
-    if abs(total - 1.0) > 1e-9:
-        raise ValidationError(f"success + fail + slip = {total:.10g}, expected 1 (tolerance 1e-09)")
+    check_noise(success, fail, slip)
     n_rows, n_cols = len(rows), len(rows[0])
     cells = np.array(
         [(i, j) for j in range(n_cols) for i in range(n_rows) if rows[i][j] != "#"], dtype=np.int64
@@ -89,37 +141,7 @@ def grid(
     S, A = len(cells), len(ACTIONS)
     index = -np.ones((n_rows, n_cols), dtype=np.int64)
     index[cells[:, 0], cells[:, 1]] = np.arange(S)
-
-    def target(x: int, move: tuple[int, int]) -> int:
-        i, j = cells[x, 0] + move[0], cells[x, 1] + move[1]
-        if 0 <= i < n_rows and 0 <= j < n_cols and index[i, j] >= 0:
-            return int(index[i, j])
-        return x
-
-    row_ids: list[int] = []
-    cols: list[int] = []
-    vals: list[float] = []
-    for x in range(S):
-        neighbours = [y for y in (target(x, m) for m in MOVES[:4]) if y != x]
-        for a, move in enumerate(MOVES):
-            k = x * A + a
-            if a == 4:
-                row_ids.append(k)
-                cols.append(x)
-                vals.append(1.0)
-                continue
-            row_ids += [k, k]
-            cols += [target(x, move), x]
-            vals += [success, fail]
-            if neighbours:
-                share = slip / len(neighbours)
-                row_ids += [k] * len(neighbours)
-                cols += neighbours
-                vals += [share] * len(neighbours)
-            else:
-                row_ids.append(k)
-                cols.append(x)
-                vals.append(slip)
+    row_ids, cols, vals = transition_entries(index, cells, success, fail, slip)
     P = sp.csr_array((vals, (row_ids, cols)), shape=(S * A, S))
     r = np.zeros((S, A))
     for i, j in ((i, j) for i, row in enumerate(rows) for j, c in enumerate(row) if c == "~"):
