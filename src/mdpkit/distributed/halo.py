@@ -6,7 +6,8 @@ indices are renumbered so that the sweep reads one buffer ``[V_local | V_halo]``
 (hence grouped by owner), follow. Each sweep sends every neighbour exactly the entries it
 reads (point-to-point ``Isend``/``Irecv`` with the ranks that share columns only, so a grid
 world split by columns exchanges its boundary columns). In ``"allgather"`` mode the buffer is
-the whole ``(S,)`` vector, refreshed by one ``Allgatherv``: cheaper when the block reads
+the whole ``(S,)`` vector (own block first, the others after it in rank order), refreshed
+by one ``Allgatherv``: cheaper when the block reads
 most of the other states, as rows of an unstructured random model do.
 """
 
@@ -37,9 +38,9 @@ class Exchange:
     indices : int array
         The block's CSR column indices renumbered into ``buffer``.
     buffer : (n + h,) or (S,) float array
-        What a sweep reads; ``buffer[local]`` is this rank's block of ``V``.
-    local : slice
-        Where this rank's ``n`` values sit in ``buffer``.
+        What a sweep reads; ``buffer[:n]`` is this rank's block of ``V``.
+    n : int
+        States of this rank.
     bytes_sent : int
         Bytes this rank sends per exchange (8 per value).
     neighbours : int
@@ -52,8 +53,8 @@ class Exchange:
         mode: str,
         indices: IntArray,
         buffer: FloatArray,
-        local: slice,
-        counts: IntArray,
+        n: int,
+        layout: tuple[IntArray, IntArray] | None,
         sends: list[tuple[int, IntArray, FloatArray]],
         recvs: list[tuple[int, FloatArray]],
     ) -> None:
@@ -61,11 +62,10 @@ class Exchange:
         self.mode = mode
         self.indices = indices
         self.buffer = buffer
-        self.local = local
-        self._counts = counts
+        self.n = n
+        self._layout = layout
         self._sends = sends
         self._recvs = recvs
-        n = local.stop - local.start
         if mode == "allgather":
             self.bytes_sent = 8 * n * (comm.size - 1)
             self.neighbours = comm.size - 1
@@ -75,17 +75,15 @@ class Exchange:
 
     @property
     def values(self) -> FloatArray:
-        """This rank's block of ``V`` inside ``buffer`` (a view)."""
-        return self.buffer[self.local]
+        """This rank's block of ``V``: the first ``n`` entries of ``buffer`` (a view)."""
+        return self.buffer[: self.n]
 
     def update(self) -> None:
-        """Refresh the remote entries of ``buffer`` from their owners' ``buffer[local]``."""
+        """Refresh the remote entries of ``buffer`` from their owners' blocks (collective)."""
         MPI = mpi()
         if self.mode == "allgather":
-            displs = np.concatenate(([0], np.cumsum(self._counts)[:-1]))
-            self.comm.Allgatherv(
-                MPI.IN_PLACE, [self.buffer, self._counts, displs, MPI.DOUBLE]
-            )
+            counts, displs = self._layout
+            self.comm.Allgatherv(MPI.IN_PLACE, [self.buffer, counts, displs, MPI.DOUBLE])
             return
         requests = [self.comm.Irecv(buf, source=p, tag=_TAG) for p, buf in self._recvs]
         mine = self.values
@@ -133,9 +131,17 @@ def build_exchange(comm: Any, offsets: IntArray, indices: IntArray, mode: str = 
     if mode == "auto":
         mode = "halo" if halo_total <= HALO_FRACTION * (size - 1) * S else "allgather"
     if mode == "allgather":
+        # Own block first, then the others: column y < start sits at n + y, y >= stop at y.
         counts = np.diff(offsets).astype(np.int64)
-        buffer = np.zeros(S)
-        return Exchange(comm, mode, indices, buffer, slice(start, stop), counts, [], [])
+        displs = np.where(np.arange(size) < rank, n + offsets[:-1], offsets[:-1])
+        displs[rank] = 0
+        moved = np.where(indices < start, indices + n, indices)
+        moved = np.where((indices >= start) & (indices < stop), indices - start, moved)
+        dtype = indices.dtype if S < 2**31 else np.int64
+        return Exchange(
+            comm, mode, moved.astype(dtype), np.zeros(S), n, (counts, displs.astype(np.int64)),
+            [], [],
+        )
     wanted = np.empty(int(send_counts.sum()), dtype=np.int64)
     recv_displs = np.concatenate(([0], np.cumsum(recv_counts)[:-1]))
     send_displs = np.concatenate(([0], np.cumsum(send_counts)[:-1]))
@@ -158,4 +164,4 @@ def build_exchange(comm: Any, offsets: IntArray, indices: IntArray, mode: str = 
         if recv_counts[p] > 0
     ]
     idx = renumbered.astype(indices.dtype if S < 2**31 else np.int64)
-    return Exchange(comm, mode, idx, buffer, slice(0, n), recv_counts, sends, recvs)
+    return Exchange(comm, mode, idx, buffer, n, None, sends, recvs)

@@ -1,0 +1,318 @@
+r"""Value iteration and modified policy iteration over MPI, one block of states per rank.
+
+Each sweep refreshes the values a block reads (:mod:`mdpkit.distributed.halo`), runs the
+single-process numba kernel on the block's CSR rows, and combines ``min`` / ``max`` of
+:math:`V_{new} - V` over all ranks with one ``Allreduce``; the stopping rule is the one of
+:mod:`mdpkit.planning.stopping` (MacQueen bounds), so a distributed run performs the same
+arithmetic, takes the same number of sweeps and certifies the same ``error_bound`` as
+:func:`mdpkit.value_iteration` on one process.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from mdpkit._result import Progress, notify, warn_not_converged
+from mdpkit._typing import FloatArray
+from mdpkit._validate import callback as check_callback
+from mdpkit._validate import choice, finite_array, integer, positive
+from mdpkit.distributed._mpi import mpi
+from mdpkit.distributed.block import Block
+from mdpkit.distributed.guard import abort_on_error
+from mdpkit.distributed.halo import build_exchange
+from mdpkit.distributed.result import BlockSolution
+from mdpkit.errors import ValidationError
+from mdpkit.planning._loops import check_finite
+from mdpkit.planning._numba import bellman_sweep_stats, policy_sweep
+from mdpkit.planning.kernels import greedy, row_max
+from mdpkit.planning.stopping import bound_corrected, error_bound, macqueen_bounds
+
+__all__ = ["METHODS", "modified_policy_iteration", "solve", "value_iteration"]
+
+
+def _check_block(block: Any, method: str) -> Block:
+    if not isinstance(block, Block):
+        raise ValidationError(
+            f"block must be a mdpkit.distributed.Block (from_rows, from_grid, from_shards, "
+            f"from_mdp), got {type(block).__name__}"
+        )
+    if block.gamma >= 1.0:
+        raise ValidationError(
+            f"gamma = 1 is not supported by {method}: the infinite-horizon value may be "
+            "unbounded; use gamma < 1"
+        )
+    return block
+
+
+def _run(
+    block: Block,
+    *,
+    method: str,
+    tol: Any,
+    max_iter: Any,
+    V0: Any,
+    callback: Any,
+    exchange: str,
+    n_eval: int,
+) -> BlockSolution:
+    """The shared loop: Bellman sweep, global bounds, then ``n_eval`` policy sweeps."""
+    MPI = mpi()
+    b = _check_block(block, method)
+    tol = positive(tol, "tol")
+    max_iter = integer(max_iter, "max_iter", minimum=1)
+    check_callback(callback)
+    exchange = choice(exchange, "exchange", ("auto", "halo", "allgather"))
+    comm, g, A, n = b.comm, b.gamma, b.n_actions, b.n_local
+    ex = build_exchange(comm, b.offsets, b.P.indices, exchange)
+    ip, ix, dt = b.P.indptr, ex.indices, b.P.data
+    r = np.ascontiguousarray(b.r).reshape(-1)
+    V = ex.values
+    if V0 is not None:
+        V[:] = finite_array(V0, "V0", (b.n_states,))[b.start : b.stop]
+    W = np.empty(n)
+    pol = np.empty(n, dtype=np.int64)
+    asks = comm.allreduce(comm.rank == 0 and callback is not None, op=MPI.LOR)
+    red = np.empty(3)
+    bound, lo, hi = np.inf, 0.0, 0.0
+    k = sweeps = bad = 0
+    converged = False
+    start = time.perf_counter()
+    with abort_on_error(comm):
+        while k < max_iter:
+            ex.update()
+            dmin, dmax, n_bad = bellman_sweep_stats(ip, ix, dt, r, g, ex.buffer, A, W, pol)
+            red[:] = (-dmin, dmax, n_bad)
+            comm.Allreduce(MPI.IN_PLACE, red, op=MPI.MAX)
+            k += 1
+            sweeps += 1
+            if red[2] > 0:
+                bad = int(comm.allreduce(int(n_bad)))
+                break
+            V[:] = W
+            dmin, dmax = -float(red[0]), float(red[1])
+            lo, hi = macqueen_bounds(dmin, dmax, g)
+            bound = error_bound(lo, hi)
+            stop = False
+            if asks:
+                if comm.rank == 0:
+                    info = Progress(
+                        method, k, max_iter, max(abs(dmin), abs(dmax)), bound,
+                        time.perf_counter() - start,
+                    )
+                    stop = notify(callback, info)
+                stop = bool(comm.bcast(stop, root=0))
+            if bound <= tol:
+                converged = True
+                break
+            if stop:
+                break
+            for _ in range(n_eval):
+                ex.update()
+                policy_sweep(ip, ix, dt, r, g, ex.buffer, A, pol, W)
+                V[:] = W
+                sweeps += 1
+    check_finite(bad, method, k)
+    with abort_on_error(comm):
+        V[:] = bound_corrected(V, lo, hi)
+        ex.update()
+        local = sp.csr_array((dt, ix, ip), shape=(n * A, ex.buffer.size))
+        Q = (local @ ex.buffer).reshape(n, A)
+        Q *= g
+        Q += b.r
+        V_out = V.copy()
+        red[:2] = (float(np.max(np.abs(row_max(Q) - V_out))), time.perf_counter() - start)
+        comm.Allreduce(MPI.IN_PLACE, red[:2], op=MPI.MAX)
+        total_bytes = int(comm.allreduce(ex.bytes_sent))
+    where = f"{comm.size} rank{'s' if comm.size > 1 else ''}, {ex.mode} exchange"
+    if converged:
+        message = f"MacQueen bounds: error bound {bound:.3g} <= tol={tol:g} ({where})"
+    else:
+        why = f"max_iter={max_iter}" if k >= max_iter else "the callback"
+        message = f"stopped by {why}; error bound {bound:.3g} > tol={tol:g} ({where})"
+        if comm.rank == 0:
+            warn_not_converged(method, message, stacklevel=4)
+    return BlockSolution(
+        V=V_out,
+        Q=Q,
+        policy=greedy(Q, 2 * tol),
+        start=b.start,
+        stop=b.stop,
+        n_states=b.n_states,
+        iterations=k,
+        sweeps=sweeps,
+        seconds=float(red[1]),
+        residual=float(red[0]),
+        error_bound=float(bound),
+        converged=converged,
+        method=method,
+        message=message,
+        exchange=ex.mode,
+        bytes_per_sweep=total_bytes,
+        n_ranks=comm.size,
+    )
+
+
+def value_iteration(
+    block: Block,
+    *,
+    tol: float = 1e-8,
+    max_iter: int = 1_000_000,
+    V0: FloatArray | None = None,
+    callback: Callable[[Progress], Any] | None = None,
+    exchange: str = "auto",
+) -> BlockSolution:
+    r"""Value iteration with the MacQueen stopping rule, over the ranks of ``block.comm``.
+
+    .. math:: V_{k+1}(x) = \max_a r(x,a) + \gamma \sum_y P(x,a,y) V_k(y)
+
+    Stops once the MacQueen bounds :math:`\frac{\gamma}{1-\gamma}[\min d, \max d]` on
+    :math:`V^* - V_{k+1}` (``d = V_{k+1} - V_k``, global ``min``/``max``) are at most
+    ``2 * tol`` apart and returns the bound-corrected midpoint, exactly as
+    :func:`mdpkit.value_iteration` (``stopping="span"``) does on one process. Collective: every
+    rank calls it with its own block.
+
+    Cost per sweep and rank: ``O(nnz + n*A)`` for the kernel, one value exchange (the halo's
+    ``8 h`` bytes, or an ``Allgatherv`` of ``8 S``) and one ``Allreduce`` of three numbers.
+
+    Parameters
+    ----------
+    block : Block
+        This rank's rows (:func:`from_rows`, :func:`from_grid`, :func:`from_shards`,
+        :func:`from_mdp`).
+    tol : float
+        Certified bound on ``max |V - V*|`` (> 0).
+    max_iter : int
+        At most this many sweeps (>= 1); if reached, ``converged=False`` and rank 0 issues one
+        :class:`~mdpkit.errors.ConvergenceWarning`.
+    V0 : (S,) array, optional
+        Starting values (default 0); each rank uses its own block of them.
+    callback : callable, optional
+        Rank 0's ``callback(info)`` is called after each sweep with a
+        :class:`~mdpkit.Progress` whose ``residual`` and ``error_bound`` are global and whose
+        ``value`` is ``None`` (``V`` is spread over the ranks); returning ``True`` stops
+        every rank. Callbacks on other ranks are never called.
+    exchange : {"auto", "halo", "allgather"}
+        How values are exchanged (:func:`~mdpkit.distributed.halo.build_exchange`).
+
+    Returns
+    -------
+    BlockSolution
+        This rank's ``V``, ``Q``, ``policy`` and the global scalars; combine with
+        :func:`gather_solution` or :func:`write_solution`.
+
+    Raises
+    ------
+    ValidationError
+        On a bad argument (on every rank), or ``gamma = 1``.
+    SolverError
+        On every rank as soon as an iterate is not finite.
+
+    References
+    ----------
+    Puterman, M. L. (1994). *Markov Decision Processes*, Wiley, §6.6.3.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> from mdpkit.distributed import from_mdp
+    >>> part = value_iteration(from_mdp(worlds.lab("stochastic")))
+    >>> part.error_bound <= 1e-8, int(part.policy[15])
+    (True, 4)
+    """
+    return _run(
+        block, method="value_iteration", tol=tol, max_iter=max_iter, V0=V0,
+        callback=callback, exchange=exchange, n_eval=0,
+    )
+
+
+def modified_policy_iteration(
+    block: Block,
+    *,
+    n_eval: int = 20,
+    tol: float = 1e-8,
+    max_iter: int = 100_000,
+    V0: FloatArray | None = None,
+    callback: Callable[[Progress], Any] | None = None,
+    exchange: str = "auto",
+) -> BlockSolution:
+    r"""Modified (optimistic) policy iteration over MPI (Puterman 1994, §6.5).
+
+    Each improvement step is a Bellman sweep :math:`V' = T V` giving the greedy policy
+    :math:`\pi` and the MacQueen bounds; unless they certify ``tol``, ``n_eval`` evaluation
+    sweeps :math:`V \leftarrow r_\pi + \gamma P_\pi V` follow. The stopping rule and the
+    returned bound-corrected ``V`` are those of :func:`value_iteration`; each evaluation
+    sweep costs one value exchange and ``O(nnz / A)`` (one row per state), no reduction.
+
+    Parameters
+    ----------
+    block : Block
+    n_eval : int
+        Evaluation sweeps per improvement (>= 0; 0 is value iteration).
+    tol, max_iter, V0, callback, exchange
+        As in :func:`value_iteration`; ``max_iter`` counts improvement steps.
+
+    Returns
+    -------
+    BlockSolution
+        ``method="modified_policy_iteration"``; ``sweeps`` counts both kinds of sweep.
+
+    Raises
+    ------
+    ValidationError
+        On a bad argument, or ``gamma = 1``.
+
+    References
+    ----------
+    Puterman, M. L. and Shin, M. C. (1978). Modified policy iteration algorithms for
+    discounted Markov decision problems. *Management Science* 24(11).
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> from mdpkit.distributed import from_mdp
+    >>> part = modified_policy_iteration(from_mdp(worlds.lab("stochastic")), n_eval=5)
+    >>> part.error_bound <= 1e-8
+    True
+    """
+    m = integer(n_eval, "n_eval", minimum=0)
+    return _run(
+        block, method="modified_policy_iteration", tol=tol, max_iter=max_iter, V0=V0,
+        callback=callback, exchange=exchange, n_eval=m,
+    )
+
+
+METHODS: dict[str, Callable[..., BlockSolution]] = {
+    "vi": value_iteration,
+    "mpi": modified_policy_iteration,
+}
+_ALIASES = {"value_iteration": "vi", "modified_policy_iteration": "mpi"}
+
+
+def solve(block: Block, method: str = "vi", **options: Any) -> BlockSolution:
+    """Dispatch to :func:`value_iteration` (``'vi'``) or :func:`modified_policy_iteration`
+    (``'mpi'``); long names are aliases, keyword options go to the solver.
+
+    Raises
+    ------
+    ValidationError
+        For another method (the distributed planners are the sweep-based ones).
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> from mdpkit.distributed import from_mdp
+    >>> solve(from_mdp(worlds.lab("deterministic")), "mpi").method
+    'modified_policy_iteration'
+    """
+    key = _ALIASES.get(method, method)
+    if key not in METHODS:
+        raise ValidationError(
+            f"method {method!r} is not available distributed; valid: vi, mpi, "
+            "value_iteration, modified_policy_iteration"
+        )
+    return METHODS[key](block, **options)
