@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from mdpkit.commands import distributed
 from mdpkit.commands._common import add_world_argument, check_plot_path, emit_json, load_world
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
@@ -32,6 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tol", type=float, default=1e-8, help="bound on max |V - V*| (default 1e-8)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--plot", metavar="FILE.png", help="write the policy drawn on the grid")
+    distributed.add_arguments(p)
     p.set_defaults(run=_run)
 
 
@@ -64,6 +66,8 @@ def _model(args: argparse.Namespace) -> MDP:
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.distributed or args.out is not None:
+        return distributed.run(args)
     plot_path = check_plot_path(args.plot)
     mdp = _model(args)
     sol = solve(mdp, args.method, tol=args.tol)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["INSTALL_HINT", "mpi", "world"]
+__all__ = ["INSTALL_HINT", "mpi", "share_cores", "world"]
 
 INSTALL_HINT = (
     "mdpkit.distributed needs mpi4py and an MPI library: pip install 'mdpkit[mpi]' "
@@ -30,3 +32,26 @@ def mpi() -> Any:
 def world(comm: Any = None) -> Any:
     """``comm`` if given, else ``MPI.COMM_WORLD``."""
     return mpi().COMM_WORLD if comm is None else comm
+
+
+@contextmanager
+def share_cores(comm: Any) -> Iterator[int]:
+    """Give each rank ``cores // ranks on this node`` numba threads (at least 1) meanwhile.
+
+    Ranks on one node that each start a full numba thread pool oversubscribe the cores, and
+    a rank spinning in a collective then waits for threads that cannot run (100x slower
+    sweeps, measured). Yields the thread count; restores numba's setting afterwards.
+    """
+    import numba
+
+    node = comm.Split_type(mpi().COMM_TYPE_SHARED)
+    try:
+        per_rank = max(1, int(numba.config.NUMBA_NUM_THREADS) // node.size)
+    finally:
+        node.Free()
+    before = numba.get_num_threads()
+    numba.set_num_threads(min(per_rank, int(numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield numba.get_num_threads()
+    finally:
+        numba.set_num_threads(before)

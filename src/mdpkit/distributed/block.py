@@ -156,13 +156,16 @@ def from_rows(
     True
     """
     comm = world(comm)
-    S = integer(n_states, "n_states")
-    A = integer(n_actions, "n_actions")
-    g = _canonical_gamma(gamma)
-    labels = _labels(action_labels, A)
-    if not callable(rows):
-        raise ValidationError(f"rows must be callable as rows(start, stop), got {rows!r}")
-    offsets = block_offsets(S, comm.size, counts)
+
+    def arguments() -> tuple[int, int, float, tuple[str, ...], IntArray]:
+        S = integer(n_states, "n_states")
+        A = integer(n_actions, "n_actions")
+        if not callable(rows):
+            raise ValidationError(f"rows must be callable as rows(start, stop), got {rows!r}")
+        return (S, A, _canonical_gamma(gamma), _labels(action_labels, A),
+                block_offsets(S, comm.size, counts))
+
+    S, A, g, labels, offsets = collective(comm, arguments)
     start, stop = int(offsets[comm.rank]), int(offsets[comm.rank + 1])
 
     def build() -> tuple[sp.csr_array, FloatArray]:
@@ -226,7 +229,7 @@ def from_shards(
     comm = world(comm)
     manifest = collective(comm, lambda: check_shards(folder) if comm.rank == 0 else None)
     manifest = comm.bcast(manifest, root=0)
-    offsets = block_offsets(manifest.n_states, comm.size, counts)
+    offsets = collective(comm, lambda: block_offsets(manifest.n_states, comm.size, counts))
     start, stop = int(offsets[comm.rank]), int(offsets[comm.rank + 1])
     S, A = manifest.n_states, manifest.n_actions
 

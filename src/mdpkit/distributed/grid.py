@@ -22,6 +22,7 @@ from mdpkit._typing import FloatArray
 from mdpkit._validate import real
 from mdpkit.distributed._mpi import world
 from mdpkit.distributed.block import Block, from_rows
+from mdpkit.distributed.guard import collective
 from mdpkit.errors import ParseError
 from mdpkit.worlds.grid import ACTIONS, _parse_layout, check_noise, transition_entries
 
@@ -73,10 +74,14 @@ def from_grid(
     >>> abs(block.P - worlds.lab("stochastic").P[block.start * 5 : block.stop * 5]).max()
     0.0
     """
-    rows = _parse_layout(layout)
-    check_noise(success, fail, slip)
-    goal = real(goal_reward, "goal_reward")
-    puddle = real(puddle_reward, "puddle_reward")
+    comm = world(comm)
+
+    def arguments() -> tuple[tuple[str, ...], float, float]:
+        check_noise(success, fail, slip)
+        return (_parse_layout(layout), real(goal_reward, "goal_reward"),
+                real(puddle_reward, "puddle_reward"))
+
+    rows, goal, puddle = collective(comm, arguments)
     chars = np.array([list(row) for row in rows])
     free = chars != "#"
     n_rows, n_cols = free.shape
@@ -103,7 +108,7 @@ def from_grid(
         return P, r
 
     return from_rows(
-        block_rows, S, A, gamma, comm=world(comm), counts=counts, action_labels=ACTIONS
+        block_rows, S, A, gamma, comm=comm, counts=counts, action_labels=ACTIONS
     )
 
 

@@ -20,9 +20,15 @@ from typing import Any, TypeVar
 from mdpkit.distributed._mpi import mpi
 from mdpkit.errors import MDPKitError
 
-__all__ = ["abort_on_error", "collective", "describe"]
+__all__ = ["abort_on_error", "collective", "describe", "is_agreed"]
 
 T = TypeVar("T")
+_AGREED = "_mdpkit_raised_on_every_rank"
+
+
+def is_agreed(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised by :func:`collective`, hence on every rank at once."""
+    return bool(getattr(exc, _AGREED, False))
 
 
 def describe(exc: BaseException) -> str:
@@ -50,7 +56,8 @@ def collective(comm: Any, fn: Callable[[], T]) -> T:
     MDPKitError
         On every rank when ``fn`` raised on some rank: the class of the first failing rank's
         error if it is an :class:`MDPKitError` (else :class:`MDPKitError`), its message
-        prefixed by ``rank R:`` when there are several ranks. Costs one ``allgather``.
+        prefixed by ``rank R:`` unless every rank failed with the same message. Costs one
+        ``allgather``.
     """
     value: T | None = None
     slot: tuple[type[MDPKitError], str] | None = None
@@ -60,10 +67,13 @@ def collective(comm: Any, fn: Callable[[], T]) -> T:
         cls = type(exc) if isinstance(exc, MDPKitError) else MDPKitError
         slot = (cls, describe(exc))
     slots = comm.allgather(slot)
+    everywhere = all(s is not None and s[1] == slots[0][1] for s in slots)  # type: ignore[index]
     for rank, failed in enumerate(slots):
         if failed is not None:
             cls, text = failed
-            raise cls(text if comm.size == 1 else f"rank {rank}: {text}")
+            err = cls(text if everywhere else f"rank {rank}: {text}")
+            setattr(err, _AGREED, True)
+            raise err
     return value  # type: ignore[return-value]
 
 
@@ -71,12 +81,13 @@ def collective(comm: Any, fn: Callable[[], T]) -> T:
 def abort_on_error(comm: Any, prog: str = "mdpkit") -> Iterator[None]:
     """Turn an exception on one rank into one stderr line and ``COMM_WORLD.Abort(1)``.
 
-    With a single rank nothing can be left waiting, so the exception propagates unchanged.
+    With a single rank nothing can be left waiting, and an error raised by
+    :func:`collective` is raised on every rank, so those propagate unchanged.
     """
     try:
         yield
     except BaseException as exc:
-        if comm.size == 1:
+        if comm.size == 1 or is_agreed(exc):
             raise
         sys.stderr.write(f"{prog}: error: rank {comm.rank} of {comm.size}: {describe(exc)}\n")
         sys.stderr.flush()

@@ -21,9 +21,9 @@ from mdpkit._result import Progress, notify, warn_not_converged
 from mdpkit._typing import FloatArray
 from mdpkit._validate import callback as check_callback
 from mdpkit._validate import choice, finite_array, integer, positive
-from mdpkit.distributed._mpi import mpi
+from mdpkit.distributed._mpi import mpi, share_cores
 from mdpkit.distributed.block import Block
-from mdpkit.distributed.guard import abort_on_error
+from mdpkit.distributed.guard import abort_on_error, collective
 from mdpkit.distributed.halo import build_exchange
 from mdpkit.distributed.result import BlockSolution
 from mdpkit.errors import ValidationError
@@ -35,12 +35,7 @@ from mdpkit.planning.stopping import bound_corrected, error_bound, macqueen_boun
 __all__ = ["METHODS", "modified_policy_iteration", "solve", "value_iteration"]
 
 
-def _check_block(block: Any, method: str) -> Block:
-    if not isinstance(block, Block):
-        raise ValidationError(
-            f"block must be a mdpkit.distributed.Block (from_rows, from_grid, from_shards, "
-            f"from_mdp), got {type(block).__name__}"
-        )
+def _check_block(block: Block, method: str) -> Block:
     if block.gamma >= 1.0:
         raise ValidationError(
             f"gamma = 1 is not supported by {method}: the infinite-horizon value may be "
@@ -49,7 +44,19 @@ def _check_block(block: Any, method: str) -> Block:
     return block
 
 
-def _run(
+def _run(block: Block, **options: Any) -> BlockSolution:
+    """:func:`_loop` with this node's cores shared between its ranks."""
+    if not isinstance(block, Block):
+        raise ValidationError(
+            f"block must be a mdpkit.distributed.Block (from_rows, from_grid, from_shards, "
+            f"from_mdp), got {type(block).__name__}"
+        )
+    b = collective(block.comm, lambda: _check_block(block, options["method"]))
+    with share_cores(b.comm):
+        return _loop(b, **options)
+
+
+def _loop(
     block: Block,
     *,
     method: str,
@@ -62,18 +69,26 @@ def _run(
 ) -> BlockSolution:
     """The shared loop: Bellman sweep, global bounds, then ``n_eval`` policy sweeps."""
     MPI = mpi()
-    b = _check_block(block, method)
-    tol = positive(tol, "tol")
-    max_iter = integer(max_iter, "max_iter", minimum=1)
-    check_callback(callback)
-    exchange = choice(exchange, "exchange", ("auto", "halo", "allgather"))
+    b = block
     comm, g, A, n = b.comm, b.gamma, b.n_actions, b.n_local
+
+    def options() -> tuple[float, int, str, FloatArray | None]:
+        check_callback(callback)
+        start_V = None if V0 is None else finite_array(V0, "V0", (b.n_states,))
+        return (
+            positive(tol, "tol"),
+            integer(max_iter, "max_iter", minimum=1),
+            choice(exchange, "exchange", ("auto", "halo", "allgather")),
+            start_V,
+        )
+
+    tol, max_iter, exchange, start_V = collective(comm, options)
     ex = build_exchange(comm, b.offsets, b.P.indices, exchange)
     ip, ix, dt = b.P.indptr, ex.indices, b.P.data
     r = np.ascontiguousarray(b.r).reshape(-1)
     V = ex.values
-    if V0 is not None:
-        V[:] = finite_array(V0, "V0", (b.n_states,))[b.start : b.stop]
+    if start_V is not None:
+        V[:] = start_V[b.start : b.stop]
     W = np.empty(n)
     pol = np.empty(n, dtype=np.int64)
     asks = comm.allreduce(comm.rank == 0 and callback is not None, op=MPI.LOR)
@@ -116,7 +131,7 @@ def _run(
                 policy_sweep(ip, ix, dt, r, g, ex.buffer, A, pol, W)
                 V[:] = W
                 sweeps += 1
-    check_finite(bad, method, k)
+    collective(comm, lambda: check_finite(bad, method, k))
     with abort_on_error(comm):
         V[:] = bound_corrected(V, lo, hi)
         ex.update()
