@@ -84,7 +84,8 @@ def test_modified_policy_iteration_certifies_its_bound(agreed, name, counts):  #
     assert bool(converged) and bound <= 1e-10
     assert np.max(np.abs(got["V"] - ref["V_star"])) <= bound + 1e-12
     np.testing.assert_allclose(got["V"], ref["tight"].V, rtol=0, atol=1e-10)
-    assert mdpkit.planning.policy_optimal(got["Q"], ref["pi_policy"]).all()
+    Q_star = mdpkit.q_from_v(ref["mdp"], ref["V_star"])
+    assert mdpkit.planning.policy_optimal(Q_star, got["policy"]).all()
 
 
 def test_exchange_modes(agreed):  # type: ignore[no-untyped-def]

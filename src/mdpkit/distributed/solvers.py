@@ -150,7 +150,7 @@ def _loop(
         why = f"max_iter={max_iter}" if k >= max_iter else "the callback"
         message = f"stopped by {why}; error bound {bound:.3g} > tol={tol:g} ({where})"
         if comm.rank == 0:
-            warn_not_converged(method, message, stacklevel=4)
+            warn_not_converged(method, message, stacklevel=5)
     return BlockSolution(
         V=V_out,
         Q=Q,
