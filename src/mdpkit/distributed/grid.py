@@ -28,6 +28,9 @@ from mdpkit.worlds.grid import ACTIONS, _parse_layout, check_noise, transition_e
 
 __all__ = ["GRID_KEYS", "from_grid", "read_grid_description"]
 
+#: States built at a time, bounding the temporaries of the COO entries (~250 MB).
+_CHUNK = 1 << 18
+
 #: Keys of a grid description file besides ``layout``, with their defaults (as in ``grid``).
 GRID_KEYS: dict[str, float] = {
     "success": 0.65,
@@ -55,7 +58,7 @@ def from_grid(
 
     Parameters are those of :func:`mdpkit.worlds.grid`, plus ``comm`` and ``counts`` as in
     :func:`from_rows`. Cost per rank: ``O(cells)`` for the map's free-cell counts plus
-    ``O(n)`` vectorised work for its ``n`` states.
+    ``O(n)`` vectorised work for its ``n`` states, built :data:`_CHUNK` states at a time.
 
     Returns
     -------
@@ -88,7 +91,7 @@ def from_grid(
     col_first = np.concatenate(([0], np.cumsum(free.sum(axis=0))))
     S, A = int(col_first[-1]), len(ACTIONS)
 
-    def block_rows(start: int, stop: int) -> tuple[sp.csr_array, FloatArray]:
+    def chunk_rows(start: int, stop: int) -> tuple[sp.csr_array, FloatArray]:
         c0 = int(np.searchsorted(col_first, start, side="right")) - 1
         c1 = int(np.searchsorted(col_first, stop, side="left"))
         w0, w1 = max(c0 - 1, 0), min(c1 + 1, n_cols)
@@ -106,6 +109,13 @@ def from_grid(
         r[here == "~", :] += puddle
         r[here == "G", A - 1] += goal
         return P, r
+
+    def block_rows(start: int, stop: int) -> tuple[sp.csr_array, FloatArray]:
+        parts = [chunk_rows(a, min(a + _CHUNK, stop)) for a in range(start, stop, _CHUNK)]
+        if len(parts) == 1:
+            return parts[0]
+        P = sp.csr_array(sp.vstack([p for p, _ in parts], format="csr"))
+        return P, np.concatenate([r for _, r in parts])
 
     return from_rows(
         block_rows, S, A, gamma, comm=comm, counts=counts, action_labels=ACTIONS
