@@ -8,7 +8,7 @@ One command runs everything (it launches ``mpiexec -n R`` on itself for each ran
 Two models, each built block by block (no rank holds the whole model):
 
 * a noisy grid world from :func:`mdpkit.distributed.from_grid`, ``side x side`` cells
-  (4 * 10^6 states by default, 5 % obstacles, goal in a corner, gamma = 0.99);
+  (2052 x 2052 with 5 % obstacles: 4.0 * 10^6 states; goal in a corner, gamma = 0.99);
 * a random sparse MDP from :func:`mdpkit.distributed.from_rows`, ``A = 5`` actions and 5
   random successors per pair, gamma = 0.95 (the same model whatever the rank count: rows are
   drawn in fixed chunks of states, each from its own seed).
@@ -16,8 +16,10 @@ Two models, each built block by block (no rank holds the whole model):
 For each, a baseline on one rank with one numba thread, then each rank count of ``--ranks``
 with the node's cores shared between its ranks; ``--sweeps`` value-iteration sweeps are timed (``max_iter``; the stopping rule
 cannot trigger first at ``tol=1e-14``), and each rank reports its block, the bytes it sends
-per sweep, its build time and its peak resident memory (``ru_maxrss``). Prints one table and
-writes ``benchmarks/results/distributed.json``.
+per sweep, its build time, its peak resident memory (``ru_maxrss``, which includes building
+the rows) and the steady memory of its rows and vectors; the value exchange alone is timed
+over as many rounds (``exch s``). Prints one table and writes
+``benchmarks/results/distributed.json``.
 """
 
 from __future__ import annotations
@@ -99,15 +101,27 @@ def worker(args: argparse.Namespace) -> None:
         part = dist.value_iteration(block, max_iter=args.sweeps, tol=1e-14)
         wall = time.perf_counter() - t0
     from mdpkit.distributed._mpi import share_cores
+    from mdpkit.distributed.halo import build_exchange
 
     with share_cores(comm) as threads:
         pass
+    ex = build_exchange(comm, block.offsets, block.P.indices, "auto")
+    comm.Barrier()
+    t0 = time.perf_counter()
+    for _ in range(args.sweeps):
+        ex.update()
+    exchange_s = comm.allreduce((time.perf_counter() - t0) / args.sweeps, op=dist.mpi().MAX)
+    P = block.P
+    model_bytes = P.data.nbytes + P.indices.nbytes + P.indptr.nbytes + block.r.nbytes
+    vectors = ex.buffer.nbytes + 8 * 2 * block.n_local + part.Q.nbytes  # W, policy, Q
     row = {
         "rank": comm.rank,
         "start": block.start,
         "stop": block.stop,
         "nnz": int(block.P.nnz),
         "build_s": build,
+        "model_mb": model_bytes / 2**20,
+        "vectors_mb": vectors / 2**20,
         "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "threads": threads,
         "numba_max_threads": int(numba.config.NUMBA_NUM_THREADS),
@@ -121,6 +135,7 @@ def worker(args: argparse.Namespace) -> None:
             "nnz": int(sum(r["nnz"] for r in rows)),
             "sweeps": part.iterations,
             "seconds_per_sweep": wall / part.iterations,
+            "exchange_seconds": exchange_s,
             "exchange": part.exchange,
             "bytes_per_sweep": part.bytes_per_sweep,
             "ranks": rows,
@@ -149,7 +164,7 @@ def launch(model: str, n: int, args: argparse.Namespace, threads: int | None = N
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--grid-side", type=int, default=2000)
+    p.add_argument("--grid-side", type=int, default=2052)
     p.add_argument("--random-states", type=int, default=1_000_000)
     p.add_argument("--sweeps", type=int, default=20)
     p.add_argument("--ranks", default="1,2")
@@ -171,20 +186,22 @@ def main() -> None:
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; {os.cpu_count()} cores")
     head = (
         f"{'model':8} {'S':>9} {'nnz':>11} {'ranks':>5} {'thr':>3} {'s/sweep':>8} "
-        f"{'speed-up':>8} {'exchange':>9} {'bytes/sweep':>11} {'peak MB per rank':>18} "
-        f"{'build s':>8}"
+        f"{'speed-up':>8} {'exchange':>9} {'bytes/sweep':>11} {'exch s':>8} "
+        f"{'peak MB per rank':>17} {'model+vec MB':>13} {'build s':>7}"
     )
     print(head)
     base: dict[str, float] = {}
     for run in runs:
         base.setdefault(run["model"], run["seconds_per_sweep"])
         peaks = " ".join(f"{r['peak_mb']:.0f}" for r in run["ranks"])
+        model = max(r["model_mb"] + r["vectors_mb"] for r in run["ranks"])
         build = max(r["build_s"] for r in run["ranks"])
         print(
             f"{run['model']:8} {run['n_states']:>9} {run['nnz']:>11} {run['n_ranks']:>5} "
             f"{run['ranks'][0]['threads']:>3} {run['seconds_per_sweep']:>8.4f} "
             f"{base[run['model']] / run['seconds_per_sweep']:>7.2f}x {run['exchange']:>9} "
-            f"{run['bytes_per_sweep']:>11} {peaks:>18} {build:>8.1f}"
+            f"{run['bytes_per_sweep']:>11} {run['exchange_seconds']:>8.5f} {peaks:>17} "
+            f"{model:>13.0f} {build:>7.1f}"
         )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -109,14 +109,15 @@ def _check_rows(csr: sp.csr_array, S: int, A: int, name: str = "P", start: int =
 
 
 def canonical_block(
-    P: Any, r: Any, start: int, n_states: int, n_actions: int
+    P: Any, r: Any, start: int, n_states: int, n_actions: int, *, copy: bool = True
 ) -> tuple[sp.csr_array, FloatArray]:
     """Validate the rows of states ``start .. start+n-1`` of a model too big for one process.
 
     ``P`` is a sparse ``(n*A, S)`` block of the ``(S*A, S)`` matrix (global columns) and ``r``
     its ``(n, A)`` rewards; the same invariants as :class:`MDP` are checked, with messages
     naming global state indices. Returns the canonical float64 CSR (duplicates summed,
-    indices sorted, zeros dropped) and a read-only ``r``.
+    indices sorted, zeros dropped) and a read-only ``r``; ``copy=False`` canonicalises a
+    float64 CSR ``P`` in place (for rows the caller built and hands over).
     """
     A = n_actions
     if not sp.issparse(P) or P.ndim != 2 or P.shape[1] != n_states or P.shape[0] % A:
@@ -126,7 +127,7 @@ def canonical_block(
             f"got {type(P).__name__} of shape {shape}"
         )
     n = P.shape[0] // A
-    csr = sp.csr_array(P, dtype=np.float64, copy=True)
+    csr = sp.csr_array(P, dtype=np.float64, copy=copy)
     csr.sum_duplicates()
     csr.sort_indices()
 

@@ -41,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _grid(path: Path) -> dict[str, Any] | None:
-    """The grid description at ``path``, ``None`` for a shard folder, else an error."""
+    """Read the grid description at ``path``; ``None`` for a shard folder, else an error."""
     from mdpkit.distributed import read_grid_description
 
     if path.is_dir():

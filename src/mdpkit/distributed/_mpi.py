@@ -15,7 +15,7 @@ INSTALL_HINT = (
 
 
 def mpi() -> Any:
-    """The ``mpi4py.MPI`` module, imported on first use.
+    """Return the ``mpi4py.MPI`` module, imported on first use.
 
     Raises
     ------
@@ -34,6 +34,13 @@ def world(comm: Any = None) -> Any:
     return mpi().COMM_WORLD if comm is None else comm
 
 
+def _max_threads() -> int:
+    """Numba's thread pool size (``NUMBA_NUM_THREADS``, by default the number of cores)."""
+    import numba
+
+    return int(getattr(numba.config, "NUMBA_NUM_THREADS"))
+
+
 @contextmanager
 def share_cores(comm: Any) -> Iterator[int]:
     """Give each rank ``cores // ranks on this node`` numba threads (at least 1) meanwhile.
@@ -46,11 +53,11 @@ def share_cores(comm: Any) -> Iterator[int]:
 
     node = comm.Split_type(mpi().COMM_TYPE_SHARED)
     try:
-        per_rank = max(1, int(numba.config.NUMBA_NUM_THREADS) // node.size)
+        per_rank = max(1, _max_threads() // node.size)
     finally:
         node.Free()
     before = numba.get_num_threads()
-    numba.set_num_threads(min(per_rank, int(numba.config.NUMBA_NUM_THREADS)))
+    numba.set_num_threads(min(per_rank, _max_threads()))
     try:
         yield numba.get_num_threads()
     finally:

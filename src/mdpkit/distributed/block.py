@@ -155,6 +155,20 @@ def from_rows(
     >>> block.P.shape == (2 * block.n_local, 6)
     True
     """
+    return _from_rows(rows, n_states, n_actions, gamma, comm, counts, action_labels, True)
+
+
+def _from_rows(
+    rows: RowsCallback,
+    n_states: int,
+    n_actions: int,
+    gamma: float,
+    comm: Any,
+    counts: Sequence[int] | None,
+    action_labels: Sequence[str] | None,
+    copy: bool,
+) -> Block:
+    """:func:`from_rows`; ``copy=False`` when the rows are the builder's own (no second copy)."""
     comm = world(comm)
 
     def arguments() -> tuple[int, int, float, tuple[str, ...], IntArray]:
@@ -175,7 +189,7 @@ def from_rows(
                 f"rows({start}, {stop}) must return (P_block, r_block), got {type(out).__name__}"
             )
         P = _dense_or_sparse(out[0], stop - start, S, A)
-        return canonical_block(P, out[1], start, S, A)
+        return canonical_block(P, out[1], start, S, A, copy=copy)
 
     P, r = collective(comm, build)
     return Block(comm, offsets, P, r, g, labels)
@@ -235,7 +249,7 @@ def from_shards(
 
     def build() -> tuple[sp.csr_array, FloatArray]:
         P, r = read_rows(manifest, start, stop)
-        return canonical_block(P, r, start, S, A)
+        return canonical_block(P, r, start, S, A, copy=False)
 
     P, r = collective(comm, build)
     return Block(comm, offsets, P, r, manifest.gamma, manifest.action_labels)

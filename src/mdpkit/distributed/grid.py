@@ -21,7 +21,7 @@ import scipy.sparse as sp
 from mdpkit._typing import FloatArray
 from mdpkit._validate import real
 from mdpkit.distributed._mpi import world
-from mdpkit.distributed.block import Block, from_rows
+from mdpkit.distributed.block import Block, _from_rows
 from mdpkit.distributed.guard import collective
 from mdpkit.errors import ParseError
 from mdpkit.worlds.grid import ACTIONS, _parse_layout, check_noise, transition_entries
@@ -117,9 +117,7 @@ def from_grid(
         P = sp.csr_array(sp.vstack([p for p, _ in parts], format="csr"))
         return P, np.concatenate([r for _, r in parts])
 
-    return from_rows(
-        block_rows, S, A, gamma, comm=comm, counts=counts, action_labels=ACTIONS
-    )
+    return _from_rows(block_rows, S, A, gamma, comm, counts, ACTIONS, False)
 
 
 def read_grid_description(path: str | os.PathLike[str]) -> dict[str, Any]:

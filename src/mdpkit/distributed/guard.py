@@ -67,7 +67,7 @@ def collective(comm: Any, fn: Callable[[], T]) -> T:
         cls = type(exc) if isinstance(exc, MDPKitError) else MDPKitError
         slot = (cls, describe(exc))
     slots = comm.allgather(slot)
-    everywhere = all(s is not None and s[1] == slots[0][1] for s in slots)  # type: ignore[index]
+    everywhere = all(s is not None and s[1] == slots[0][1] for s in slots)
     for rank, failed in enumerate(slots):
         if failed is not None:
             cls, text = failed

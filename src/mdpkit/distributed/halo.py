@@ -75,13 +75,14 @@ class Exchange:
 
     @property
     def values(self) -> FloatArray:
-        """This rank's block of ``V``: the first ``n`` entries of ``buffer`` (a view)."""
+        """View of the first ``n`` entries of ``buffer``: this rank's block of ``V``."""
         return self.buffer[: self.n]
 
     def update(self) -> None:
         """Refresh the remote entries of ``buffer`` from their owners' blocks (collective)."""
         MPI = mpi()
         if self.mode == "allgather":
+            assert self._layout is not None
             counts, displs = self._layout
             self.comm.Allgatherv(MPI.IN_PLACE, [self.buffer, counts, displs, MPI.DOUBLE])
             return

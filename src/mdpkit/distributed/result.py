@@ -74,6 +74,7 @@ class BlockSolution:
     n_ranks: int
 
     def __post_init__(self) -> None:
+        """Make the arrays read-only."""
         freeze(self)
 
 
@@ -94,7 +95,7 @@ def _whole(parts: BlockSolution, V: FloatArray, Q: FloatArray, policy: IntArray)
 
 
 def gather_solution(result: BlockSolution, comm: Any, root: int = 0) -> Solution | None:
-    """The whole :class:`~mdpkit.Solution` on ``root`` (``None`` on the other ranks).
+    """Assemble the whole :class:`~mdpkit.Solution` on ``root`` (``None`` elsewhere).
 
     Collective: three ``Gatherv`` calls (``V``, ``Q``, ``policy``); ``root`` then holds
     ``S * (A + 2)`` numbers, so for models that do not fit one process use
@@ -163,7 +164,7 @@ def write_solution(result: BlockSolution, folder: str | os.PathLike[str], comm: 
     def write_part() -> None:
         if not path.is_dir():
             raise ValidationError(f"output folder {str(path)!r} does not exist")
-        arrays = {
+        arrays: dict[str, Any] = {
             "start": np.array(result.start), "stop": np.array(result.stop),
             "V": result.V, "Q": result.Q, "policy": result.policy,
         }

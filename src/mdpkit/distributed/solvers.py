@@ -67,7 +67,7 @@ def _loop(
     exchange: str,
     n_eval: int,
 ) -> BlockSolution:
-    """The shared loop: Bellman sweep, global bounds, then ``n_eval`` policy sweeps."""
+    """Run the shared loop: Bellman sweep, global bounds, then ``n_eval`` policy sweeps."""
     MPI = mpi()
     b = block
     comm, g, A, n = b.comm, b.gamma, b.n_actions, b.n_local
@@ -255,7 +255,7 @@ def modified_policy_iteration(
     callback: Callable[[Progress], Any] | None = None,
     exchange: str = "auto",
 ) -> BlockSolution:
-    r"""Modified (optimistic) policy iteration over MPI (Puterman 1994, §6.5).
+    r"""Solve by modified (optimistic) policy iteration over MPI (Puterman 1994, §6.5).
 
     Each improvement step is a Bellman sweep :math:`V' = T V` giving the greedy policy
     :math:`\pi` and the MacQueen bounds; unless they certify ``tol``, ``n_eval`` evaluation
@@ -309,8 +309,10 @@ _ALIASES = {"value_iteration": "vi", "modified_policy_iteration": "mpi"}
 
 
 def solve(block: Block, method: str = "vi", **options: Any) -> BlockSolution:
-    """Dispatch to :func:`value_iteration` (``'vi'``) or :func:`modified_policy_iteration`
-    (``'mpi'``); long names are aliases, keyword options go to the solver.
+    """Dispatch to :func:`value_iteration` or :func:`modified_policy_iteration`.
+
+    ``method`` is ``'vi'`` or ``'mpi'`` (long names are aliases); keyword options go to the
+    solver.
 
     Raises
     ------

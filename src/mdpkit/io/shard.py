@@ -85,6 +85,11 @@ def model_id(mdp: MDP) -> str:
     return h.hexdigest()[:32]
 
 
+def _saver(arrays: dict[str, Any]) -> Any:
+    """A writer for :func:`~mdpkit._util.atomic_write` saving ``arrays`` as one ``.npz``."""
+    return lambda fh: np.savez(fh, **arrays)
+
+
 def _shard_name(i: int) -> str:
     return f"shard-{i:05d}.npz"
 
@@ -161,7 +166,7 @@ def save_sharded(
             "r": np.asarray(m.r[start:stop]),
             "state_labels": np.array(list(m.state_labels[start:stop]), dtype=str),
         }
-        target = atomic_write(path / _shard_name(i), lambda fh, a=arrays: np.savez(fh, **a))
+        target = atomic_write(path / _shard_name(i), _saver(arrays))
         entries.append(
             {"file": target.name, "start": start, "stop": stop, "nnz": int(rows.nnz),
              "bytes": target.stat().st_size}
@@ -308,7 +313,7 @@ def read_rows(
 
 
 def load_sharded(folder: str | os.PathLike[str]) -> MDP:
-    """The whole model of a shard folder in one process (checks it first, like the ranks do).
+    """Load the whole model of a shard folder in one process (checked first, as by the ranks).
 
     Examples
     --------
