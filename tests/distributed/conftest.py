@@ -30,7 +30,7 @@ def _load_worker():  # type: ignore[no-untyped-def]
 
 @pytest.fixture(scope="session")
 def worker():  # type: ignore[no-untyped-def]
-    """The worker module (model builders shared with the MPI side)."""
+    """Load the worker module (model builders shared with the MPI side)."""
     return _load_worker()
 
 
@@ -53,5 +53,5 @@ def mpirun():  # type: ignore[no-untyped-def]
 
 
 def python_worker(case: str, out: Path) -> list[str]:
-    """The command line running ``case`` of the worker into ``out``."""
+    """Build the command line running ``case`` of the worker into ``out``."""
     return [sys.executable, str(WORKER), case, str(out)]

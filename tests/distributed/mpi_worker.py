@@ -50,7 +50,7 @@ def banded_mdp(S: int, seed: int) -> mdpkit.MDP:
 
 
 def models() -> dict[str, mdpkit.MDP]:
-    """The models every rank count is compared on."""
+    """Build the models every rank count is compared on."""
     return {
         "random": random_mdp(40, 3, 4, 1),
         "random_dense": random_mdp(30, 2, 12, 2, gamma=0.99),
@@ -74,9 +74,12 @@ def uneven_counts(S: int, size: int) -> list[int]:
 def _save(out: Path, name: str, sol: mdpkit.Solution, part: object) -> None:
     np.savez(
         out / f"{name}.npz",
-        V=sol.V, Q=sol.Q, policy=sol.policy,
-        scalars=np.array([sol.iterations, sol.sweeps, sol.residual, sol.error_bound,
-                          float(sol.converged)]),
+        V=sol.V,
+        Q=sol.Q,
+        policy=sol.policy,
+        scalars=np.array(
+            [sol.iterations, sol.sweeps, sol.residual, sol.error_bound, float(sol.converged)]
+        ),
         method=np.array(sol.method),
         exchange=np.array(part.exchange),  # type: ignore[attr-defined]
         bytes_per_sweep=np.array(part.bytes_per_sweep),  # type: ignore[attr-defined]
@@ -88,7 +91,10 @@ def agree(out: Path) -> None:
 
     comm = dist.world()
     for name, m in models().items():
-        for counts_name, counts in (("even", None), ("uneven", uneven_counts(m.n_states, comm.size))):
+        for counts_name, counts in (
+            ("even", None),
+            ("uneven", uneven_counts(m.n_states, comm.size)),
+        ):
             block = dist.from_mdp(m, counts=counts)
             for ex in ("auto", "halo", "allgather"):
                 part = dist.value_iteration(block, exchange=ex)
@@ -99,7 +105,9 @@ def agree(out: Path) -> None:
             sol = dist.gather_solution(part, comm)
             if sol is not None:
                 _save(out, f"mpi-{name}-{counts_name}", sol, part)
-    grid_block = dist.from_grid(LAYOUT, gamma=0.97, counts=uneven_counts(models()["grid"].n_states, comm.size))
+    grid_block = dist.from_grid(
+        LAYOUT, gamma=0.97, counts=uneven_counts(models()["grid"].n_states, comm.size)
+    )
     own = models()["grid"].P[grid_block.start * 5 : grid_block.stop * 5]
     same = abs(grid_block.P - own).max() == 0 and grid_block.P.nnz == own.nnz
     rewards = np.array_equal(grid_block.r, models()["grid"].r[grid_block.start : grid_block.stop])
@@ -140,7 +148,7 @@ def failures(out: Path) -> None:
     cases = {
         "raising": lambda: dist.from_rows(raising, m.n_states, A, m.gamma),
         "leaking": lambda: dist.from_rows(leaking, m.n_states, A, m.gamma),
-        "too_many_ranks": lambda: dist.from_mdp(worlds.grid([".G"][: 1])),
+        "too_many_ranks": lambda: dist.from_mdp(worlds.grid([".G"][:1])),
         "bad_tol": lambda: dist.value_iteration(dist.from_mdp(m), tol=0.0),
         "gamma_one": lambda: dist.value_iteration(dist.from_mdp(m.with_gamma(1.0))),
         "foreign": lambda: dist.from_shards(out / "shards"),
@@ -156,7 +164,7 @@ def failures(out: Path) -> None:
 
 
 def abort(out: Path) -> None:
-    """An error on one rank in the middle of a solve: every rank must stop (Abort)."""
+    """Fail on one rank in the middle of a solve: every rank must stop (Abort)."""
     from mdpkit import distributed as dist
 
     block = dist.from_mdp(worlds.grid(LAYOUT, gamma=0.999))

@@ -46,8 +46,17 @@ def test_grid_description_json_on_three_ranks(mpirun, tmp_path):  # type: ignore
 def test_shard_folder_with_out_dir(mpirun, tmp_path):  # type: ignore[no-untyped-def]
     m = _load_worker().models()["random"]
     save_sharded(m, tmp_path / "model", 5)
-    done = mpirun(2, *MDPKIT, "solve", str(tmp_path / "model"), "--distributed",
-                  "--out", str(tmp_path / "sol"), "--tol", "1e-10")
+    done = mpirun(
+        2,
+        *MDPKIT,
+        "solve",
+        str(tmp_path / "model"),
+        "--distributed",
+        "--out",
+        str(tmp_path / "sol"),
+        "--tol",
+        "1e-10",
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stdout.count("Running value iteration... Done.") == 1
     assert "Error bound: max |V - V*| <=" in done.stdout
@@ -62,11 +71,20 @@ def test_incomplete_and_foreign_folders_are_refused(mpirun, tmp_path):  # type: 
     worker = _load_worker()
     save_sharded(worker.models()["random"], tmp_path / "model", 3)
     (tmp_path / "model" / "shard-00002.npz").unlink()
-    done = mpirun(2, *MDPKIT, "solve", str(tmp_path / "model"), "--distributed",
-                  "--out", str(tmp_path / "sol"))
+    done = mpirun(
+        2,
+        *MDPKIT,
+        "solve",
+        str(tmp_path / "model"),
+        "--distributed",
+        "--out",
+        str(tmp_path / "sol"),
+    )
     assert done.returncode == 2
     lines = one_line(done.stderr)
-    assert len(lines) == 1 and "shard-00002.npz: missing shard 2 of 3 (incomplete folder)" in lines[0]
+    assert (
+        len(lines) == 1 and "shard-00002.npz: missing shard 2 of 3 (incomplete folder)" in lines[0]
+    )
     assert not (tmp_path / "sol" / "solution.json").exists()
 
 

@@ -55,7 +55,11 @@ def test_single_rank_in_process():  # type: ignore[no-untyped-def]
     assert sol is not None
     np.testing.assert_array_equal(sol.V, ref.V)
     np.testing.assert_array_equal(sol.policy, ref.policy)
-    assert (sol.iterations, sol.error_bound, sol.sweeps) == (ref.iterations, ref.error_bound, ref.sweeps)
+    assert (sol.iterations, sol.error_bound, sol.sweeps) == (
+        ref.iterations,
+        ref.error_bound,
+        ref.sweeps,
+    )
     with pytest.raises(ValidationError, match="exchange must be one of auto, halo, allgather"):
         dist.value_iteration(block, exchange="ring")
     with pytest.raises(ValidationError, match="V0 must have shape \\(15,\\)"):

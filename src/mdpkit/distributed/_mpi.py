@@ -38,7 +38,7 @@ def _max_threads() -> int:
     """Numba's thread pool size (``NUMBA_NUM_THREADS``, by default the number of cores)."""
     import numba
 
-    return int(getattr(numba.config, "NUMBA_NUM_THREADS"))
+    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
 
 
 @contextmanager

@@ -176,8 +176,13 @@ def _from_rows(
         A = integer(n_actions, "n_actions")
         if not callable(rows):
             raise ValidationError(f"rows must be callable as rows(start, stop), got {rows!r}")
-        return (S, A, _canonical_gamma(gamma), _labels(action_labels, A),
-                block_offsets(S, comm.size, counts))
+        return (
+            S,
+            A,
+            _canonical_gamma(gamma),
+            _labels(action_labels, A),
+            block_offsets(S, comm.size, counts),
+        )
 
     S, A, g, labels, offsets = collective(comm, arguments)
     start, stop = int(offsets[comm.rank]), int(offsets[comm.rank + 1])

@@ -74,15 +74,18 @@ def from_grid(
     --------
     >>> from mdpkit import worlds
     >>> block = from_grid(worlds.LAYOUTS["stochastic"])
-    >>> abs(block.P - worlds.lab("stochastic").P[block.start * 5 : block.stop * 5]).max()
+    >>> float(abs(block.P - worlds.lab("stochastic").P[block.start * 5 : block.stop * 5]).max())
     0.0
     """
     comm = world(comm)
 
     def arguments() -> tuple[tuple[str, ...], float, float]:
         check_noise(success, fail, slip)
-        return (_parse_layout(layout), real(goal_reward, "goal_reward"),
-                real(puddle_reward, "puddle_reward"))
+        return (
+            _parse_layout(layout),
+            real(goal_reward, "goal_reward"),
+            real(puddle_reward, "puddle_reward"),
+        )
 
     rows, goal, puddle = collective(comm, arguments)
     chars = np.array([list(row) for row in rows])

@@ -140,8 +140,14 @@ def build_exchange(comm: Any, offsets: IntArray, indices: IntArray, mode: str = 
         moved = np.where((indices >= start) & (indices < stop), indices - start, moved)
         dtype = indices.dtype if S < 2**31 else np.int64
         return Exchange(
-            comm, mode, moved.astype(dtype), np.zeros(S), n, (counts, displs.astype(np.int64)),
-            [], [],
+            comm,
+            mode,
+            moved.astype(dtype),
+            np.zeros(S),
+            n,
+            (counts, displs.astype(np.int64)),
+            [],
+            [],
         )
     wanted = np.empty(int(send_counts.sum()), dtype=np.int64)
     recv_displs = np.concatenate(([0], np.cumsum(recv_counts)[:-1]))
@@ -154,8 +160,11 @@ def build_exchange(comm: Any, offsets: IntArray, indices: IntArray, mode: str = 
     renumbered = np.where(is_local, indices - start, n + np.searchsorted(remote, indices))
     buffer = np.zeros(n + remote.size)
     sends = [
-        (p, wanted[send_displs[p] : send_displs[p] + send_counts[p]] - start,
-         np.empty(int(send_counts[p])))
+        (
+            p,
+            wanted[send_displs[p] : send_displs[p] + send_counts[p]] - start,
+            np.empty(int(send_counts[p])),
+        )
         for p in range(size)
         if send_counts[p] > 0
     ]

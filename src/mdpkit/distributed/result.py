@@ -111,12 +111,8 @@ def gather_solution(result: BlockSolution, comm: Any, root: int = 0) -> Solution
     Q = np.empty((S, A)) if mine else None
     pol = np.empty(S, dtype=np.int64) if mine else None
     comm.Gatherv(np.ascontiguousarray(result.V), [V, counts, displs, MPI.DOUBLE], root=root)
-    comm.Gatherv(
-        np.ascontiguousarray(result.Q), [Q, counts * A, displs * A, MPI.DOUBLE], root=root
-    )
-    comm.Gatherv(
-        np.ascontiguousarray(result.policy), [pol, counts, displs, MPI.INT64_T], root=root
-    )
+    comm.Gatherv(np.ascontiguousarray(result.Q), [Q, counts * A, displs * A, MPI.DOUBLE], root=root)
+    comm.Gatherv(np.ascontiguousarray(result.policy), [pol, counts, displs, MPI.INT64_T], root=root)
     if not mine:
         return None
     assert V is not None and Q is not None and pol is not None
@@ -165,8 +161,11 @@ def write_solution(result: BlockSolution, folder: str | os.PathLike[str], comm: 
         if not path.is_dir():
             raise ValidationError(f"output folder {str(path)!r} does not exist")
         arrays: dict[str, Any] = {
-            "start": np.array(result.start), "stop": np.array(result.stop),
-            "V": result.V, "Q": result.Q, "policy": result.policy,
+            "start": np.array(result.start),
+            "stop": np.array(result.stop),
+            "V": result.V,
+            "Q": result.Q,
+            "policy": result.policy,
         }
         atomic_write(path / _part_name(comm.rank), lambda fh: np.savez(fh, **arrays))
 

@@ -116,7 +116,11 @@ def _loop(
             if asks:
                 if comm.rank == 0:
                     info = Progress(
-                        method, k, max_iter, max(abs(dmin), abs(dmax)), bound,
+                        method,
+                        k,
+                        max_iter,
+                        max(abs(dmin), abs(dmax)),
+                        bound,
                         time.perf_counter() - start,
                     )
                     stop = notify(callback, info)
@@ -240,8 +244,14 @@ def value_iteration(
     (True, 4)
     """
     return _run(
-        block, method="value_iteration", tol=tol, max_iter=max_iter, V0=V0,
-        callback=callback, exchange=exchange, n_eval=0,
+        block,
+        method="value_iteration",
+        tol=tol,
+        max_iter=max_iter,
+        V0=V0,
+        callback=callback,
+        exchange=exchange,
+        n_eval=0,
     )
 
 
@@ -296,8 +306,14 @@ def modified_policy_iteration(
     """
     m = integer(n_eval, "n_eval", minimum=0)
     return _run(
-        block, method="modified_policy_iteration", tol=tol, max_iter=max_iter, V0=V0,
-        callback=callback, exchange=exchange, n_eval=m,
+        block,
+        method="modified_policy_iteration",
+        tol=tol,
+        max_iter=max_iter,
+        V0=V0,
+        callback=callback,
+        exchange=exchange,
+        n_eval=m,
     )
 
 

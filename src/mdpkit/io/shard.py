@@ -86,7 +86,7 @@ def model_id(mdp: MDP) -> str:
 
 
 def _saver(arrays: dict[str, Any]) -> Any:
-    """A writer for :func:`~mdpkit._util.atomic_write` saving ``arrays`` as one ``.npz``."""
+    """Return a writer for :func:`~mdpkit._util.atomic_write` saving ``arrays`` as one ``.npz``."""
     return lambda fh: np.savez(fh, **arrays)
 
 
@@ -127,7 +127,7 @@ def save_sharded(
     >>> world = mdpkit.worlds.lab("stochastic")
     >>> with tempfile.TemporaryDirectory() as d:
     ...     back = load_sharded(save_sharded(world, d, 3))
-    >>> back.n_states, abs(back.P - world.P).max()
+    >>> back.n_states, float(abs(back.P - world.P).max())
     (16, 0.0)
     """
     from mdpkit.distributed.partition import block_offsets
@@ -168,8 +168,13 @@ def save_sharded(
         }
         target = atomic_write(path / _shard_name(i), _saver(arrays))
         entries.append(
-            {"file": target.name, "start": start, "stop": stop, "nnz": int(rows.nnz),
-             "bytes": target.stat().st_size}
+            {
+                "file": target.name,
+                "start": start,
+                "stop": stop,
+                "nnz": int(rows.nnz),
+                "bytes": target.stat().st_size,
+            }
         )
     manifest = {
         "format": FORMAT,
@@ -251,8 +256,7 @@ def _open_shard(man: ShardManifest, i: int) -> Any:
     if ident != man.model_id:
         archive.close()
         raise ParseError(
-            f"{file}: belongs to another model (model id {ident}, the manifest has "
-            f"{man.model_id})"
+            f"{file}: belongs to another model (model id {ident}, the manifest has {man.model_id})"
         )
     if bounds != man.bounds[i]:
         archive.close()
@@ -281,9 +285,7 @@ def check_shards(folder: str | os.PathLike[str]) -> ShardManifest:
     return man
 
 
-def read_rows(
-    manifest: ShardManifest, start: int, stop: int
-) -> tuple[sp.csr_array, FloatArray]:
+def read_rows(manifest: ShardManifest, start: int, stop: int) -> tuple[sp.csr_array, FloatArray]:
     """Rows of states ``start .. stop - 1`` as ``(P_block (n*A, S) CSR, r_block (n, A))``.
 
     Reads only the shards overlapping the range. Cost ``O(nnz)`` of those shards.
@@ -326,4 +328,3 @@ def load_sharded(folder: str | os.PathLike[str]) -> MDP:
         with _open_shard(man, i) as archive:
             labels += archive["state_labels"].tolist()
     return MDP(P, r, man.gamma, state_labels=labels, action_labels=man.action_labels)
-
