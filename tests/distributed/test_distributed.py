@@ -34,6 +34,7 @@ def reference(name: str) -> dict[str, object]:
         "mdp": mdp,
         "vi": mdpkit.value_iteration(mdp),
         "tight": mdpkit.value_iteration(mdp, tol=1e-11),
+        "mpi": mdpkit.planning.modified_policy_iteration(mdp, n_eval=7, tol=1e-10),
         "V_star": solve_linear(P_pi, r_pi, mdp.gamma),
         "pi_policy": pi.policy,
     }
@@ -86,6 +87,11 @@ def test_modified_policy_iteration_certifies_its_bound(agreed, name, counts):  #
     np.testing.assert_allclose(got["V"], ref["tight"].V, rtol=0, atol=1e-10)
     Q_star = mdpkit.q_from_v(ref["mdp"], ref["V_star"])
     assert mdpkit.planning.policy_optimal(Q_star, got["policy"]).all()
+    same = ref["mpi"]
+    np.testing.assert_allclose(got["V"], same.V, rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(got["policy"], same.policy)
+    assert (int(got["scalars"][0]), int(sweeps)) == (same.iterations, same.sweeps)
+    assert abs(bound - same.error_bound) <= 1e-12
 
 
 def test_exchange_modes(agreed):  # type: ignore[no-untyped-def]

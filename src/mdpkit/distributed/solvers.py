@@ -128,7 +128,7 @@ def _loop(
             if bound <= tol:
                 converged = True
                 break
-            if stop:
+            if stop or k >= max_iter:
                 break
             for _ in range(n_eval):
                 ex.update()
