@@ -116,7 +116,8 @@ def canonical_block(
     ``P`` is a sparse ``(n*A, S)`` block of the ``(S*A, S)`` matrix (global columns) and ``r``
     its ``(n, A)`` rewards; the same invariants as :class:`MDP` are checked, with messages
     naming global state indices. Returns the canonical float64 CSR (duplicates summed,
-    indices sorted, zeros dropped) and a read-only ``r``; ``copy=False`` canonicalises a
+    indices sorted, zeros dropped; int32 indices while they fit: 12 bytes per entry) and a
+    read-only ``r``; ``copy=False`` canonicalises a
     float64 CSR ``P`` in place (for rows the caller built and hands over).
     """
     A = n_actions
@@ -139,6 +140,11 @@ def canonical_block(
     csr.eliminate_zeros()
     _check_rows(csr, n_states, A, start=start)
     reward = _canonical_r(r, n, A)
+    if max(n_states, csr.nnz) < 2**31 and csr.indices.dtype != np.int32:
+        csr = sp.csr_array(
+            (csr.data, csr.indices.astype(np.int32), csr.indptr.astype(np.int32)),
+            shape=csr.shape,
+        )
     for arr in (csr.data, csr.indices, csr.indptr):
         _readonly(arr)
     return csr, _readonly(reward)

@@ -33,7 +33,6 @@ def reference(name: str) -> dict[str, object]:
     return {
         "mdp": mdp,
         "vi": mdpkit.value_iteration(mdp),
-        "tight": mdpkit.value_iteration(mdp, tol=1e-11),
         "mpi": mdpkit.planning.modified_policy_iteration(mdp, n_eval=7, tol=1e-10),
         "V_star": solve_linear(P_pi, r_pi, mdp.gamma),
         "pi_policy": pi.policy,
@@ -84,7 +83,6 @@ def test_modified_policy_iteration_certifies_its_bound(agreed, name, counts):  #
     _, sweeps, _, bound, converged = got["scalars"]
     assert bool(converged) and bound <= 1e-10
     assert np.max(np.abs(got["V"] - ref["V_star"])) <= bound + 1e-12
-    np.testing.assert_allclose(got["V"], ref["tight"].V, rtol=0, atol=1e-10)
     Q_star = mdpkit.q_from_v(ref["mdp"], ref["V_star"])
     assert mdpkit.planning.policy_optimal(Q_star, got["policy"]).all()
     same = ref["mpi"]

@@ -83,7 +83,8 @@ def _loop(
         )
 
     tol, max_iter, exchange, start_V = collective(comm, options)
-    ex = build_exchange(comm, b.offsets, b.P.indices, exchange)
+    with abort_on_error(comm):
+        ex = build_exchange(comm, b.offsets, b.P.indices, exchange)
     ip, ix, dt = b.P.indptr, ex.indices, b.P.data
     r = np.ascontiguousarray(b.r).reshape(-1)
     V = ex.values
