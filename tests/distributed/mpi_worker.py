@@ -87,6 +87,7 @@ def _save(out: Path, name: str, sol: mdpkit.Solution, part: object) -> None:
 
 
 def agree(out: Path) -> None:
+    """Solve every model on every exchange mode and block split; rank 0 saves the answers."""
     from mdpkit import distributed as dist
 
     comm = dist.world()

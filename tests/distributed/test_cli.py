@@ -19,6 +19,7 @@ MDPKIT = [sys.executable, "-m", "mdpkit.cli"]
 
 
 def grid_description(folder: Path) -> Path:
+    """Write the worker's grid map as a grid description file."""
     layout = _load_worker().LAYOUT
     path = folder / "grid.json"
     path.write_text(json.dumps({"layout": list(layout), "gamma": 0.97, "slip": 0.2}))
@@ -26,10 +27,12 @@ def grid_description(folder: Path) -> Path:
 
 
 def one_line(stderr: str) -> list[str]:
+    """Return the error lines ``mdpkit solve`` printed."""
     return [line for line in stderr.splitlines() if line.startswith("mdpkit solve: error:")]
 
 
 def test_grid_description_json_on_three_ranks(mpirun, tmp_path):  # type: ignore[no-untyped-def]
+    """A grid description on 3 ranks prints one JSON object equal to value_iteration."""
     path = grid_description(tmp_path)
     done = mpirun(3, *MDPKIT, "solve", str(path), "--distributed", "--json")
     assert done.returncode == 0, done.stderr[-3000:]
@@ -44,6 +47,7 @@ def test_grid_description_json_on_three_ranks(mpirun, tmp_path):  # type: ignore
 
 
 def test_shard_folder_with_out_dir(mpirun, tmp_path):  # type: ignore[no-untyped-def]
+    """A shard folder on 2 ranks with ``--out``: one summary, parts equal to value_iteration."""
     m = _load_worker().models()["random"]
     save_sharded(m, tmp_path / "model", 5)
     done = mpirun(
@@ -97,6 +101,7 @@ def test_incomplete_and_foreign_folders_are_refused(mpirun, tmp_path):  # type: 
     ],
 )
 def test_bad_options_single_rank(tmp_path, capsys, argv, message):  # type: ignore[no-untyped-def]
+    """Options the distributed solve refuses give one error line and status 2."""
     pytest.importorskip("mpi4py", reason="mpi4py is not installed")
     path = grid_description(tmp_path)
     assert main(["solve", str(path), "--distributed", *argv]) == 2
@@ -104,11 +109,13 @@ def test_bad_options_single_rank(tmp_path, capsys, argv, message):  # type: igno
 
 
 def test_out_needs_distributed(capsys):  # type: ignore[no-untyped-def]
+    """``--out`` alone is refused."""
     assert main(["solve", "stochastic", "--out", "x"]) == 2
     assert "--out DIR needs --distributed" in capsys.readouterr().err
 
 
 def test_not_a_model(tmp_path, capsys):  # type: ignore[no-untyped-def]
+    """A MODEL that is neither a folder nor a .json file is refused."""
     pytest.importorskip("mpi4py", reason="mpi4py is not installed")
     assert main(["solve", str(tmp_path / "x.npz"), "--distributed"]) == 2
     assert "--distributed needs a shard folder" in capsys.readouterr().err

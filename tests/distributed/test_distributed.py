@@ -52,6 +52,7 @@ def agreed(request, mpirun, worker, tmp_path_factory):  # type: ignore[no-untype
 
 
 def load(out: Path, name: str) -> dict[str, np.ndarray]:
+    """Read one saved answer of the worker."""
     with np.load(out / f"{name}.npz") as z:
         return {k: z[k] for k in z.files}
 
@@ -60,6 +61,7 @@ def load(out: Path, name: str) -> dict[str, np.ndarray]:
 @pytest.mark.parametrize("exchange", ["auto", "halo", "allgather"])
 @pytest.mark.parametrize("name", ["random", "random_dense", "banded", "lab", "grid"])
 def test_value_iteration_equals_single_process(agreed, name, exchange, counts):  # type: ignore[no-untyped-def]
+    """V, Q, policy, sweeps and error_bound equal value_iteration's to 1e-10."""
     n, out = agreed
     ref = reference(name)["vi"]
     got = load(out, f"vi-{name}-{counts}-{exchange}")
@@ -77,6 +79,7 @@ def test_value_iteration_equals_single_process(agreed, name, exchange, counts): 
 @pytest.mark.parametrize("counts", ["even", "uneven"])
 @pytest.mark.parametrize("name", ["random", "random_dense", "banded", "lab", "grid"])
 def test_modified_policy_iteration_certifies_its_bound(agreed, name, counts):  # type: ignore[no-untyped-def]
+    """MPI equals the single-process MPI and its bound holds against V*."""
     n, out = agreed
     ref = reference(name)
     got = load(out, f"mpi-{name}-{counts}")
@@ -150,6 +153,7 @@ def test_agreed_failures(mpirun, worker, tmp_path):  # type: ignore[no-untyped-d
 
 
 def test_error_mid_solve_aborts_every_rank(mpirun, tmp_path):  # type: ignore[no-untyped-def]
+    """An error on rank 0 during the sweeps stops both ranks (Abort) with one line, no hang."""
     done = mpirun(2, *python_worker("abort", tmp_path), timeout=120)
     assert done.returncode != 0
     ours = [line for line in done.stderr.splitlines() if line.startswith("mdpkit: error:")]

@@ -13,6 +13,7 @@ from mdpkit.errors import ParseError, ValidationError
 
 
 def test_block_offsets():  # type: ignore[no-untyped-def]
+    """Even and explicit block sizes; a rank without a state is refused."""
     assert block_offsets(10, 3).tolist() == [0, 4, 7, 10]
     assert block_offsets(3, 3).tolist() == [0, 1, 2, 3]
     assert block_offsets(5, 2, counts=[4, 1]).tolist() == [0, 4, 5]
@@ -25,6 +26,7 @@ def test_block_offsets():  # type: ignore[no-untyped-def]
 
 
 def test_read_grid_description(tmp_path):  # type: ignore[no-untyped-def]
+    """Grid description files: keys, defaults and the errors naming the file."""
     from mdpkit.distributed import read_grid_description
 
     f = tmp_path / "g.json"
@@ -81,6 +83,7 @@ def test_single_rank_in_process():  # type: ignore[no-untyped-def]
 
 
 def test_rows_validation_names_global_states():  # type: ignore[no-untyped-def]
+    """Bad rows from a callback are refused with the global state in the message."""
     pytest.importorskip("mpi4py", reason="mpi4py is not installed")
     import scipy.sparse as sp
 

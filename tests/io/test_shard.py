@@ -16,10 +16,12 @@ from mdpkit.io.shard import check_shards, read_manifest, read_rows
 
 @pytest.fixture
 def world() -> mdpkit.MDP:
+    """Build a small grid world with an obstacle and a puddle."""
     return mdpkit.worlds.grid(["...#", ".~..", "#..G"], gamma=0.9)
 
 
 def same(a: mdpkit.MDP, b: mdpkit.MDP) -> bool:
+    """Whether two models hold identical arrays and labels."""
     return (
         a.P.shape == b.P.shape
         and np.array_equal(a.P.indptr, b.P.indptr)
@@ -34,6 +36,7 @@ def same(a: mdpkit.MDP, b: mdpkit.MDP) -> bool:
 
 @pytest.mark.parametrize("n_shards", [1, 2, 4, 10])
 def test_round_trip(world, tmp_path, n_shards):  # type: ignore[no-untyped-def]
+    """save_sharded then load_sharded gives the same model for any shard count."""
     folder = save_sharded(world, tmp_path / "m", n_shards)
     assert same(load_sharded(folder), world)
     man = read_manifest(folder)
@@ -43,6 +46,7 @@ def test_round_trip(world, tmp_path, n_shards):  # type: ignore[no-untyped-def]
 
 
 def test_read_rows_crosses_shards(world, tmp_path):  # type: ignore[no-untyped-def]
+    """Rows spanning several shards are read exactly."""
     man = check_shards(save_sharded(world, tmp_path / "m", 4))
     P, r = read_rows(man, 2, 7)
     A = world.n_actions
@@ -51,6 +55,7 @@ def test_read_rows_crosses_shards(world, tmp_path):  # type: ignore[no-untyped-d
 
 
 def test_non_empty_folder_and_overwrite(world, tmp_path):  # type: ignore[no-untyped-def]
+    """A non-empty folder needs overwrite=True, and only a shard folder is replaced."""
     save_sharded(world, tmp_path / "m", 3)
     with pytest.raises(ValidationError, match="is not empty; pass overwrite=True"):
         save_sharded(world, tmp_path / "m", 2)
@@ -66,11 +71,13 @@ def test_non_empty_folder_and_overwrite(world, tmp_path):  # type: ignore[no-unt
 
 @pytest.mark.parametrize("bad", [0, 11, 2.0, True])
 def test_bad_n_shards(world, tmp_path, bad):  # type: ignore[no-untyped-def]
+    """n_shards must be an integer in 1..S."""
     with pytest.raises(ValidationError, match="n_shards must be an integer in 1..10"):
         save_sharded(world, tmp_path / "m", bad)
 
 
 def test_missing_manifest(world, tmp_path):  # type: ignore[no-untyped-def]
+    """A folder without a manifest is incomplete."""
     save_sharded(world, tmp_path / "m", 2)
     (tmp_path / "m" / "manifest.json").unlink()
     with pytest.raises(ParseError, match="no manifest.json .*save_sharded did not finish"):
@@ -80,6 +87,7 @@ def test_missing_manifest(world, tmp_path):  # type: ignore[no-untyped-def]
 
 
 def test_missing_and_truncated_shard(world, tmp_path):  # type: ignore[no-untyped-def]
+    """A truncated or missing shard is refused."""
     folder = save_sharded(world, tmp_path / "m", 3)
     data = (folder / "shard-00001.npz").read_bytes()
     (folder / "shard-00001.npz").write_bytes(data[: len(data) // 2])
@@ -91,6 +99,7 @@ def test_missing_and_truncated_shard(world, tmp_path):  # type: ignore[no-untype
 
 
 def test_foreign_shard(world, tmp_path):  # type: ignore[no-untyped-def]
+    """A shard of another model is refused even with a consistent size."""
     mine = save_sharded(world, tmp_path / "a", 2)
     theirs = save_sharded(world.with_reward(world.r + 1.0), tmp_path / "b", 2)
     shutil.copy(theirs / "shard-00000.npz", mine / "shard-00000.npz")
@@ -102,6 +111,7 @@ def test_foreign_shard(world, tmp_path):  # type: ignore[no-untyped-def]
 
 
 def test_manifest_errors(world, tmp_path):  # type: ignore[no-untyped-def]
+    """Malformed manifests are refused with the reason."""
     folder = save_sharded(world, tmp_path / "m", 2)
     manifest = json.loads((folder / "manifest.json").read_text())
     manifest["shards"][1]["start"] = 6
