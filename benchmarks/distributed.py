@@ -149,9 +149,22 @@ def launch(model: str, n: int, args: argparse.Namespace, threads: int | None = N
     with tempfile.TemporaryDirectory() as d:
         result = Path(d) / "r.json"
         cmd = [
-            exe, "-n", str(n), sys.executable, __file__, "--worker", "--model", model,
-            "--grid-side", str(args.grid_side), "--random-states", str(args.random_states),
-            "--sweeps", str(args.sweeps), "--result", str(result),
+            exe,
+            "-n",
+            str(n),
+            sys.executable,
+            __file__,
+            "--worker",
+            "--model",
+            model,
+            "--grid-side",
+            str(args.grid_side),
+            "--random-states",
+            str(args.random_states),
+            "--sweeps",
+            str(args.sweeps),
+            "--result",
+            str(result),
         ]
         env = dict(os.environ)
         if threads is not None:
@@ -205,8 +218,12 @@ def main() -> None:
         )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    record = {"loadavg": load, "cores": os.cpu_count(), "runs": runs,
-              "total_seconds": time.perf_counter() - t_all}
+    record = {
+        "loadavg": load,
+        "cores": os.cpu_count(),
+        "runs": runs,
+        "total_seconds": time.perf_counter() - t_all,
+    }
     out.write_text(json.dumps(record, indent=1) + "\n")
     print(f"total {record['total_seconds']:.0f} s; written {out}")
 

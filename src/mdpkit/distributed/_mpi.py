@@ -46,8 +46,8 @@ def share_cores(comm: Any) -> Iterator[int]:
     """Give each rank ``cores // ranks on this node`` numba threads (at least 1) meanwhile.
 
     Ranks on one node that each start a full numba thread pool oversubscribe the cores, and
-    a rank spinning in a collective then waits for threads that cannot run (100x slower
-    sweeps, measured). Yields the thread count; restores numba's setting afterwards.
+    a rank spinning in a collective then waits for threads that cannot run (sweeps of small
+    blocks measured up to 100x slower). Yields the thread count; restores numba's setting afterwards.
     """
     import numba
 
