@@ -3,7 +3,7 @@
 One command runs everything (it launches ``mpiexec -n R`` on itself for each rank count)::
 
     python benchmarks/distributed.py                      # 2000 x 2000 grid, 10^6 random
-    python benchmarks/distributed.py --grid-side 500 --random-states 100000   # quick check
+    python benchmarks/distributed.py --grid-side 500 --random-states 100000  # quick
 
 Two models, each built block by block (no rank holds the whole model):
 
@@ -42,7 +42,7 @@ CHUNK = 1 << 14
 
 
 def grid_layout(side: int, seed: int = 0) -> list[str]:
-    """A ``side x side`` map: 5 % obstacles, the goal in the bottom-right corner."""
+    """Draw a ``side x side`` map: 5 % obstacles, the goal in the bottom-right corner."""
     rng = np.random.default_rng(seed)
     cells = np.where(rng.random((side, side)) < 0.05, "#", ".")
     cells[-1, -1] = "G"
@@ -144,6 +144,7 @@ def worker(args: argparse.Namespace) -> None:
 
 
 def launch(model: str, n: int, args: argparse.Namespace, threads: int | None = None) -> dict:
+    """Run one model on ``n`` ranks under mpiexec and return rank 0's record."""
     mpiexec = Path(sys.executable).parent / "mpiexec"
     exe = str(mpiexec) if mpiexec.exists() else "mpiexec"
     with tempfile.TemporaryDirectory() as d:
@@ -176,6 +177,7 @@ def launch(model: str, n: int, args: argparse.Namespace, threads: int | None = N
 
 
 def main() -> None:
+    """Run every model on every rank count, print the table and write the JSON."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--grid-side", type=int, default=2052)
     p.add_argument("--random-states", type=int, default=1_000_000)
