@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import time
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import TYPE_CHECKING, Any, TypeVar
 
+import numba
 import numpy as np
 
 from mdpkit._result import Progress, notify, warn_not_converged
@@ -17,9 +20,52 @@ from mdpkit.model import MDP
 from mdpkit.planning._numba import bellman_sweep_stats
 from mdpkit.planning.stopping import bound_corrected, error_bound, macqueen_bounds
 
+if TYPE_CHECKING:
+    from mdpkit.planning.result import Solution
+
 __all__ = [
-    "check_finite", "common_options", "csr", "finish", "readonly", "span_loop", "start_values",
+    "PARALLEL_MIN_STATES",
+    "check_finite",
+    "kernel_threads",
+    "threaded",
+    "common_options",
+    "csr",
+    "finish",
+    "readonly",
+    "span_loop",
+    "start_values",
 ]
+
+
+#: Below this many states the kernels run on one thread: waking the pool costs more than the
+#: sweep (a 1,000-state sweep takes about 50 microseconds).
+PARALLEL_MIN_STATES = 20_000
+
+
+@contextmanager
+def kernel_threads(n_states: int) -> Iterator[None]:
+    """Run the enclosed numba kernels on one thread for small models, on all threads above."""
+    saved = numba.get_num_threads()
+    numba.set_num_threads(1 if n_states < PARALLEL_MIN_STATES else numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+    try:
+        yield
+    finally:
+        numba.set_num_threads(saved)
+
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def threaded(fn: F) -> F:
+    """Decorate a planner ``fn(mdp, ...)`` to run its kernels under :func:`kernel_threads`."""
+
+    @functools.wraps(fn)
+    def wrapper(mdp: Any, *args: Any, **kwargs: Any) -> Any:
+        n = mdp.n_states if isinstance(mdp, MDP) else 0
+        with kernel_threads(n):
+            return fn(mdp, *args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
 
 
 def csr(mdp: MDP) -> tuple[np.ndarray, np.ndarray, np.ndarray, FloatArray]:
@@ -51,8 +97,8 @@ def finish(
     bound: float,
     sweeps: int,
     what: str,
-) -> Any:
-    """The :class:`Solution` of ``V``, warning once (``warn_not_converged``) if not converged."""
+) -> Solution:
+    """Build the :class:`Solution` of ``V``, warning once (``warn_not_converged``) if not converged."""
     from mdpkit.planning.kernels import q_values
     from mdpkit.planning.result import Solution
 
@@ -65,20 +111,28 @@ def finish(
         message = f"stopped by {why}; error bound {bound:.3g} > tol={tol:g}"
         warn_not_converged(method, message, stacklevel=4)
     return Solution.from_values(
-        V, Q, tol=tol, iterations=iterations, seconds=seconds, converged=converged,
-        method=method, error_bound=bound, message=message, sweeps=sweeps,
+        V,
+        Q,
+        tol=tol,
+        iterations=iterations,
+        seconds=seconds,
+        converged=converged,
+        method=method,
+        error_bound=bound,
+        message=message,
+        sweeps=sweeps,
     )
 
 
 def start_values(mdp: MDP, V0: Any) -> FloatArray:
-    """A fresh float64 ``(S,)`` starting iterate: zeros, or ``V0`` checked finite."""
+    """Return a fresh float64 ``(S,)`` starting iterate: zeros, or ``V0`` checked finite."""
     if V0 is None:
         return np.zeros(mdp.n_states)
     return finite_array(V0, "V0", (mdp.n_states,))
 
 
 def readonly(a: np.ndarray) -> np.ndarray:
-    """A read-only view of ``a`` (handed to callbacks)."""
+    """Return a read-only view of ``a`` (handed to callbacks)."""
     v = a.view()
     v.flags.writeable = False
     return v
@@ -123,8 +177,13 @@ def span_loop(
         lo, hi = macqueen_bounds(dmin, dmax, g)
         bound = error_bound(lo, hi)
         info = Progress(
-            method, k, max_iter, max(abs(dmin), abs(dmax)), bound,
-            time.perf_counter() - start, readonly(V),
+            method,
+            k,
+            max_iter,
+            max(abs(dmin), abs(dmax)),
+            bound,
+            time.perf_counter() - start,
+            readonly(V),
         )
         stop = notify(callback, info)
         if bound <= tol:

@@ -12,13 +12,14 @@ from mdpkit._result import Progress, notify, warn_not_converged
 from mdpkit._validate import callback as check_callback
 from mdpkit._validate import integer, positive, real, require_mdp
 from mdpkit.model import MDP
-from mdpkit.planning._loops import check_finite, csr, readonly, start_values
+from mdpkit.planning._loops import check_finite, csr, readonly, start_values, threaded
 from mdpkit.planning._numba import bellman_sweep_stats
 from mdpkit.planning.result import AverageRewardSolution
 
 __all__ = ["relative_value_iteration"]
 
 
+@threaded
 def relative_value_iteration(
     mdp: MDP,
     *,
@@ -111,8 +112,14 @@ def relative_value_iteration(
         lo, hi = float(d.min()) / tau, float(d.max()) / tau
         np.subtract(w, w[ref], out=h)
         info = Progress(
-            method, k, max_iter, hi - lo, 0.5 * (hi - lo), time.perf_counter() - start,
-            readonly(h), readonly(pol),
+            method,
+            k,
+            max_iter,
+            hi - lo,
+            0.5 * (hi - lo),
+            time.perf_counter() - start,
+            readonly(h),
+            readonly(pol),
         )
         stop = notify(callback, info)
         if 0.5 * (hi - lo) <= tol:
@@ -128,7 +135,14 @@ def relative_value_iteration(
         message = f"stopped by {why}; gain bounds [{lo:.6g}, {hi:.6g}] wider than 2*tol"
         warn_not_converged(method, message)
     return AverageRewardSolution(
-        gain=0.5 * (lo + hi), gain_bounds=(lo, hi), V=h, policy=pol, error_bound=bound,
-        iterations=k, seconds=time.perf_counter() - start, converged=converged,
-        method=method, message=message,
+        gain=0.5 * (lo + hi),
+        gain_bounds=(lo, hi),
+        V=h,
+        policy=pol,
+        error_bound=bound,
+        iterations=k,
+        seconds=time.perf_counter() - start,
+        converged=converged,
+        method=method,
+        message=message,
     )

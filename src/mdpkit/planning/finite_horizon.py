@@ -9,13 +9,14 @@ import numpy as np
 
 from mdpkit._validate import finite_array, integer, require_mdp
 from mdpkit.model import MDP
-from mdpkit.planning._loops import check_finite, csr
+from mdpkit.planning._loops import check_finite, csr, threaded
 from mdpkit.planning._numba import bellman_sweep
 from mdpkit.planning.result import FiniteHorizonSolution
 
 __all__ = ["finite_horizon"]
 
 
+@threaded
 def finite_horizon(mdp: MDP, horizon: int, terminal: Any = None) -> FiniteHorizonSolution:
     r"""Optimal time-dependent values and policy over ``horizon`` steps by backward induction.
 
@@ -68,6 +69,4 @@ def finite_horizon(mdp: MDP, horizon: int, terminal: Any = None) -> FiniteHorizo
     for t in range(T - 1, -1, -1):
         bellman_sweep(ip, ix, dt, r, m.gamma, V[t + 1], m.n_actions, V[t], pol[t])
         check_finite(int(np.count_nonzero(~np.isfinite(V[t]))), "finite_horizon", T - t)
-    return FiniteHorizonSolution(
-        V=V, policy=pol, iterations=T, seconds=time.perf_counter() - start
-    )
+    return FiniteHorizonSolution(V=V, policy=pol, iterations=T, seconds=time.perf_counter() - start)

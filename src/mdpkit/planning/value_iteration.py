@@ -19,6 +19,7 @@ from mdpkit.planning._loops import (
     readonly,
     span_loop,
     start_values,
+    threaded,
 )
 from mdpkit.planning._numba import bellman_sweep_stats, gauss_seidel_sweep
 from mdpkit.planning.result import Solution
@@ -30,6 +31,7 @@ __all__ = ["STOPPING_RULES", "gauss_seidel", "value_iteration"]
 STOPPING_RULES = ("span", "supnorm")
 
 
+@threaded
 def value_iteration(
     mdp: MDP,
     *,
@@ -107,8 +109,17 @@ def value_iteration(
             m, V, tol=tol, max_iter=max_iter, method=method, callback=callback, start=start
         )
         return finish(
-            m, V, tol=tol, iterations=k, max_iter=max_iter, start=start, converged=converged, method=method,
-            bound=bound, sweeps=k, what="MacQueen bounds",
+            m,
+            V,
+            tol=tol,
+            iterations=k,
+            max_iter=max_iter,
+            start=start,
+            converged=converged,
+            method=method,
+            bound=bound,
+            sweeps=k,
+            what="MacQueen bounds",
         )
     ip, ix, dt, r = csr(m)
     g, A = m.gamma, m.n_actions
@@ -132,11 +143,21 @@ def value_iteration(
         if stop:
             break
     return finish(
-        m, V, tol=tol, iterations=k, max_iter=max_iter, start=start, converged=converged, method=method,
-        bound=bound, sweeps=k, what="sup-norm rule",
+        m,
+        V,
+        tol=tol,
+        iterations=k,
+        max_iter=max_iter,
+        start=start,
+        converged=converged,
+        method=method,
+        bound=bound,
+        sweeps=k,
+        what="sup-norm rule",
     )
 
 
+@threaded
 def gauss_seidel(
     mdp: MDP,
     *,
@@ -203,13 +224,10 @@ def gauss_seidel(
     bound = np.inf
     k = 0
     gap, next_check = 1, 0
+    check = False
     converged = False
     while k < max_iter:
-        dmin, dmax, bad = gauss_seidel_sweep(ip, ix, dt, r, g, V, A, pol)
-        k += 1
-        check_finite(bad, method, k)
-        guess = error_bound(*macqueen_bounds(dmin, dmax, g))
-        if (guess <= tol and k >= next_check) or k == max_iter:
+        if check or k + 1 == max_iter:
             dmin, dmax, bad = bellman_sweep_stats(ip, ix, dt, r, g, V, A, W, pol)
             k += 1
             check_finite(bad, method, k)
@@ -219,14 +237,34 @@ def gauss_seidel(
             if bound <= tol:
                 converged = True
                 break
-            next_check, gap = k + gap, 2 * gap
+            next_check, gap, check = k + gap, 2 * gap, False
+        else:
+            dmin, dmax, bad = gauss_seidel_sweep(ip, ix, dt, r, g, V, A, pol)
+            k += 1
+            check_finite(bad, method, k)
+            guess = error_bound(*macqueen_bounds(dmin, dmax, g))
+            check = guess <= tol and k >= next_check
         info = Progress(
-            method, k, max_iter, max(abs(dmin), abs(dmax)), bound,
-            time.perf_counter() - start, readonly(V),
+            method,
+            k,
+            max_iter,
+            max(abs(dmin), abs(dmax)),
+            bound,
+            time.perf_counter() - start,
+            readonly(V),
         )
         if notify(callback, info):
             break
     return finish(
-        m, V, tol=tol, iterations=k, max_iter=max_iter, start=start, converged=converged, method=method,
-        bound=bound, sweeps=k, what="MacQueen bounds",
+        m,
+        V,
+        tol=tol,
+        iterations=k,
+        max_iter=max_iter,
+        start=start,
+        converged=converged,
+        method=method,
+        bound=bound,
+        sweeps=k,
+        what="MacQueen bounds",
     )
