@@ -14,12 +14,12 @@ Two models, each built block by block (no rank holds the whole model):
   drawn in fixed chunks of states, each from its own seed).
 
 For each, a baseline on one rank with one numba thread, then each rank count of ``--ranks``
-with the node's cores shared between its ranks; ``--sweeps`` value-iteration sweeps are timed (``max_iter``; the stopping rule
-cannot trigger first at ``tol=1e-14``), and each rank reports its block, the bytes it sends
-per sweep, its build time, its peak resident memory (``ru_maxrss``, which includes building
-the rows) and the steady memory of its rows and vectors; the value exchange alone is timed
-over as many rounds (``exch s``). Prints one table and writes
-``benchmarks/results/distributed.json``.
+with the node's cores shared between its ranks; ``--sweeps`` value-iteration sweeps are
+timed (``max_iter``; the stopping rule cannot trigger first at ``tol=1e-14``), and each
+rank reports its block, the bytes it sends per sweep, its build time, its peak resident
+memory (``ru_maxrss``, which includes building the rows) and the steady memory of its rows
+and vectors; the value exchange alone is timed over as many rounds (``exch s``). Prints one
+table and writes ``benchmarks/results/distributed.json``. About 10 minutes on 2 busy cores.
 """
 
 from __future__ import annotations

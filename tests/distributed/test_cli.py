@@ -47,7 +47,7 @@ def test_grid_description_json_on_three_ranks(mpirun, tmp_path):  # type: ignore
 
 
 def test_shard_folder_with_out_dir(mpirun, tmp_path):  # type: ignore[no-untyped-def]
-    """A shard folder on 2 ranks with ``--out``: one summary, parts equal to value_iteration."""
+    """A shard folder on 2 ranks, ``--method mpi --out``: one summary, the single-process MPI."""
     m = _load_worker().models()["random"]
     save_sharded(m, tmp_path / "model", 5)
     done = mpirun(
@@ -56,16 +56,21 @@ def test_shard_folder_with_out_dir(mpirun, tmp_path):  # type: ignore[no-untyped
         "solve",
         str(tmp_path / "model"),
         "--distributed",
+        "--method",
+        "mpi",
+        "--max-iter",
+        "500",
         "--out",
         str(tmp_path / "sol"),
         "--tol",
         "1e-10",
     )
     assert done.returncode == 0, done.stderr[-3000:]
-    assert done.stdout.count("Running value iteration... Done.") == 1
+    assert done.stdout.count("Running modified policy iteration... Done.") == 1
     assert "Error bound: max |V - V*| <=" in done.stdout
     sol = mdpkit.distributed.read_solution(tmp_path / "sol")
-    ref = mdpkit.value_iteration(m, tol=1e-10)
+    ref = mdpkit.planning.modified_policy_iteration(m, tol=1e-10)
+    assert (sol.iterations, sol.sweeps) == (ref.iterations, ref.sweeps)
     np.testing.assert_allclose(sol.V, ref.V, rtol=0, atol=1e-10)
     np.testing.assert_array_equal(sol.policy, ref.policy)
 

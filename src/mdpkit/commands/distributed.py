@@ -1,5 +1,7 @@
 """``mpiexec -n N mdpkit solve MODEL --distributed [--method vi|mpi] [--out DIR] [--json]``.
 
+``--tol`` and ``--max-iter`` work as without ``--distributed``.
+
 ``MODEL`` is a shard folder (:func:`mdpkit.io.save_sharded`) or a grid description (a
 ``.json`` file, :func:`mdpkit.distributed.read_grid_description`). Every rank builds or reads
 only its own rows; rank 0 alone prints progress (on a terminal), the summary or the JSON
@@ -22,7 +24,13 @@ from mdpkit.errors import MDPKitError, ValidationError
 __all__ = ["add_arguments", "run"]
 
 #: ``--method`` values the distributed solvers accept (``auto`` means ``vi``).
-METHODS = {"auto": "vi", "vi": "vi", "mpi": "mpi"}
+METHODS = {
+    "auto": "vi",
+    "vi": "vi",
+    "value_iteration": "vi",
+    "mpi": "mpi",
+    "modified_policy_iteration": "mpi",
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -121,7 +129,8 @@ def _solve(args: argparse.Namespace, comm: Any) -> int:
         out = Path(args.out)
         distributed.collective(comm, lambda: out.mkdir(parents=True, exist_ok=True))
     block = _block(args.world, comm)
-    part = distributed.solve(block, method, tol=args.tol, callback=_printer(comm))
+    options = {} if getattr(args, "max_iter", None) is None else {"max_iter": args.max_iter}
+    part = distributed.solve(block, method, tol=args.tol, callback=_printer(comm), **options)
     if comm.rank == 0 and _printer(comm) is not None:
         sys.stderr.write("\n")
     sol = None
