@@ -34,6 +34,7 @@ import tempfile
 import time
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -124,7 +125,7 @@ def worker(args: argparse.Namespace) -> None:
         "vectors_mb": vectors / 2**20,
         "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "threads": threads,
-        "numba_max_threads": int(numba.config.NUMBA_NUM_THREADS),
+        "numba_max_threads": int(numba.config.NUMBA_NUM_THREADS),  # type: ignore[attr-defined]
     }
     rows = comm.gather(row, root=0)
     if comm.rank == 0:
@@ -143,7 +144,9 @@ def worker(args: argparse.Namespace) -> None:
         Path(args.result).write_text(json.dumps(out))
 
 
-def launch(model: str, n: int, args: argparse.Namespace, threads: int | None = None) -> dict:
+def launch(
+    model: str, n: int, args: argparse.Namespace, threads: int | None = None
+) -> dict[str, Any]:
     """Run one model on ``n`` ranks under mpiexec and return rank 0's record."""
     mpiexec = Path(sys.executable).parent / "mpiexec"
     exe = str(mpiexec) if mpiexec.exists() else "mpiexec"
@@ -173,7 +176,8 @@ def launch(model: str, n: int, args: argparse.Namespace, threads: int | None = N
         done = subprocess.run(cmd, capture_output=True, text=True, env=env)
         if done.returncode != 0:
             raise SystemExit(f"{' '.join(cmd)} failed:\n{done.stderr[-3000:]}")
-        return json.loads(result.read_text())
+        record: dict[str, Any] = json.loads(result.read_text())
+        return record
 
 
 def main() -> None:

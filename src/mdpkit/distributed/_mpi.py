@@ -47,7 +47,8 @@ def share_cores(comm: Any) -> Iterator[int]:
 
     Ranks on one node that each start a full numba thread pool oversubscribe the cores, and
     a rank spinning in a collective then waits for threads that cannot run (sweeps of small
-    blocks measured up to 100x slower). Yields the thread count; restores numba's setting afterwards.
+    blocks measured up to 100x slower). Yields the thread count; restores numba's setting
+    afterwards.
     """
     import numba
 

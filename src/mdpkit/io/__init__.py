@@ -4,7 +4,8 @@
 text format of pomdp-solve (see :mod:`mdpkit.io.cassandra` for the rules and choices);
 ``save`` / ``load`` keep a model exactly, grid geometry included (:mod:`mdpkit.io.npz`);
 ``save_sharded`` / ``load_sharded`` split a model into per-block files for MPI
-(:mod:`mdpkit.io.shard`); ``from_gymnasium`` imports a Gymnasium toy-text environment (:mod:`mdpkit.io.gym`).
+(:mod:`mdpkit.io.shard`); ``from_gymnasium`` imports a Gymnasium toy-text environment
+(:mod:`mdpkit.io.gym`).
 """
 
 from __future__ import annotations
