@@ -13,11 +13,20 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import integer, probability, real
 from mdpkit.errors import ValidationError
 from mdpkit.model import GRID_CHARS, MDP, Grid
 
-__all__ = ["ACTIONS", "BYTES_PER_STATE", "DEFAULT_MAX_BYTES", "MOVES", "grid"]
+__all__ = [
+    "ACTIONS",
+    "BYTES_PER_STATE",
+    "DEFAULT_MAX_BYTES",
+    "MOVES",
+    "check_noise",
+    "grid",
+    "transition_entries",
+]
 
 ACTIONS: tuple[str, ...] = ("N", "S", "E", "W", "NoOp")
 #: (row, column) displacement of each action.
@@ -58,6 +67,66 @@ def _parse_layout(layout: Any) -> tuple[str, ...]:
 BYTES_PER_STATE = 2048
 #: Default memory limit of :func:`grid`: 4 GiB, about 2 million free cells.
 DEFAULT_MAX_BYTES = 4 * 1024**3
+
+
+def check_noise(success: Any, fail: Any, slip: Any) -> tuple[float, float, float]:
+    """``(success, fail, slip)`` as floats, or an error unless they are probabilities summing to 1.
+
+    The tolerance on the sum is 1e-9.
+    """
+    s = probability(success, "success")
+    f = probability(fail, "fail")
+    sl = probability(slip, "slip")
+    total = s + f + sl
+    if abs(total - 1.0) > 1e-9:
+        raise ValidationError(f"success + fail + slip = {total:.10g}, expected 1 (tolerance 1e-09)")
+    return s, f, sl
+
+
+def transition_entries(
+    index: IntArray, cells: IntArray, success: float, fail: float, slip: float
+) -> tuple[IntArray, IntArray, FloatArray]:
+    """The noise model of :func:`grid` as COO entries ``(row, column, probability)``.
+
+    ``index`` maps map cells to state numbers (``-1`` for an obstacle); it may be a window of
+    the map holding every column next to ``cells``, so that a cell outside the window is
+    outside the map. ``cells`` are the ``(n, 2)`` window coordinates of the states whose rows
+    are wanted; row ``i*A + a`` of the result is action ``a`` in ``cells[i]``, columns are the
+    state numbers from ``index``. Cost ``O(n)``, vectorised.
+    """
+    n_rows, n_cols = index.shape
+    n, A = cells.shape[0], len(MOVES)
+    x = index[cells[:, 0], cells[:, 1]]
+    targets = np.empty((4, n), dtype=np.int64)
+    for m, (di, dj) in enumerate(MOVES[:4]):
+        i, j = cells[:, 0] + di, cells[:, 1] + dj
+        inside = (i >= 0) & (i < n_rows) & (j >= 0) & (j < n_cols)
+        y = np.full(n, -1, dtype=np.int64)
+        y[inside] = index[i[inside], j[inside]]
+        targets[m] = np.where(y >= 0, y, x)
+    moved = targets != x
+    count = moved.sum(axis=0)
+    share = np.where(count > 0, slip / np.maximum(count, 1), 0.0)
+    base = np.arange(n, dtype=np.int64) * A
+    row_parts, col_parts, val_parts = [], [], []
+    for a in range(4):
+        k = base + a
+        row_parts += [k, k]
+        col_parts += [targets[a], x]
+        val_parts += [np.full(n, success), np.full(n, fail)]
+        for m in range(4):
+            keep = moved[m]
+            row_parts.append(k[keep])
+            col_parts.append(targets[m][keep])
+            val_parts.append(share[keep])
+        alone = count == 0
+        row_parts.append(k[alone])
+        col_parts.append(x[alone])
+        val_parts.append(np.full(int(alone.sum()), slip))
+    row_parts.append(base + 4)
+    col_parts.append(x)
+    val_parts.append(np.ones(n))
+    return np.concatenate(row_parts), np.concatenate(col_parts), np.concatenate(val_parts)
 
 
 def grid(
@@ -115,9 +184,7 @@ def grid(
     (4, ('1', '2', '3', '4'))
     """
     rows = _parse_layout(layout)
-    success = probability(success, "success")
-    fail = probability(fail, "fail")
-    slip = probability(slip, "slip")
+    success, fail, slip = check_noise(success, fail, slip)
     goal_reward = real(goal_reward, "goal_reward")
     puddle_reward = real(puddle_reward, "puddle_reward")
     max_bytes = integer(max_bytes, "max_bytes", minimum=0)
@@ -128,9 +195,6 @@ def grid(
             f"{n_free * BYTES_PER_STATE / 1024**2:.0f} MiB, more than max_bytes = "
             f"{max_bytes / 1024**2:.0f} MiB (raise max_bytes to build it)"
         )
-    total = success + fail + slip
-    if abs(total - 1.0) > 1e-9:
-        raise ValidationError(f"success + fail + slip = {total:.10g}, expected 1 (tolerance 1e-09)")
     chars = np.array([list(row) for row in rows])
     n_rows, n_cols = chars.shape
     free_t = chars.T != "#"  # column by column, top to bottom: the state order
@@ -139,39 +203,8 @@ def grid(
     S, A = len(cells), len(ACTIONS)
     index = np.full((n_rows, n_cols), -1, dtype=np.int64)
     index[cells[:, 0], cells[:, 1]] = np.arange(S)
-    x = np.arange(S, dtype=np.int64)
-    targets = []  # targets[m][x]: the cell move m leads to from x (x itself when blocked)
-    for di, dj in MOVES[:4]:
-        i, j = cells[:, 0] + di, cells[:, 1] + dj
-        inside = (i >= 0) & (i < n_rows) & (j >= 0) & (j < n_cols)
-        y = np.full(S, -1, dtype=np.int64)
-        y[inside] = index[i[inside], j[inside]]
-        targets.append(np.where(y >= 0, y, x))
-    moved = np.array([t != x for t in targets])  # (4, S): which moves leave the cell
-    n_nb = moved.sum(axis=0)
-    share = np.where(n_nb > 0, slip / np.maximum(n_nb, 1), 0.0)
-    row_parts, col_parts, val_parts = [], [], []
-    for a in range(4):
-        k = x * A + a
-        row_parts += [k, k]
-        col_parts += [targets[a], x]
-        val_parts += [np.full(S, success), np.full(S, fail)]
-        for m in range(4):
-            nb = moved[m]
-            row_parts.append(k[nb])
-            col_parts.append(targets[m][nb])
-            val_parts.append(share[nb])
-        alone = n_nb == 0
-        row_parts.append(k[alone])
-        col_parts.append(x[alone])
-        val_parts.append(np.full(int(alone.sum()), slip))
-    row_parts.append(x * A + 4)
-    col_parts.append(x)
-    val_parts.append(np.ones(S))
-    P = sp.coo_array(
-        (np.concatenate(val_parts), (np.concatenate(row_parts), np.concatenate(col_parts))),
-        shape=(S * A, S),
-    )
+    row_ids, cols, vals = transition_entries(index, cells, success, fail, slip)
+    P = sp.csr_array((vals, (row_ids, cols)), shape=(S * A, S))
     r = np.zeros((S, A))
     cell_chars = chars[cells[:, 0], cells[:, 1]]
     r[cell_chars == "~", :] += puddle_reward
