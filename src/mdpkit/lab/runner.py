@@ -8,6 +8,7 @@ import json
 import os
 import shutil
 import signal
+import sys
 import tempfile
 import threading
 import time
@@ -307,7 +308,17 @@ def _staging(out: Path) -> Iterator[Path]:
         signal.signal(signum, signal.SIG_DFL)
         os.kill(os.getpid(), signum)
 
-    with _handlers(on_signal):
+    default_hook = sys.unraisablehook
+
+    def quiet_interrupts(unraisable: Any) -> None:
+        # A KeyboardInterrupt raised by on_signal inside a callback Python cannot unwind (a
+        # weak-reference callback, a destructor) is reported as "Exception ignored"; the
+        # interrupt is already recorded and re-raised when the block ends, so drop the report.
+        if not (interrupted and isinstance(unraisable.exc_value, KeyboardInterrupt)):
+            default_hook(unraisable)
+
+    sys.unraisablehook = quiet_interrupts
+    with _handlers(on_signal), _restore_hook(default_hook):
         try:
             yield build
             if interrupted:
@@ -320,6 +331,15 @@ def _staging(out: Path) -> Iterator[Path]:
         finally:
             with _signals_blocked():
                 shutil.rmtree(build, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _restore_hook(hook: Any) -> Iterator[None]:
+    """Put ``sys.unraisablehook`` back to ``hook`` when the block ends."""
+    try:
+        yield
+    finally:
+        sys.unraisablehook = hook
 
 
 @contextlib.contextmanager
