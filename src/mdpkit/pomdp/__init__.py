@@ -22,7 +22,7 @@ from mdpkit.pomdp.evaluate import (
     simulate_episode,
 )
 from mdpkit.pomdp.exact import ExactSolution, exact_backup, prune, solve_pomdp_exact
-from mdpkit.pomdp.pointbased import PomdpSolution, collect_beliefs, point_backup, solve_pomdp
+from mdpkit.pomdp.pointbased import POMDPSolution, PomdpSolution, point_backup, solve_pomdp
 from mdpkit.pomdp.rules import AlphaVectorPolicy, BeliefRule, MLSPolicy, mls_policy, qmdp_policy
 
 __all__ = [
@@ -33,10 +33,10 @@ __all__ = [
     "ExactSolution",
     "MLSPolicy",
     "PomdpEvaluation",
+    "POMDPSolution",
     "PomdpSolution",
     "belief_update",
     "blind_lower_bound",
-    "collect_beliefs",
     "default_goal_states",
     "evaluate_pomdp_policy",
     "exact_backup",

@@ -7,12 +7,15 @@ All three are sets of ``A`` linear functions of the belief, so each gives a valu
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import spsolve
 
+from mdpkit._result import warn_not_converged
 from mdpkit._typing import FloatArray
+from mdpkit._validate import integer, positive, require_discounted, require_pomdp
 from mdpkit.model import POMDP
-from mdpkit._validate import require_discounted
 from mdpkit.planning import value_iteration
-from mdpkit.pomdp._arrays import model_arrays
+from mdpkit.pomdp._sparse import sparse_arrays
 
 __all__ = ["blind_lower_bound", "fib_upper_bound", "qmdp_upper_bound"]
 
@@ -31,7 +34,9 @@ def qmdp_upper_bound(pomdp: POMDP, *, tol: float = 1e-9) -> FloatArray:
     return np.ascontiguousarray(sol.Q.T + tol)
 
 
-def fib_upper_bound(pomdp: POMDP, *, tol: float = 1e-9, max_iter: int = 10_000) -> FloatArray:
+def fib_upper_bound(
+    pomdp: POMDP, *, tol: float = 1e-9, max_iter: int = 10_000
+) -> FloatArray:
     r"""The fast informed bound (FIB, Hauskrecht 2000) as ``A`` vectors, shape ``(A, S)``.
 
     .. math::
@@ -41,22 +46,59 @@ def fib_upper_bound(pomdp: POMDP, *, tol: float = 1e-9, max_iter: int = 10_000) 
 
     iterated from the QMDP bound. The operator is monotone and maps QMDP below itself, so
     every iterate (not only the limit) is an upper bound on :math:`V^*`, at least as tight
-    as QMDP. Stops when an iteration changes ``Q`` by less than ``tol`` or after ``max_iter``
-    iterations. Cost ``O(A^2 Z S^2)`` per iteration.
+    as QMDP.
+
+    Parameters
+    ----------
+    pomdp : POMDP
+        Needs ``gamma < 1``.
+    tol : float
+        Stop when an iteration changes ``Q`` by less than this.
+    max_iter : int
+        Stop after this many iterations, with a :class:`~mdpkit.errors.ConvergenceWarning`
+        (the result is still an upper bound).
+
+    Returns
+    -------
+    (A, S) float array
+
+    Raises
+    ------
+    ValidationError
+        On a bad argument or ``gamma = 1``.
+
+    Notes
+    -----
+    Cost ``O(A Z nnz(P) A)`` per iteration with the sparse per-action matrices; memory
+    ``O(nnz(P) + S A Z)``.
+
+    Examples
+    --------
+    >>> import mdpkit
+    >>> p = mdpkit.worlds.lab_pomdp()
+    >>> bool((fib_upper_bound(p) <= qmdp_upper_bound(p) + 1e-12).all())
+    True
     """
+    require_pomdp(pomdp)
+    tol = positive(tol, "tol")
+    max_iter = integer(max_iter, "max_iter")
     Q = qmdp_upper_bound(pomdp, tol=tol)
-    arr = model_arrays(pomdp)
-    M2 = arr.M.reshape(-1, arr.M.shape[-1])
-    A, Z, S, _ = arr.M.shape
+    m = sparse_arrays(pomdp)
+    A, S, Z = m.O.shape
     for _ in range(max_iter):
-        nxt = (M2 @ Q.T).reshape(A, Z, S, A).max(axis=3).sum(axis=1)
-        nxt *= arr.gamma
-        nxt += arr.R
+        nxt = np.empty_like(Q)
+        for a in range(A):
+            # (S, Z, A'): sum_y P(x, a, y) O(y, a, z) Q(y, a')
+            proj = m.T[a] @ (m.O[a][:, :, None] * Q.T[:, None, :]).reshape(S, Z * A)
+            nxt[a] = m.R[a] + m.gamma * proj.reshape(S, Z, A).max(axis=2).sum(axis=1)
         nxt = np.minimum(nxt, Q)
         delta = float(np.max(Q - nxt))
         Q = nxt
         if delta < tol:
-            break
+            return Q
+    warn_not_converged(
+        "fib_upper_bound", f"stopped at max_iter={max_iter} (last change {delta:.3g} >= tol)"
+    )
     return Q
 
 
@@ -67,11 +109,33 @@ def blind_lower_bound(pomdp: POMDP) -> FloatArray:
 
     Each vector is the exact value of an executable plan, and one backup of the set
     never lowers it, so it is a valid start for point-based value iteration
-    (Hauskrecht 1997). Cost: ``A`` dense solves, ``O(A S^3)``.
+    (Hauskrecht 1997).
+
+    Parameters
+    ----------
+    pomdp : POMDP
+        Needs ``gamma < 1``.
+
+    Returns
+    -------
+    (A, S) float array
+
+    Notes
+    -----
+    Cost: ``A`` sparse LU solves of ``I - gamma P_a`` (``O(nnz)`` fill for the
+    near-deterministic models of the benchmarks).
+
+    Examples
+    --------
+    >>> import mdpkit
+    >>> p = mdpkit.worlds.lab_pomdp()
+    >>> bool((blind_lower_bound(p) <= fib_upper_bound(p) + 1e-9).all())
+    True
     """
+    require_pomdp(pomdp)
     require_discounted(pomdp.mdp, "blind_lower_bound")
-    arr = model_arrays(pomdp)
-    S = arr.T.shape[1]
-    eye = np.eye(S)
-    pairs = zip(arr.T, arr.R, strict=True)
-    return np.stack([np.linalg.solve(eye - arr.gamma * T_a, r_a) for T_a, r_a in pairs])
+    m = sparse_arrays(pomdp)
+    S = m.R.shape[1]
+    eye = sp.identity(S, format="csc")
+    out = [spsolve(sp.csc_array(eye - m.gamma * T_a), r_a) for T_a, r_a in zip(m.T, m.R, strict=True)]
+    return np.stack([np.asarray(v, dtype=np.float64).reshape(S) for v in out])

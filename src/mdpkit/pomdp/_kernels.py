@@ -1,0 +1,54 @@
+"""Compiled kernel of the sawtooth upper bound (numba, ``cache=True``).
+
+The sawtooth interpolation needs, for every stored point, the smallest ratio of the query
+belief to the point's belief over the point's support; the loop exits as soon as it meets a
+state outside the query's support, so its cost is well below ``nnz`` of the point set.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["sawtooth_batch"]
+
+
+@njit(cache=True)
+def sawtooth_batch(idx, J, pz, scratch, vc, indptr, indices, data, d, n):  # type: ignore[no-untyped-def]
+    r"""Sawtooth bound at the normalised columns ``J[:, z] / pz[z]`` supported on ``idx``.
+
+    .. math:: U(q) = q \cdot v_c + \min\big(0, \min_i d_i \min_{x \in supp(b_i)}
+              q(x) / b_i(x)\big)
+
+    ``scratch`` is an all-zero ``(S,)`` work vector (left all zero). Columns with
+    ``pz[z] == 0`` get 0. Cost per column at most ``O(|idx| + nnz(points))``; point ``i``
+    is skipped when ``d_i`` cannot beat the best so far (the min-ratio is at most 1).
+    """
+    m, Z = J.shape
+    out = np.zeros(Z)
+    for z in range(Z):
+        if pz[z] <= 0.0:
+            continue
+        base = 0.0
+        for k in range(m):
+            v = J[k, z] / pz[z]
+            scratch[idx[k]] = v
+            base += v * vc[idx[k]]
+        best = 0.0
+        for i in range(n):
+            di = d[i]
+            if di >= best:
+                continue
+            c = np.inf
+            for k in range(indptr[i], indptr[i + 1]):
+                r = scratch[indices[k]] / data[k]
+                if r < c:
+                    c = r
+                    if c <= 0.0:
+                        break
+            if di * c < best:
+                best = di * c
+        for k in range(m):
+            scratch[idx[k]] = 0.0
+        out[z] = base + best
+    return out

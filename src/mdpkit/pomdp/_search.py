@@ -1,0 +1,204 @@
+"""Working state of the bound-guided search: the growable lower and upper bounds.
+
+Private to :mod:`mdpkit.pomdp.pointbased`. The lower bound is a set of alpha vectors
+stored column-wise, ``AT[:, k]``, so that gathering the rows of a belief's support is
+contiguous; the upper bound is a sawtooth point set stored as growable CSR arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mdpkit._typing import FloatArray, IntArray
+from mdpkit.pomdp._kernels import sawtooth_batch
+from mdpkit.pomdp._sparse import SparseArrays
+
+__all__ = ["Expansion", "Lower", "Upper", "expand"]
+
+
+def _grow(a: np.ndarray, size: int, axis: int = 0) -> np.ndarray:
+    """``a`` with room for ``size`` entries along ``axis`` (capacity doubled, zero-filled)."""
+    if a.shape[axis] >= size:
+        return a
+    shape = list(a.shape)
+    shape[axis] = max(size, 2 * a.shape[axis])
+    out = np.zeros(shape, dtype=a.dtype)
+    out[tuple(slice(0, n) for n in a.shape)] = a
+    return out
+
+
+@dataclass
+class Lower:
+    """Alpha vectors ``AT[:, :k]`` with their first actions; ``max_k b . alpha_k <= V*(b)``."""
+
+    AT: FloatArray
+    acts: IntArray
+    k: int
+
+    @classmethod
+    def start(cls, alphas: FloatArray, acts: IntArray) -> Lower:
+        K = alphas.shape[0]
+        AT = np.zeros((alphas.shape[1], max(64, 2 * K)))
+        AT[:, :K] = alphas.T
+        return cls(AT=AT, acts=_grow(np.asarray(acts, dtype=np.int64), AT.shape[1]), k=K)
+
+    def add(self, vec: FloatArray, act: int) -> None:
+        """Append one vector (cost ``O(S)``, amortised)."""
+        self.AT = _grow(self.AT, self.k + 1, axis=1)
+        self.acts = _grow(self.acts, self.k + 1)
+        self.AT[:, self.k] = vec
+        self.acts[self.k] = act
+        self.k += 1
+
+    def at(self, idx: IntArray, val: FloatArray) -> float:
+        """``max_k b . alpha_k`` for the sparse belief ``(idx, val)``: cost ``O(K |idx|)``."""
+        return float((val @ self.AT[idx, : self.k]).max())
+
+    def keep(self, used: IntArray) -> None:
+        """Keep only the vectors ``used`` (sorted indices)."""
+        n = used.shape[0]
+        self.AT[:, :n] = self.AT[:, used]
+        self.acts[:n] = self.acts[used]
+        self.k = n
+
+    def alphas(self) -> tuple[FloatArray, IntArray]:
+        """Copies of the vectors ``(K, S)`` and actions ``(K,)``."""
+        return np.ascontiguousarray(self.AT[:, : self.k].T), self.acts[: self.k].copy()
+
+
+@dataclass
+class Upper:
+    r"""Sawtooth upper bound: corner values ``vc`` and points ``(b_i, v_i)``, plus FIB vectors.
+
+    :math:`U(b) = \min\big(\max_a b \cdot f_a,\ b \cdot v_c + \min(0, \min_i d_i c_i(b))\big)`
+    with :math:`d_i = v_i - b_i \cdot v_c` and :math:`c_i(b) = \min_{x \in supp(b_i)}
+    b(x)/b_i(x)` (Hauskrecht 2000). Points are stored as CSR arrays (memory ``O(nnz)``).
+    """
+
+    vc: FloatArray
+    fibT: FloatArray
+    indptr: IntArray = field(default_factory=lambda: np.zeros(257, dtype=np.int64))
+    indices: IntArray = field(default_factory=lambda: np.zeros(1024, dtype=np.int64))
+    data: FloatArray = field(default_factory=lambda: np.zeros(1024))
+    d: FloatArray = field(default_factory=lambda: np.zeros(256))
+    v: FloatArray = field(default_factory=lambda: np.zeros(256))
+    n: int = 0
+    index: dict[bytes, int] = field(default_factory=dict)
+    scratch: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        self.scratch = np.zeros(self.vc.shape[0])
+
+    def batch(self, idx: IntArray, J: FloatArray, pz: FloatArray) -> FloatArray:
+        """``pz[z] U(J[:, z] / pz[z])`` for each column: the unnormalised upper bound."""
+        saw = sawtooth_batch(
+            idx, J, pz, self.scratch, self.vc, self.indptr, self.indices, self.data, self.d, self.n
+        )
+        fib = (J.T @ self.fibT[idx]).max(axis=1)
+        return np.minimum(saw * pz, fib)
+
+    def at(self, idx: IntArray, val: FloatArray) -> float:
+        """``U(b)`` for the sparse belief ``(idx, val)``."""
+        return float(self.batch(idx, val[:, None], np.ones(1))[0])
+
+    def update(self, idx: IntArray, val: FloatArray, value: float) -> None:
+        """Lower the point value at ``b`` to ``value`` (a new point unless ``b`` is stored)."""
+        key = idx.tobytes() + val.tobytes()
+        i = self.index.get(key)
+        dv = value - float(val @ self.vc[idx])
+        if i is not None:
+            if value < self.v[i]:
+                self.v[i] = value
+                self.d[i] = dv
+            return
+        if dv >= 0.0:
+            return  # no better than the corners: the point would never bind
+        i, start = self.n, int(self.indptr[self.n])
+        end = start + idx.shape[0]
+        self.indptr = _grow(self.indptr, i + 2)
+        self.indices = _grow(self.indices, end)
+        self.data = _grow(self.data, end)
+        self.d = _grow(self.d, i + 1)
+        self.v = _grow(self.v, i + 1)
+        self.indices[start:end] = idx
+        self.data[start:end] = val
+        self.indptr[i + 1] = end
+        self.d[i] = dv
+        self.v[i] = value
+        self.index[key] = i
+        self.n += 1
+
+    @property
+    def nnz(self) -> int:
+        """Stored belief entries."""
+        return int(self.indptr[self.n])
+
+
+@dataclass
+class Expansion:
+    """Everything one node of the search needs about its ``A Z`` successors.
+
+    ``QL[a]``, ``QU[a]``: lower and upper one-step look-ahead values; ``pz[a, z]``,
+    ``gapz[a, z] = U(b^{az}) - L(b^{az})``; ``best[a]``: the vector best at each successor;
+    ``succ[a] = (idx, J)``: the support and unnormalised successors of action ``a``.
+    """
+
+    QL: FloatArray
+    QU: FloatArray
+    pz: FloatArray
+    gapz: FloatArray
+    best: list[IntArray]
+    succ: list[tuple[IntArray, FloatArray]]
+
+
+def expand(m: SparseArrays, lo: Lower, up: Upper, b: FloatArray, idx: IntArray) -> Expansion:
+    r"""Look-ahead at the belief ``b`` (dense ``(S,)``, support ``idx``) for every action.
+
+    .. math::
+
+        Q_L(b, a) = b \cdot r_a + \gamma \sum_z \max_k \tau_{az} \cdot \alpha_k, \quad
+        Q_U(b, a) = b \cdot r_a + \gamma \sum_z \|\tau_{az}\|_1\, U(\tau_{az} / \|\tau_{az}\|_1)
+
+    where :math:`\tau_{az}(y) = O(y, a, z) \sum_x P(x, a, y) b(x)`. Cost per action:
+    ``O(nnz(P_a))`` for the prediction, ``O(n Z K)`` for the lower bound over the ``n``
+    predicted states, and the sawtooth kernel for the upper bound.
+    """
+    A = m.R.shape[0]
+    Z = m.O.shape[2]
+    g = m.gamma
+    rb = m.R[:, idx] @ b[idx]
+    QL = np.empty(A)
+    QU = np.empty(A)
+    PZ = np.zeros((A, Z))
+    GAP = np.zeros((A, Z))
+    best: list[IntArray] = []
+    succ: list[tuple[IntArray, FloatArray]] = []
+    for a in range(A):
+        pred = m.Tt[a] @ b
+        sidx = np.flatnonzero(pred)
+        J = pred[sidx, None] * m.O[a, sidx, :]
+        pz = J.sum(axis=0)
+        vals = J.T @ lo.AT[sidx, : lo.k]
+        kb = vals.argmax(axis=1)
+        lz = vals[np.arange(Z), kb]
+        uz = up.batch(sidx, J, pz)
+        QL[a] = rb[a] + g * float(lz.sum())
+        QU[a] = rb[a] + g * float(uz.sum())
+        PZ[a] = pz
+        ok = pz > 0
+        GAP[a, ok] = (uz[ok] - lz[ok]) / pz[ok]
+        best.append(kb)
+        succ.append((sidx, J))
+    return Expansion(QL=QL, QU=QU, pz=PZ, gapz=GAP, best=best, succ=succ)
+
+
+def backup_vector(m: SparseArrays, lo: Lower, a: int, best: IntArray) -> FloatArray:
+    r"""The vector :math:`r_a + \gamma P_a \sum_z O_{\cdot a z} \circ \alpha_{k_z}`.
+
+    Cost ``O(S Z + nnz(P_a))``. It is the exact value of the plan "do ``a``, then follow the
+    plan of vector ``k_z`` after observing ``z``", so it is a valid lower bound.
+    """
+    w = (m.O[a] * lo.AT[:, best]).sum(axis=1)
+    return m.R[a] + m.gamma * (m.T[a] @ w)
