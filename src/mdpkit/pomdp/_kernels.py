@@ -1,4 +1,4 @@
-"""Compiled kernel of the sawtooth upper bound (numba, ``cache=True``).
+"""Compiled kernels of the bound-guided search (numba, ``cache=True``).
 
 The sawtooth interpolation needs, for every stored point, the smallest ratio of the query
 belief to the point's belief over the point's support; the loop exits as soon as it meets a
@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["sawtooth_batch"]
+__all__ = ["project", "sawtooth_batch"]
 
 
 @njit(cache=True)
-def sawtooth_batch(idx, J, pz, scratch, vc, indptr, indices, data, d, n):  # type: ignore[no-untyped-def]
+def sawtooth_batch(idx, J, pz, scratch, vc, indptr, indices, data, d, pivot, pval, n):  # type: ignore[no-untyped-def]
     r"""Sawtooth bound at the normalised columns ``J[:, z] / pz[z]`` supported on ``idx``.
 
     .. math:: U(q) = q \cdot v_c + \min\big(0, \min_i d_i \min_{x \in supp(b_i)}
@@ -22,7 +22,8 @@ def sawtooth_batch(idx, J, pz, scratch, vc, indptr, indices, data, d, n):  # typ
 
     ``scratch`` is an all-zero ``(S,)`` work vector (left all zero). Columns with
     ``pz[z] == 0`` get 0. Cost per column at most ``O(|idx| + nnz(points))``; point ``i``
-    is skipped when ``d_i`` cannot beat the best so far (the min-ratio is at most 1).
+    is skipped when ``d_i`` times a cheap upper bound on its ratio, the ratio at the state
+    ``pivot[i]`` where ``b_i`` is largest (value ``pval[i]``), cannot beat the best so far.
     """
     m, Z = J.shape
     out = np.zeros(Z)
@@ -37,7 +38,7 @@ def sawtooth_batch(idx, J, pz, scratch, vc, indptr, indices, data, d, n):  # typ
         best = 0.0
         for i in range(n):
             di = d[i]
-            if di >= best:
+            if di * (scratch[pivot[i]] / pval[i]) >= best:
                 continue
             c = np.inf
             for k in range(indptr[i], indptr[i + 1]):
@@ -51,4 +52,23 @@ def sawtooth_batch(idx, J, pz, scratch, vc, indptr, indices, data, d, n):  # typ
         for k in range(m):
             scratch[idx[k]] = 0.0
         out[z] = base + best
+    return out
+
+
+@njit(cache=True)
+def project(idx, J, AT, K):  # type: ignore[no-untyped-def]
+    r"""``V[z, k] = \sum_i J[i, z] AT[idx[i], k]`` for ``k < K``, skipping the zeros of ``J``.
+
+    The lower bound (alpha vectors as columns of ``AT``) or the FIB vectors at the
+    unnormalised successors ``J[:, z]``: cost ``O(nnz(J) K)``, not ``O(|idx| Z K)``.
+    """
+    m, Z = J.shape
+    out = np.zeros((Z, K))
+    for i in range(m):
+        row = AT[idx[i]]
+        for z in range(Z):
+            w = J[i, z]
+            if w != 0.0:
+                for k in range(K):
+                    out[z, k] += w * row[k]
     return out

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit.pomdp._kernels import sawtooth_batch
+from mdpkit.pomdp._kernels import project, sawtooth_batch
 from mdpkit.pomdp._sparse import SparseArrays
 
 __all__ = ["Expansion", "Lower", "Upper", "expand"]
@@ -54,7 +54,7 @@ class Lower:
 
     def at(self, idx: IntArray, val: FloatArray) -> float:
         """``max_k b . alpha_k`` for the sparse belief ``(idx, val)``: cost ``O(K |idx|)``."""
-        return float((val @ self.AT[idx, : self.k]).max())
+        return float(project(idx, val[:, None], self.AT, self.k).max())
 
     def keep(self, used: IntArray) -> None:
         """Keep only the vectors ``used`` (sorted indices)."""
@@ -84,6 +84,8 @@ class Upper:
     data: FloatArray = field(default_factory=lambda: np.zeros(1024))
     d: FloatArray = field(default_factory=lambda: np.zeros(256))
     v: FloatArray = field(default_factory=lambda: np.zeros(256))
+    pivot: IntArray = field(default_factory=lambda: np.zeros(256, dtype=np.int64))
+    pval: FloatArray = field(default_factory=lambda: np.ones(256))
     n: int = 0
     index: dict[bytes, int] = field(default_factory=dict)
     scratch: FloatArray = field(default_factory=lambda: np.zeros(0))
@@ -94,9 +96,10 @@ class Upper:
     def batch(self, idx: IntArray, J: FloatArray, pz: FloatArray) -> FloatArray:
         """``pz[z] U(J[:, z] / pz[z])`` for each column: the unnormalised upper bound."""
         saw = sawtooth_batch(
-            idx, J, pz, self.scratch, self.vc, self.indptr, self.indices, self.data, self.d, self.n
+            idx, J, pz, self.scratch, self.vc, self.indptr, self.indices, self.data, self.d,
+            self.pivot, self.pval, self.n,
         )
-        fib = (J.T @ self.fibT[idx]).max(axis=1)
+        fib = project(idx, J, self.fibT, self.fibT.shape[1]).max(axis=1)
         return np.minimum(saw * pz, fib)
 
     def at(self, idx: IntArray, val: FloatArray) -> float:
@@ -122,6 +125,11 @@ class Upper:
         self.data = _grow(self.data, end)
         self.d = _grow(self.d, i + 1)
         self.v = _grow(self.v, i + 1)
+        self.pivot = _grow(self.pivot, i + 1)
+        self.pval = _grow(self.pval, i + 1)
+        j = int(val.argmax())
+        self.pivot[i] = idx[j]
+        self.pval[i] = val[j]
         self.indices[start:end] = idx
         self.data[start:end] = val
         self.indptr[i + 1] = end
@@ -180,7 +188,7 @@ def expand(m: SparseArrays, lo: Lower, up: Upper, b: FloatArray, idx: IntArray) 
         sidx = np.flatnonzero(pred)
         J = pred[sidx, None] * m.O[a, sidx, :]
         pz = J.sum(axis=0)
-        vals = J.T @ lo.AT[sidx, : lo.k]
+        vals = project(sidx, J, lo.AT, lo.k)
         kb = vals.argmax(axis=1)
         lz = vals[np.arange(Z), kb]
         uz = up.batch(sidx, J, pz)
