@@ -28,6 +28,8 @@ from mdpkit.planning import (
 from mdpkit.pomdp import (
     AlphaVectorPolicy,
     ExactSolution,
+    POMDPEvaluation,
+    POMDPSolution,
     PomdpEvaluation,
     PomdpSolution,
     belief_update,
@@ -84,6 +86,8 @@ __all__ = [
     "value_iteration",
     "AlphaVectorPolicy",
     "ExactSolution",
+    "POMDPEvaluation",
+    "POMDPSolution",
     "PomdpEvaluation",
     "PomdpSolution",
     "belief_update",

@@ -1,4 +1,9 @@
-"""``mdpkit pomdp [lab | WORLD | FILE.POMDP] [--rule mls|qmdp|pbvi] [--episodes N] ...``."""
+"""``mdpkit pomdp [lab | WORLD | FILE.POMDP] [--rule mls|qmdp|pbvi] [--episodes N] ...``.
+
+With ``--rule pbvi`` the solver's budgets are ``--max-seconds S``, ``--gap G`` (relative
+target gap at the start belief) and ``--max-backups N`` (deterministic: same result on
+every run for a given ``--seed``).
+"""
 
 from __future__ import annotations
 
@@ -24,6 +29,8 @@ RULES = ("mls", "qmdp", "pbvi")
 TITLES = {"mls": "MLS", "qmdp": "QMDP", "pbvi": "PBVI"}
 DEFAULT_EPISODES = 1000
 DEFAULT_HORIZON = 50
+DEFAULT_MAX_SECONDS = 60.0
+DEFAULT_GAP = 1e-3
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -64,6 +71,27 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"steps per episode (default {DEFAULT_HORIZON})",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--max-seconds",
+        type=float,
+        default=DEFAULT_MAX_SECONDS,
+        metavar="S",
+        help=f"pbvi: wall-clock budget of the solver (default {DEFAULT_MAX_SECONDS:g})",
+    )
+    p.add_argument(
+        "--gap",
+        type=float,
+        default=DEFAULT_GAP,
+        metavar="G",
+        help=f"pbvi: stop at this relative gap at the start belief (default {DEFAULT_GAP:g})",
+    )
+    p.add_argument(
+        "--max-backups",
+        type=int,
+        default=None,
+        metavar="N",
+        help="pbvi: stop after N belief backups (deterministic budget)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument(
         "--plot",
@@ -119,8 +147,14 @@ def _run(args: argparse.Namespace) -> int:
     elif args.rule == "qmdp":
         rule = qmdp_policy(pomdp)
     else:
-        solution = solve_pomdp(pomdp, rng=args.seed)
-        rule = solution.policy
+        solution = solve_pomdp(
+            pomdp,
+            rtol=args.gap,
+            max_seconds=args.max_seconds,
+            max_backups=args.max_backups,
+            rng=args.seed,
+        )
+        rule = solution.rule
     ev = evaluate_pomdp_policy(
         pomdp, rule, n_episodes=args.episodes, horizon=args.horizon, rng=args.seed
     )
@@ -165,7 +199,10 @@ def _run(args: argparse.Namespace) -> int:
                 "qmdp": solution.qmdp,
                 "n_vectors": int(solution.alphas.shape[0]),
                 "n_beliefs": int(solution.beliefs.shape[0]),
+                "iterations": solution.iterations,
+                "backups": solution.backups,
                 "converged": solution.converged,
+                "message": solution.message,
                 "seconds": solution.seconds,
             }
         if plot_path is not None:

@@ -363,12 +363,11 @@ def build_1_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     st = ctx.settings
     pomdp = lab_pomdp()
     mdp = pomdp.mdp
-    sol = solve_pomdp(pomdp, rtol=st.pomdp_rtol, n_beliefs=st.pomdp_beliefs,
-                      rng=ctx.rng("1.4", "solver"))
+    sol = solve_pomdp(pomdp, rtol=st.pomdp_rtol, rng=ctx.rng("1.4", "solver"))
     ctx.advance(1)
     rules = {"mls": ("MLS (most likely state)", mls_policy(pomdp)),
              "qmdp": ("QMDP", qmdp_policy(pomdp)),
-             "pbvi": ("point-based solution (PBVI)", sol.policy)}
+             "pbvi": ("point-based solution (PBVI)", sol.rule)}
     evals = {}
     for key, (_, rule) in rules.items():
         evals[key] = evaluate_pomdp_policy(pomdp, rule, n_episodes=st.pomdp_episodes,

@@ -4,7 +4,8 @@
 * rules — :func:`mls_policy` (most likely state), :func:`qmdp_policy`, and the greedy
   :class:`AlphaVectorPolicy` of any set of alpha vectors;
 * :func:`evaluate_pomdp_policy` — a rule against the fully observed MDP policy;
-* :func:`solve_pomdp` — point-based value iteration with a certified upper bound;
+* :func:`solve_pomdp` — bound-guided point-based search (HSVI class) on sparse models,
+  with a certified bracket at the start belief;
 * :func:`solve_pomdp_exact` — exact finite-horizon value iteration with LP pruning;
 * bounds — :func:`qmdp_upper_bound`, :func:`fib_upper_bound`, :func:`blind_lower_bound`.
 """
@@ -16,6 +17,7 @@ from mdpkit.pomdp.bounds import blind_lower_bound, fib_upper_bound, qmdp_upper_b
 from mdpkit.pomdp.evaluate import (
     EpisodeStats,
     EpisodeTrace,
+    POMDPEvaluation,
     PomdpEvaluation,
     default_goal_states,
     evaluate_pomdp_policy,
@@ -32,6 +34,7 @@ __all__ = [
     "EpisodeTrace",
     "ExactSolution",
     "MLSPolicy",
+    "POMDPEvaluation",
     "PomdpEvaluation",
     "POMDPSolution",
     "PomdpSolution",

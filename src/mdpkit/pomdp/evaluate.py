@@ -9,8 +9,9 @@ from typing import Any
 
 import numpy as np
 
+from mdpkit._result import freeze
 from mdpkit._typing import BoolArray, FloatArray, IntArray
-from mdpkit._validate import as_generator, integer
+from mdpkit._validate import as_generator, integer, require_pomdp
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, POMDP
 from mdpkit.planning import as_policy, greedy, q_values, value_iteration
@@ -20,6 +21,8 @@ from mdpkit.pomdp.belief import check_beliefs, update
 __all__ = [
     "EpisodeStats",
     "EpisodeTrace",
+    "POMDPEvaluation",
+    "POMDPEvaluation",
     "PomdpEvaluation",
     "default_goal_states",
     "evaluate_pomdp_policy",
@@ -61,7 +64,7 @@ class EpisodeStats:
 
 
 @dataclass(frozen=True)
-class PomdpEvaluation:
+class POMDPEvaluation:
     """Result of :func:`evaluate_pomdp_policy`: the rule and the fully observed MDP policy.
 
     Attributes
@@ -74,6 +77,8 @@ class PomdpEvaluation:
     goal_states : tuple of int
         The states counted as success (empty when the model has no goal).
     seconds : float
+    method : str
+        ``"monte_carlo"``.
     """
 
     rule: EpisodeStats
@@ -82,6 +87,10 @@ class PomdpEvaluation:
     horizon: int
     goal_states: tuple[int, ...]
     seconds: float
+    method: str = "monte_carlo"
+
+    def __post_init__(self) -> None:
+        freeze(self)
 
     @property
     def mean(self) -> float:
@@ -199,7 +208,7 @@ def evaluate_pomdp_policy(
     rng: Any,
     goal_states: Any = "auto",
     mdp_policy: Any = None,
-) -> PomdpEvaluation:
+) -> POMDPEvaluation:
     r"""Simulate a belief rule on the true hidden state, beside the fully observed MDP policy.
 
     Each of ``n_episodes`` episodes starts in a state drawn from ``pomdp.start`` with
@@ -234,7 +243,7 @@ def evaluate_pomdp_policy(
 
     Returns
     -------
-    PomdpEvaluation
+    POMDPEvaluation
         ``.mean``, ``.std``, ``.success_rate`` of the rule; ``.mdp`` for the MDP policy.
 
     Examples
@@ -245,6 +254,7 @@ def evaluate_pomdp_policy(
     >>> ev.mean < ev.mdp.mean
     True
     """
+    require_pomdp(pomdp)
     N, H = integer(n_episodes, "n_episodes"), integer(horizon, "horizon")
     _check_rule(rule)
     gen = as_generator(rng)
@@ -300,7 +310,7 @@ def evaluate_pomdp_policy(
         x, _ = mdp.step(x, act, g_t)
         reached |= goal[x]
     mdp_stats = _stats(ret, reached, has_goal)
-    return PomdpEvaluation(
+    return POMDPEvaluation(
         rule=rule_stats,
         mdp=mdp_stats,
         n_episodes=N,
@@ -308,6 +318,10 @@ def evaluate_pomdp_policy(
         goal_states=tuple(int(s) for s in np.flatnonzero(goal)),
         seconds=time.perf_counter() - t0,
     )
+
+
+#: Former name, kept importable.
+PomdpEvaluation = POMDPEvaluation
 
 
 @dataclass(frozen=True)

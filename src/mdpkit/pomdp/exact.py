@@ -7,17 +7,19 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
+from mdpkit._result import Progress, freeze, notify
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import integer
+from mdpkit._validate import callback as check_callback
+from mdpkit._validate import choice, integer, nonnegative, require_discounted, require_pomdp
 from mdpkit.errors import SolverError, ValidationError
 from mdpkit.model import POMDP
-from mdpkit._validate import require_discounted
 from mdpkit.pomdp._arrays import model_arrays
 from mdpkit.pomdp.belief import check_beliefs
 from mdpkit.pomdp.bounds import blind_lower_bound, fib_upper_bound
@@ -56,8 +58,15 @@ class ExactSolution:
     n_vectors : tuple of int
         ``|V_t|`` after each backup ``t = 1..H``.
     seconds : float
-    policy : AlphaVectorPolicy
+    rule : AlphaVectorPolicy
         The greedy rule of ``V_H`` (usable in :func:`~mdpkit.pomdp.evaluate_pomdp_policy`).
+    iterations : int
+        Backups done (``= horizon``).
+    converged : bool
+        Always True: the ``H`` backups are exact (up to ``prune_error``).
+    message : str
+    method : str
+        ``"exact"``.
     """
 
     alphas: FloatArray
@@ -69,7 +78,14 @@ class ExactSolution:
     prune_error: float
     n_vectors: tuple[int, ...]
     seconds: float
-    policy: AlphaVectorPolicy
+    rule: AlphaVectorPolicy
+    iterations: int = 0
+    converged: bool = True
+    message: str = ""
+    method: str = "exact"
+
+    def __post_init__(self) -> None:
+        freeze(self)
 
 
 def _unique_rows(W: FloatArray, tol: float) -> IntArray:
@@ -287,7 +303,7 @@ def solve_pomdp_exact(
     initial: str = "zero",
     tol: float | None = None,
     max_vectors: int = 5_000,
-    callback: Callable[[int, int, float], None] | None = None,
+    callback: Callable[[Progress], Any] | None = None,
 ) -> ExactSolution:
     r"""Exact value iteration for ``horizon`` steps with LP pruning (incremental pruning).
 
@@ -318,11 +334,20 @@ def solve_pomdp_exact(
     max_vectors : int
         Stop with :class:`~mdpkit.errors.SolverError` if a backup yields more vectors.
     callback : callable, optional
-        ``callback(t, n_vectors, value_at_start)`` after each backup ``t``.
+        ``callback(info)`` with a :class:`~mdpkit.Progress` after each backup
+        (``iteration = t``, ``total = horizon``, ``value`` the vectors ``(K, S)``); returning
+        True stops the run (the result then holds the ``t`` backups done).
 
     Returns
     -------
     ExactSolution
+
+    Raises
+    ------
+    ValidationError
+        On a bad argument.
+    SolverError
+        When a backup yields more than ``max_vectors`` vectors.
 
     Examples
     --------
@@ -347,9 +372,13 @@ def solve_pomdp_exact(
     >>> round(sol.value, 6), sol.n_vectors
     (-1.95, (3, 5))
     """
+    require_pomdp(pomdp)
     integer(horizon, "horizon", minimum=0)
-    if initial not in ("zero", "lower", "upper"):
-        raise ValidationError(f"initial must be 'zero', 'lower' or 'upper', got {initial!r}")
+    choice(initial, "initial", ("zero", "lower", "upper"))
+    max_vectors = integer(max_vectors, "max_vectors")
+    check_callback(callback)
+    if tol is not None:
+        tol = nonnegative(tol, "tol")
     if initial != "zero":
         require_discounted(pomdp.mdp, f"solve_pomdp_exact(initial={initial!r})")
     b0 = check_beliefs(pomdp, pomdp.start, "start")
@@ -361,8 +390,6 @@ def solve_pomdp_exact(
     r_max = float(np.max(np.abs(arr.R)))
     if tol is None:
         tol = max(1e-8 * r_max * (1.0 / (1.0 - g) if g < 1 else max(H, 1)), 1e-12)
-    elif not (np.isfinite(tol) and tol >= 0):
-        raise ValidationError(f"tol must be a finite number >= 0, got {tol!r}")
     if initial == "zero":
         alphas = np.zeros((1, S))
         acts = np.zeros(1, dtype=np.int64)
@@ -375,16 +402,26 @@ def solve_pomdp_exact(
         acts = np.arange(alphas.shape[0], dtype=np.int64)
         alphas, acts = _prune_with(alphas, acts, tol)
     counts: list[int] = []
+    message = f"{H} exact backups"
     for _ in range(H):
         alphas, acts = exact_backup(pomdp, alphas, tol=tol)
         counts.append(int(alphas.shape[0]))
-        if callback is not None:
-            callback(len(counts), counts[-1], float(np.max(alphas @ b0)))
+        info = Progress(
+            method="solve_pomdp_exact",
+            iteration=len(counts),
+            total=H,
+            seconds=time.perf_counter() - t0,
+            value=alphas,
+        )
         if alphas.shape[0] > max_vectors:
             raise SolverError(
                 f"exact value iteration produced {alphas.shape[0]} vectors at step "
                 f"{len(counts)} (max_vectors={max_vectors}); use solve_pomdp for this model"
             )
+        if notify(callback, info):
+            message = f"stopped by the callback after {len(counts)} of {H} backups"
+            break
+    H = len(counts)
     tail = g**H * span if g < 1 else np.inf
     prune_error = 2 * Z * tol * (H if g >= 1 else (1 - g**H) / (1 - g))
     return ExactSolution(
@@ -397,5 +434,7 @@ def solve_pomdp_exact(
         prune_error=float(prune_error),
         n_vectors=tuple(counts),
         seconds=time.perf_counter() - t0,
-        policy=AlphaVectorPolicy(alphas, acts),
+        rule=AlphaVectorPolicy(alphas, acts),
+        iterations=H,
+        message=message,
     )
