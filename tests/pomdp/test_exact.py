@@ -53,7 +53,7 @@ def test_short_horizons_of_tiger_by_hand(tiger):
     assert solve_pomdp_exact(tiger, horizon=0).value == 0.0
     one = solve_pomdp_exact(tiger, horizon=1)
     assert one.value == pytest.approx(-1.0)  # listen
-    np.testing.assert_allclose(one.policy.values(np.array([1.0, 0.0])), 10.0)  # open right
+    np.testing.assert_allclose(one.rule.values(np.array([1.0, 0.0])), 10.0)  # open right
     # two steps: listen twice, -1 - 0.95 (after one listen, opening still loses in expectation)
     two = solve_pomdp_exact(tiger, horizon=2)
     assert two.value == pytest.approx(-1.95)
@@ -83,7 +83,7 @@ def test_lower_and_upper_starts_bracket_the_infinite_horizon_value(tiger):
 
 def test_a_finite_horizon_policy_is_a_belief_rule(tiger):
     sol = solve_pomdp_exact(tiger, horizon=6)
-    ev = evaluate_pomdp_policy(tiger, sol.policy, n_episodes=200, horizon=6, rng=0)
+    ev = evaluate_pomdp_policy(tiger, sol.rule, n_episodes=200, horizon=6, rng=0)
     assert ev.mean == pytest.approx(sol.value, abs=4 * ev.std / np.sqrt(200))
 
 
@@ -105,7 +105,7 @@ def test_growth_beyond_max_vectors_stops_with_a_clear_error(data):
     [
         ({"horizon": -1}, "horizon must be an integer >= 0, got -1"),
         ({"horizon": 2.0}, "horizon must be an integer >= 0, got 2.0"),
-        ({"horizon": 2, "initial": "best"}, "initial must be 'zero', 'lower' or 'upper'"),
+        ({"horizon": 2, "initial": "best"}, "initial must be one of zero, lower, upper; got 'best'"),
         ({"horizon": 2, "tol": -1.0}, "tol must be a finite number >= 0, got -1.0"),
     ],
 )
