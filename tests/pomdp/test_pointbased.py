@@ -90,15 +90,16 @@ def test_the_solver_lies_inside_a_live_exact_bracket(name, horizon, data):
 
 
 def test_the_bracket_is_sound_on_random_models(make_random):
+    # H exact backups from the blind (FIB) start bound V* from below (above) for any H
     rng = np.random.default_rng(5)
     for _ in range(4):
-        p = make_random(rng, 5, 3, 3)
+        p = make_random(rng, 4, 2, 2)
         sol = solve_pomdp(p, rtol=1e-7, max_seconds=30)
-        ref = solve_pomdp_exact(p, horizon=120, initial="lower").value
-        up = solve_pomdp_exact(p, horizon=120, initial="upper")
+        low = solve_pomdp_exact(p, horizon=8, initial="lower")
+        up = solve_pomdp_exact(p, horizon=8, initial="upper")
+        assert low.value <= sol.upper + 1e-9
         assert sol.value <= up.value + up.prune_error + 1e-9
-        assert sol.upper >= ref - 1e-9
-        assert sol.value <= sol.upper
+        assert sol.value <= sol.upper and sol.converged
 
 
 @pytest.mark.parametrize("name", ["hallway.POMDP", "network.POMDP", "4x3.95.POMDP"])

@@ -31,25 +31,37 @@ def _grow(a: np.ndarray, size: int, axis: int = 0) -> np.ndarray:
 
 @dataclass
 class Lower:
-    """Alpha vectors ``AT[:, :k]`` with their first actions; ``max_k b . alpha_k <= V*(b)``."""
+    """Alpha vectors ``AT[:, :k]`` with their first actions; ``max_k b . alpha_k <= V*(b)``.
+
+    ``succ[k, z]`` is the vector the plan of ``k`` follows after observing ``z``. Pruning
+    keeps every successor of a kept vector, so the greedy rule of the set earns at least
+    ``max_k b . alpha_k`` (each vector's plan stays executable).
+    """
 
     AT: FloatArray
     acts: IntArray
+    succ: IntArray
     k: int
 
     @classmethod
-    def start(cls, alphas: FloatArray, acts: IntArray) -> Lower:
+    def start(cls, alphas: FloatArray, acts: IntArray, n_obs: int) -> Lower:
+        """A set of plans that repeat their own vector (the blind policies)."""
         K = alphas.shape[0]
-        AT = np.zeros((alphas.shape[1], max(64, 2 * K)))
+        cap = max(64, 2 * K)
+        AT = np.zeros((alphas.shape[1], cap))
         AT[:, :K] = alphas.T
-        return cls(AT=AT, acts=_grow(np.asarray(acts, dtype=np.int64), AT.shape[1]), k=K)
+        succ = np.zeros((cap, n_obs), dtype=np.int64)
+        succ[:K] = np.arange(K)[:, None]
+        return cls(AT=AT, acts=_grow(np.asarray(acts, dtype=np.int64), cap), succ=succ, k=K)
 
-    def add(self, vec: FloatArray, act: int) -> None:
-        """Append one vector (cost ``O(S)``, amortised)."""
+    def add(self, vec: FloatArray, act: int, succ: IntArray) -> None:
+        """Append one vector and its successors (cost ``O(S)``, amortised)."""
         self.AT = _grow(self.AT, self.k + 1, axis=1)
         self.acts = _grow(self.acts, self.k + 1)
+        self.succ = _grow(self.succ, self.k + 1)
         self.AT[:, self.k] = vec
         self.acts[self.k] = act
+        self.succ[self.k] = succ
         self.k += 1
 
     def at(self, idx: IntArray, val: FloatArray) -> float:
@@ -57,10 +69,20 @@ class Lower:
         return float(project(idx, val[:, None], self.AT, self.k).max())
 
     def keep(self, used: IntArray) -> None:
-        """Keep only the vectors ``used`` (sorted indices)."""
-        n = used.shape[0]
-        self.AT[:, :n] = self.AT[:, used]
-        self.acts[:n] = self.acts[used]
+        """Keep the vectors ``used`` and, transitively, their successors (cost ``O(K Z)``)."""
+        mark = np.zeros(self.k, dtype=bool)
+        front = np.unique(used)
+        while front.size:
+            mark[front] = True
+            nxt = np.unique(self.succ[front].ravel())
+            front = nxt[~mark[nxt]]
+        keep = np.flatnonzero(mark)
+        new = np.full(self.k, -1, dtype=np.int64)
+        new[keep] = np.arange(keep.size)
+        n = keep.size
+        self.AT[:, :n] = self.AT[:, keep]
+        self.acts[:n] = self.acts[keep]
+        self.succ[:n] = new[self.succ[keep]]
         self.k = n
 
     def alphas(self) -> tuple[FloatArray, IntArray]:

@@ -184,7 +184,7 @@ def point_backup(
         raise ValidationError(f"beliefs must have shape (N, {S}), got {B.shape}")
     B = check_beliefs(pomdp, B, "beliefs")
     m = sparse_arrays(pomdp)
-    lo = Lower.start(G, np.zeros(G.shape[0], dtype=np.int64))
+    lo = Lower.start(G, np.zeros(G.shape[0], dtype=np.int64), pomdp.n_observations)
     up = Upper(vc=np.zeros(S), fibT=np.zeros((S, 1)))
     out = np.empty((B.shape[0], S))
     acts = np.empty(B.shape[0], dtype=np.int64)
@@ -221,7 +221,10 @@ class _Budget:
 
 
 def _prune(lo: Lower, up: Upper, b0: FloatArray) -> None:
-    """Keep only the vectors best at ``b0`` or at some sawtooth point (cost ``O(nnz K)``)."""
+    """Keep the vectors best at ``b0`` or at a sawtooth point, and their successors.
+
+    Cost ``O(nnz K)`` for the stored entries ``nnz`` of the points.
+    """
     n = up.n
     pts = sp.csr_array(
         (up.data[: up.nnz], up.indices[: up.nnz], up.indptr[: n + 1]), shape=(n, b0.shape[0])
@@ -239,7 +242,7 @@ def _update(m: Any, lo: Lower, up: Upper, b: FloatArray, budget: _Budget) -> Non
     ex = expand(m, lo, up, b, idx)
     a = int(ex.QL.argmax())
     if ex.QL[a] > lo.at(idx, val):
-        lo.add(backup_vector(m, lo, a, ex.best[a]), a)
+        lo.add(backup_vector(m, lo, a, ex.best[a]), a, ex.best[a])
     up.update(idx, val, min(float(ex.QU.max()), up.at(idx, val)))
     budget.backups += 1
 
@@ -316,7 +319,8 @@ def solve_pomdp(
     where :math:`b^{az}` is eq. (1), :math:`\alpha_{k_z}` the vector best at it and ``U``
     the sawtooth interpolation. Each trial aims at ``0.9`` times the current gap at ``b0``
     (never below the target), so early trials are shallow and later ones deeper. Vectors are
-    pruned to those best at some stored belief whenever their number doubles. Every vector
+    pruned to those best at some stored belief (and the vectors their plans continue with)
+    whenever their number doubles, so the greedy rule earns at least ``value``. Every vector
     is the value of a plan and every point value an upper bound, so
     ``value <= V*(b0) <= upper`` holds whenever the run stops.
 
@@ -396,7 +400,7 @@ def solve_pomdp(
     fib_vecs = fib_upper_bound(pomdp)
     fib = float((fib_vecs @ b0).max())
     blind = blind_lower_bound(pomdp)
-    lo = Lower.start(blind, np.arange(blind.shape[0]))
+    lo = Lower.start(blind, np.arange(blind.shape[0]), pomdp.n_observations)
     up = Upper(vc=fib_vecs.max(axis=0), fibT=np.ascontiguousarray(fib_vecs.T))
     width = float(np.ptp(m.R)) / (1.0 - g) + 1.0
     idx0, val0 = _sparse(b0)
