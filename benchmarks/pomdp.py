@@ -46,7 +46,11 @@ SMALL = [
 ]
 #: model -> (budget in seconds, target description, check(lower, upper) -> bool)
 TARGETS = {
-    "hallway": (60, "LB >= 0.994 and UB <= 1.206 (SARSOP ~100 s)", lambda lo, up: lo >= 0.994 and up <= 1.206),
+    "hallway": (
+        60,
+        "LB >= 0.994 and UB <= 1.206 (SARSOP ~100 s)",
+        lambda lo, up: lo >= 0.994 and up <= 1.206,
+    ),
     "network": (60, "gap <= 0.1 %", lambda lo, up: up - lo <= 1e-3 * abs(up)),
     "tag": (120, "LB >= -6.5 (SARSOP's policy ~ -6.1)", lambda lo, up: lo >= -6.5),
     "rocksample44": (60, "gap <= 1 %", lambda lo, up: up - lo <= 1e-2 * abs(up)),
@@ -57,6 +61,7 @@ MEMORY = {"tag": 2.0, "rocksample78": 4.0}
 
 
 def load(name: str):
+    """The model of a benchmark name or a file stem of the shared data folder."""
     import mdpkit
 
     if name == "tag":
@@ -92,7 +97,9 @@ def simulate(pomdp, alphas, actions, *, n_episodes: int, horizon: int, seed: int
             total += disc * r[x, a]
             lo, hi = P.indptr[x * A + a], P.indptr[x * A + a + 1]
             cdf = np.cumsum(P.data[lo:hi])
-            y = int(P.indices[lo + min(int(np.searchsorted(cdf, rng.random() * cdf[-1])), hi - lo - 1)])
+            y = int(
+                P.indices[lo + min(int(np.searchsorted(cdf, rng.random() * cdf[-1])), hi - lo - 1)]
+            )
             zc = np.cumsum(O[y, a])
             z = min(int(np.searchsorted(zc, rng.random() * zc[-1])), O.shape[2] - 1)
             b = (Tt[a] @ b) * O[:, a, z]
@@ -104,6 +111,7 @@ def simulate(pomdp, alphas, actions, *, n_episodes: int, horizon: int, seed: int
 
 
 def run_one(name: str, seconds: float | None, episodes: int) -> dict:
+    """Solve one model on its budget, simulate its rule, and collect the figures."""
     import mdpkit
 
     pomdp = load(name)
@@ -147,6 +155,7 @@ def run_one(name: str, seconds: float | None, episodes: int) -> dict:
 
 
 def line(d: dict) -> str:
+    """One printed line of figures."""
     return (
         f"{d['model']:<15} {d['S/A/Z']:>12} [{d['lower']:.6g}, {d['upper']:.6g}] "
         f"gap {100 * d['rel_gap']:.3g} %  {d['wall_s']:.1f} s  {d['vectors']} vectors  "
@@ -156,8 +165,13 @@ def line(d: dict) -> str:
 
 
 def main() -> None:
+    """Run the models named on the command line, each in its own process."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("models", nargs="+", help="hallway network tag rocksample44 rocksample55 rocksample78 small all, or a file stem")
+    ap.add_argument(
+        "models",
+        nargs="+",
+        help="hallway network tag rocksample44 rocksample55 rocksample78 small all, or a file stem",
+    )
     ap.add_argument("--seconds", type=float, default=None, help="override the budget")
     ap.add_argument("--episodes", type=int, default=500, help="simulated episodes (default 500)")
     ap.add_argument("--json", action="store_true", help="one JSON object per model")
@@ -183,7 +197,10 @@ def main() -> None:
         if args.json:
             cmd.append("--json")
         out = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        print("\n".join(x for x in out.stdout.splitlines() if not x.startswith("# uptime")), flush=True)
+        print(
+            "\n".join(x for x in out.stdout.splitlines() if not x.startswith("# uptime")),
+            flush=True,
+        )
         if out.returncode:
             print(out.stderr, file=sys.stderr)
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from mdpkit.cli import main
+from mdpkit.errors import ConvergenceWarning
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "pomdp"
 
@@ -62,13 +63,36 @@ def test_the_solver_prints_its_bounds_on_a_file(capsys):
     path = data_file("tiger.95.POMDP")
     assert main(["pomdp", path, "--rule", "pbvi", "--episodes", "200"]) == 0
     out = capsys.readouterr().out
-    assert "PBVI: value at start in [19.3" in out and "FIB 87.1" in out
+    assert "HSVI: value at start in [19.3" in out and "FIB 87.1" in out
     assert "n/a" in out and "no goal states" in out
     assert main(["pomdp", path, "--rule", "pbvi", "--episodes", "100", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     solver = data["solver"]
     assert solver["value"] <= 19.3714 <= solver["upper"] and solver["converged"] is True
     assert data["success_rate"] is None and data["mdp"]["success_rate"] is None
+
+
+def test_budgets_on_the_command_line(capsys):
+    path = data_file("hallway.POMDP")
+    argv = ["pomdp", path, "--rule", "pbvi", "--episodes", "20", "--json", "--seed", "4"]
+    runs = []
+    for _ in range(2):
+        with pytest.warns(ConvergenceWarning, match="stopped at max_backups=60"):
+            assert main([*argv, "--max-backups", "60", "--gap", "1e-6"]) == 0
+        runs.append(json.loads(capsys.readouterr().out)["solver"])
+    assert runs[0] == {**runs[1], "seconds": runs[0]["seconds"]}
+    assert runs[0]["backups"] == 60 and runs[0]["converged"] is False
+    with pytest.warns(ConvergenceWarning, match="stopped at max_seconds"):
+        assert main([*argv, "--max-seconds", "0.5"]) == 0
+    solver = json.loads(capsys.readouterr().out)["solver"]
+    assert solver["seconds"] <= 0.5 * 1.1 + 1 and solver["value"] <= solver["upper"]
+    tiger = data_file("tiger.95.POMDP")
+    assert main(["pomdp", tiger, "--rule", "pbvi", "--gap", "1e-8", "--json"]) == 0
+    solver = json.loads(capsys.readouterr().out)["solver"]
+    gap = solver["upper"] - solver["value"]
+    assert gap <= max(1e-8 * solver["upper"], 1e-6) and solver["converged"]  # atol 1e-6
+    assert main(["pomdp", tiger, "--rule", "pbvi", "--gap", "-1"]) == 2
+    assert "rtol must be a finite number >= 0, got -1.0" in capsys.readouterr().err
 
 
 def test_plot_draws_the_beliefs_of_one_episode(tmp_path, capsys):

@@ -34,6 +34,7 @@ DEFAULT_GAP = 1e-3
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``pomdp`` subcommand to the CLI."""
     p = sub.add_parser(
         "pomdp",
         help="evaluate a belief rule (MLS, QMDP, point-based) on a POMDP",

@@ -118,8 +118,18 @@ class Upper:
     def batch(self, idx: IntArray, J: FloatArray, pz: FloatArray) -> FloatArray:
         """``pz[z] U(J[:, z] / pz[z])`` for each column: the unnormalised upper bound."""
         saw = sawtooth_batch(
-            idx, J, pz, self.scratch, self.vc, self.indptr, self.indices, self.data, self.d,
-            self.pivot, self.pval, self.n,
+            idx,
+            J,
+            pz,
+            self.scratch,
+            self.vc,
+            self.indptr,
+            self.indices,
+            self.data,
+            self.d,
+            self.pivot,
+            self.pval,
+            self.n,
         )
         fib = project(idx, J, self.fibT, self.fibT.shape[1]).max(axis=1)
         return np.minimum(saw * pz, fib)
@@ -159,6 +169,16 @@ class Upper:
         self.v[i] = value
         self.index[key] = i
         self.n += 1
+
+    def lower_corner(self, x: int, value: float) -> None:
+        """Lower the corner value ``vc[x]`` and refresh every ``d_i`` (cost ``O(nnz)``)."""
+        if value >= self.vc[x]:
+            return
+        self.vc[x] = value
+        n = self.n
+        rows = np.repeat(np.arange(n), np.diff(self.indptr[: n + 1]))
+        dots = np.bincount(rows, self.data[: self.nnz] * self.vc[self.indices[: self.nnz]], n)
+        self.d[:n] = self.v[:n] - dots
 
     @property
     def nnz(self) -> int:

@@ -34,9 +34,7 @@ def qmdp_upper_bound(pomdp: POMDP, *, tol: float = 1e-9) -> FloatArray:
     return np.ascontiguousarray(sol.Q.T + tol)
 
 
-def fib_upper_bound(
-    pomdp: POMDP, *, tol: float = 1e-9, max_iter: int = 10_000
-) -> FloatArray:
+def fib_upper_bound(pomdp: POMDP, *, tol: float = 1e-9, max_iter: int = 10_000) -> FloatArray:
     r"""The fast informed bound (FIB, Hauskrecht 2000) as ``A`` vectors, shape ``(A, S)``.
 
     .. math::
@@ -137,5 +135,7 @@ def blind_lower_bound(pomdp: POMDP) -> FloatArray:
     m = sparse_arrays(pomdp)
     S = m.R.shape[1]
     eye = sp.identity(S, format="csc")
-    out = [spsolve(sp.csc_array(eye - m.gamma * T_a), r_a) for T_a, r_a in zip(m.T, m.R, strict=True)]
+    out = [
+        spsolve(sp.csc_array(eye - m.gamma * T_a), r_a) for T_a, r_a in zip(m.T, m.R, strict=True)
+    ]
     return np.stack([np.asarray(v, dtype=np.float64).reshape(S) for v in out])

@@ -22,7 +22,6 @@ from mdpkit._result import Progress, freeze, notify, warn_not_converged
 from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import (
     as_generator,
-    callback as check_callback,
     finite_array,
     integer,
     nonnegative,
@@ -30,6 +29,7 @@ from mdpkit._validate import (
     require_discounted,
     require_pomdp,
 )
+from mdpkit._validate import callback as check_callback
 from mdpkit.errors import ValidationError
 from mdpkit.model import POMDP
 from mdpkit.pomdp._search import Lower, Upper, backup_vector, expand
@@ -46,6 +46,13 @@ TRIAL_FRACTION = 0.9
 MAX_DEPTH = 2_000
 #: The vectors are pruned to those best at some stored belief when their number doubles.
 PRUNE_AT = 256
+#: A new vector is kept only if it raises the lower bound at its belief by more than this
+#: (relative); smaller gains only slow every later backup.
+IMPROVEMENT = 1e-12
+#: Models with at most this many states also refine the corner values of the upper bound,
+#: one corner after each trial, in turn.
+CORNER_STATES = 256
+CORNERS_PER_TRIAL = 1
 
 
 @dataclass(frozen=True)
@@ -103,6 +110,7 @@ class POMDPSolution:
     method: str = "hsvi"
 
     def __post_init__(self) -> None:
+        """Make the arrays read-only."""
         freeze(self)
 
     @property
@@ -241,7 +249,7 @@ def _update(m: Any, lo: Lower, up: Upper, b: FloatArray, budget: _Budget) -> Non
     idx, val = _sparse(b)
     ex = expand(m, lo, up, b, idx)
     a = int(ex.QL.argmax())
-    if ex.QL[a] > lo.at(idx, val):
+    if ex.QL[a] > lo.at(idx, val) + IMPROVEMENT * (1.0 + abs(float(ex.QL[a]))):
         lo.add(backup_vector(m, lo, a, ex.best[a]), a, ex.best[a])
     up.update(idx, val, min(float(ex.QU.max()), up.at(idx, val)))
     budget.backups += 1
@@ -408,7 +416,9 @@ def solve_pomdp(
     def bracket() -> tuple[float, float]:
         return lo.at(idx0, val0), min(up.at(idx0, val0), qmdp)
 
+    S = pomdp.n_states
     trials = 0
+    next_corner = 0
     next_prune = max(PRUNE_AT, 2 * lo.k)
     low, high = bracket()
     while True:
@@ -420,9 +430,21 @@ def solve_pomdp(
             message = budget.reason
             break
         eps = max(target, TRIAL_FRACTION * (high - low))
-        depth = MAX_DEPTH if g == 0 else int(min(MAX_DEPTH, math.log(eps / width) / math.log(g) + 2))
+        depth = (
+            MAX_DEPTH if g == 0 else int(min(MAX_DEPTH, math.log(eps / width) / math.log(g) + 2))
+        )
         _trial(m, lo, up, b0, eps, max(depth, 1), budget)
         trials += 1
+        if S <= CORNER_STATES:
+            for _ in range(CORNERS_PER_TRIAL):
+                if budget.spent():
+                    break
+                corner = np.zeros(S)
+                corner[next_corner] = 1.0
+                ex = expand(m, lo, up, corner, np.array([next_corner]))
+                up.lower_corner(next_corner, float(ex.QU.max()))
+                budget.backups += 1
+                next_corner = (next_corner + 1) % S
         if lo.k >= next_prune:
             _prune(lo, up, b0)
             next_prune = max(PRUNE_AT, 2 * lo.k)
@@ -441,7 +463,8 @@ def solve_pomdp(
     converged = high - low <= max(rtol * abs(high), atol)
     if not converged:
         warn_not_converged(
-            "solve_pomdp", f"{message}; gap {high - low:.4g} at the start belief [{low:.6g}, {high:.6g}]"
+            "solve_pomdp",
+            f"{message}; gap {high - low:.4g} at the start belief [{low:.6g}, {high:.6g}]",
         )
     alphas, acts = lo.alphas()
     n = up.n

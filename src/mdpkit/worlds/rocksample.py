@@ -137,7 +137,7 @@ def rocksample(
                 elif a == 4:
                     good = rock is not None and bool(m >> rock & 1)
                     r[s, a] = 10.0 if good else -10.0
-                    cols.append(s if not good else cell * M + (m & ~(1 << rock)))
+                    cols.append(cell * M + (m & ~(1 << rock)) if rock is not None else s)
                 else:
                     cols.append(s)
     for a in range(A):
