@@ -88,12 +88,18 @@ def simulate(pomdp, alphas, actions, *, n_episodes: int, horizon: int, seed: int
     g = pomdp.gamma
     returns = np.empty(n_episodes)
     b0 = np.asarray(pomdp.start)
+    # absorbing states with reward 0 under every action end an episode early
+    diag = np.array([[P[x * A + a, x] for a in range(A)] for x in range(S)])
+    done = np.all(diag == 1.0, axis=1) & np.all(r == 0.0, axis=1)
     for e in range(n_episodes):
         x = int(rng.choice(S, p=b0))
         b = b0.copy()
         total, disc = 0.0, 1.0
         for _ in range(horizon):
-            a = int(actions[int(np.argmax(alphas @ b))])
+            if done[x]:
+                break
+            idx = np.flatnonzero(b)
+            a = int(actions[int(np.argmax(alphas[:, idx] @ b[idx]))])
             total += disc * r[x, a]
             lo, hi = P.indptr[x * A + a], P.indptr[x * A + a + 1]
             cdf = np.cumsum(P.data[lo:hi])

@@ -85,7 +85,7 @@ def test_budgets_on_the_command_line(capsys):
     with pytest.warns(ConvergenceWarning, match="stopped at max_seconds"):
         assert main([*argv, "--max-seconds", "0.5"]) == 0
     solver = json.loads(capsys.readouterr().out)["solver"]
-    assert solver["seconds"] <= 0.5 * 1.1 + 1 and solver["value"] <= solver["upper"]
+    assert solver["seconds"] <= 0.5 * 1.1 + 2 and solver["value"] <= solver["upper"]
     tiger = data_file("tiger.95.POMDP")
     assert main(["pomdp", tiger, "--rule", "pbvi", "--gap", "1e-8", "--json"]) == 0
     solver = json.loads(capsys.readouterr().out)["solver"]

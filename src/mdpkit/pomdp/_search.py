@@ -17,6 +17,11 @@ from mdpkit.pomdp._sparse import SparseArrays
 
 __all__ = ["Expansion", "Lower", "Upper", "expand"]
 
+#: Largest ``K^2 S`` for which pruning also removes pointwise-dominated vectors.
+DOMINANCE_LIMIT = 2e8
+#: Largest block ``K_i K S`` of comparisons formed at once.
+DOMINANCE_BLOCK = 4_000_000
+
 
 def _grow(a: np.ndarray, size: int, axis: int = 0) -> np.ndarray:
     """``a`` with room for ``size`` entries along ``axis`` (capacity doubled, zero-filled)."""
@@ -68,8 +73,45 @@ class Lower:
         """``max_k b . alpha_k`` for the sparse belief ``(idx, val)``: cost ``O(K |idx|)``."""
         return float(project(idx, val[:, None], self.AT, self.k).max())
 
+    def dominators(self) -> IntArray:
+        """For each vector, itself or a vector at least as large in every state.
+
+        Ties go to the larger sum, then the lower index, so the map has no cycles.
+        Cost ``O(K^2 S)``; vectors that need another pass are resolved by chasing the map.
+        """
+        K = self.k
+        A = self.AT[:, :K]
+        total = A.sum(axis=0)
+        alias = np.arange(K)
+        step = max(1, DOMINANCE_BLOCK // max(1, K * A.shape[0]))
+        order = np.arange(K)
+        for s in range(0, K, step):
+            i = order[s : s + step]
+            dom = (A[:, i, None] <= A[:, None, :]).all(axis=0)
+            ahead = (total[None, :] > total[i, None]) | (
+                (total[None, :] == total[i, None]) & (order[None, :] < i[:, None])
+            )
+            dom &= ahead
+            has = dom.any(axis=1)
+            score = np.where(dom, total[None, :], -np.inf)
+            alias[i[has]] = score[has].argmax(axis=1)
+        while True:
+            nxt = alias[alias]
+            if np.array_equal(nxt, alias):
+                return alias
+            alias = nxt
+
     def keep(self, used: IntArray) -> None:
-        """Keep the vectors ``used`` and, transitively, their successors (cost ``O(K Z)``)."""
+        """Keep the vectors ``used`` and, transitively, their successors (cost ``O(K Z)``).
+
+        On small sets (``K^2 S`` below :data:`DOMINANCE_LIMIT`) every reference to a
+        pointwise-dominated vector first moves to its dominator, whose plan is worth at
+        least as much everywhere, so dominated vectors drop out too.
+        """
+        if self.k * self.k * self.AT.shape[0] <= DOMINANCE_LIMIT:
+            alias = self.dominators()
+            used = alias[used]
+            self.succ[: self.k] = alias[self.succ[: self.k]]
         mark = np.zeros(self.k, dtype=bool)
         front = np.unique(used)
         while front.size:
@@ -132,7 +174,8 @@ class Upper:
             self.n,
         )
         fib = project(idx, J, self.fibT, self.fibT.shape[1]).max(axis=1)
-        return np.minimum(saw * pz, fib)
+        out: FloatArray = np.minimum(saw * pz, fib)
+        return out
 
     def at(self, idx: IntArray, val: FloatArray) -> float:
         """``U(b)`` for the sparse belief ``(idx, val)``."""
@@ -251,4 +294,5 @@ def backup_vector(m: SparseArrays, lo: Lower, a: int, best: IntArray) -> FloatAr
     plan of vector ``k_z`` after observing ``z``", so it is a valid lower bound.
     """
     w = (m.O[a] * lo.AT[:, best]).sum(axis=1)
-    return m.R[a] + m.gamma * (m.T[a] @ w)
+    vec: FloatArray = m.R[a] + m.gamma * (m.T[a] @ w)
+    return vec

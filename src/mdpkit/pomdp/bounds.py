@@ -6,6 +6,9 @@ All three are sets of ``A`` linear functions of the belief, so each gives a valu
 
 from __future__ import annotations
 
+import math
+import time
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
@@ -17,7 +20,7 @@ from mdpkit.model import POMDP
 from mdpkit.planning import value_iteration
 from mdpkit.pomdp._sparse import sparse_arrays
 
-__all__ = ["blind_lower_bound", "fib_upper_bound", "qmdp_upper_bound"]
+__all__ = ["blind_lower_bound", "fib_iterate", "fib_upper_bound", "qmdp_upper_bound"]
 
 
 def qmdp_upper_bound(pomdp: POMDP, *, tol: float = 1e-9) -> FloatArray:
@@ -80,6 +83,20 @@ def fib_upper_bound(pomdp: POMDP, *, tol: float = 1e-9, max_iter: int = 10_000) 
     require_pomdp(pomdp)
     tol = positive(tol, "tol")
     max_iter = integer(max_iter, "max_iter")
+    Q, done = fib_iterate(pomdp, tol=tol, max_iter=max_iter, deadline=math.inf)
+    if not done:
+        warn_not_converged("fib_upper_bound", f"stopped at max_iter={max_iter} (change >= tol)")
+    return Q
+
+
+def fib_iterate(
+    pomdp: POMDP, *, tol: float, max_iter: int, deadline: float
+) -> tuple[FloatArray, bool]:
+    """FIB iterations from QMDP until ``tol``, ``max_iter`` or ``time.perf_counter() > deadline``.
+
+    Returns the bound ``(A, S)`` (an upper bound whenever it stops) and whether it met
+    ``tol``. Used by :func:`fib_upper_bound` and, on a time budget, by the solver.
+    """
     Q = qmdp_upper_bound(pomdp, tol=tol)
     m = sparse_arrays(pomdp)
     A, S, Z = m.O.shape
@@ -93,11 +110,10 @@ def fib_upper_bound(pomdp: POMDP, *, tol: float = 1e-9, max_iter: int = 10_000) 
         delta = float(np.max(Q - nxt))
         Q = nxt
         if delta < tol:
-            return Q
-    warn_not_converged(
-        "fib_upper_bound", f"stopped at max_iter={max_iter} (last change {delta:.3g} >= tol)"
-    )
-    return Q
+            return Q, True
+        if time.perf_counter() > deadline:
+            break
+    return Q, False
 
 
 def blind_lower_bound(pomdp: POMDP) -> FloatArray:

@@ -35,7 +35,7 @@ from mdpkit.model import POMDP
 from mdpkit.pomdp._search import Lower, Upper, backup_vector, expand
 from mdpkit.pomdp._sparse import sparse_arrays
 from mdpkit.pomdp.belief import check_beliefs
-from mdpkit.pomdp.bounds import blind_lower_bound, fib_upper_bound, qmdp_upper_bound
+from mdpkit.pomdp.bounds import blind_lower_bound, fib_iterate, qmdp_upper_bound
 from mdpkit.pomdp.rules import AlphaVectorPolicy
 
 __all__ = ["POMDPSolution", "PomdpSolution", "point_backup", "solve_pomdp"]
@@ -405,7 +405,8 @@ def solve_pomdp(
     g = m.gamma
     b0 = check_beliefs(pomdp, pomdp.start, "start")
     qmdp = float((qmdp_upper_bound(pomdp) @ b0).max())
-    fib_vecs = fib_upper_bound(pomdp)
+    # every FIB iterate is an upper bound: on a short budget, stop it at a fifth of it
+    fib_vecs, _ = fib_iterate(pomdp, tol=1e-9, max_iter=10_000, deadline=t0 + 0.2 * max_seconds)
     fib = float((fib_vecs @ b0).max())
     blind = blind_lower_bound(pomdp)
     lo = Lower.start(blind, np.arange(blind.shape[0]), pomdp.n_observations)
