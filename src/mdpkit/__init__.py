@@ -32,6 +32,8 @@ from mdpkit.planning import (
 from mdpkit.pomdp import (
     AlphaVectorPolicy,
     ExactSolution,
+    POMDPEvaluation,
+    POMDPSolution,
     PomdpEvaluation,
     PomdpSolution,
     belief_update,
@@ -92,6 +94,8 @@ __all__ = [
     "value_iteration",
     "AlphaVectorPolicy",
     "ExactSolution",
+    "POMDPEvaluation",
+    "POMDPSolution",
     "PomdpEvaluation",
     "PomdpSolution",
     "belief_update",

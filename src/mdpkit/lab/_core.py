@@ -158,8 +158,6 @@ class LabSettings:
         Shorter horizons at which the success rates of 1.4 are also measured.
     pomdp_rtol : float
         Target relative gap of the point-based POMDP solver.
-    pomdp_beliefs : int
-        Initial belief set of the point-based solver.
     demos_per_state : int
         Demonstrated pairs per state for ML IRL (assignment 4.2).
     eta : float
@@ -182,7 +180,6 @@ class LabSettings:
     pomdp_horizon: int
     pomdp_horizons: tuple[int, ...]
     pomdp_rtol: float
-    pomdp_beliefs: int
     demos_per_state: int
     eta: float
     demo_sweep: tuple[int, ...]
@@ -203,7 +200,6 @@ class LabSettings:
             pomdp_horizon=50,
             pomdp_horizons=(6, 8, 12, 20),
             pomdp_rtol=3e-3,
-            pomdp_beliefs=200,
             demos_per_state=200,
             eta=10.0,
             demo_sweep=(20, 200, 1000, 5000, 50_000),
@@ -225,7 +221,6 @@ class LabSettings:
             pomdp_horizon=50,
             pomdp_horizons=(6, 8, 12, 20),
             pomdp_rtol=2e-2,
-            pomdp_beliefs=100,
             demos_per_state=200,
             eta=10.0,
             demo_sweep=(200, 5000, 50_000),

@@ -716,13 +716,13 @@ def build_1_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     pomdp = lab_pomdp()
     mdp = pomdp.mdp
     sol = solve_pomdp(
-        pomdp, rtol=st.pomdp_rtol, n_beliefs=st.pomdp_beliefs, rng=ctx.rng("1.4", "solver")
+        pomdp, rtol=st.pomdp_rtol, rng=ctx.rng("1.4", "solver")
     )
     ctx.advance(1)
     rules = {
         "mls": ("MLS (most likely state)", mls_policy(pomdp)),
         "qmdp": ("QMDP", qmdp_policy(pomdp)),
-        "pbvi": ("point-based solution (PBVI)", sol.policy),
+        "pbvi": ("point-based solution (bound-guided search)", sol.rule),
     }
     horizons = tuple(sorted({*st.pomdp_horizons, st.pomdp_horizon}))
     runs: dict[str, dict[int, Any]] = {}

@@ -1,0 +1,298 @@
+"""Working state of the bound-guided search: the growable lower and upper bounds.
+
+Private to :mod:`mdpkit.pomdp.pointbased`. The lower bound is a set of alpha vectors
+stored column-wise, ``AT[:, k]``, so that gathering the rows of a belief's support is
+contiguous; the upper bound is a sawtooth point set stored as growable CSR arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mdpkit._typing import FloatArray, IntArray
+from mdpkit.pomdp._kernels import project, sawtooth_batch
+from mdpkit.pomdp._sparse import SparseArrays
+
+__all__ = ["Expansion", "Lower", "Upper", "expand"]
+
+#: Largest ``K^2 S`` for which pruning also removes pointwise-dominated vectors.
+DOMINANCE_LIMIT = 2e8
+#: Largest block ``K_i K S`` of comparisons formed at once.
+DOMINANCE_BLOCK = 4_000_000
+
+
+def _grow(a: np.ndarray, size: int, axis: int = 0) -> np.ndarray:
+    """``a`` with room for ``size`` entries along ``axis`` (capacity doubled, zero-filled)."""
+    if a.shape[axis] >= size:
+        return a
+    shape = list(a.shape)
+    shape[axis] = max(size, 2 * a.shape[axis])
+    out = np.zeros(shape, dtype=a.dtype)
+    out[tuple(slice(0, n) for n in a.shape)] = a
+    return out
+
+
+@dataclass
+class Lower:
+    """Alpha vectors ``AT[:, :k]`` with their first actions; ``max_k b . alpha_k <= V*(b)``.
+
+    ``succ[k, z]`` is the vector the plan of ``k`` follows after observing ``z``. Pruning
+    keeps every successor of a kept vector, so the greedy rule of the set earns at least
+    ``max_k b . alpha_k`` (each vector's plan stays executable).
+    """
+
+    AT: FloatArray
+    acts: IntArray
+    succ: IntArray
+    k: int
+
+    @classmethod
+    def start(cls, alphas: FloatArray, acts: IntArray, n_obs: int) -> Lower:
+        """A set of plans that repeat their own vector (the blind policies)."""
+        K = alphas.shape[0]
+        cap = max(64, 2 * K)
+        AT = np.zeros((alphas.shape[1], cap))
+        AT[:, :K] = alphas.T
+        succ = np.zeros((cap, n_obs), dtype=np.int64)
+        succ[:K] = np.arange(K)[:, None]
+        return cls(AT=AT, acts=_grow(np.asarray(acts, dtype=np.int64), cap), succ=succ, k=K)
+
+    def add(self, vec: FloatArray, act: int, succ: IntArray) -> None:
+        """Append one vector and its successors (cost ``O(S)``, amortised)."""
+        self.AT = _grow(self.AT, self.k + 1, axis=1)
+        self.acts = _grow(self.acts, self.k + 1)
+        self.succ = _grow(self.succ, self.k + 1)
+        self.AT[:, self.k] = vec
+        self.acts[self.k] = act
+        self.succ[self.k] = succ
+        self.k += 1
+
+    def at(self, idx: IntArray, val: FloatArray) -> float:
+        """``max_k b . alpha_k`` for the sparse belief ``(idx, val)``: cost ``O(K |idx|)``."""
+        return float(project(idx, val[:, None], self.AT, self.k).max())
+
+    def dominators(self) -> IntArray:
+        """For each vector, itself or a vector at least as large in every state.
+
+        Ties go to the larger sum, then the lower index, so the map has no cycles.
+        Cost ``O(K^2 S)``; vectors that need another pass are resolved by chasing the map.
+        """
+        K = self.k
+        A = self.AT[:, :K]
+        total = A.sum(axis=0)
+        alias = np.arange(K)
+        step = max(1, DOMINANCE_BLOCK // max(1, K * A.shape[0]))
+        order = np.arange(K)
+        for s in range(0, K, step):
+            i = order[s : s + step]
+            dom = (A[:, i, None] <= A[:, None, :]).all(axis=0)
+            ahead = (total[None, :] > total[i, None]) | (
+                (total[None, :] == total[i, None]) & (order[None, :] < i[:, None])
+            )
+            dom &= ahead
+            has = dom.any(axis=1)
+            score = np.where(dom, total[None, :], -np.inf)
+            alias[i[has]] = score[has].argmax(axis=1)
+        while True:
+            nxt = alias[alias]
+            if np.array_equal(nxt, alias):
+                return alias
+            alias = nxt
+
+    def keep(self, used: IntArray) -> None:
+        """Keep the vectors ``used`` and, transitively, their successors (cost ``O(K Z)``).
+
+        On small sets (``K^2 S`` below :data:`DOMINANCE_LIMIT`) every reference to a
+        pointwise-dominated vector first moves to its dominator, whose plan is worth at
+        least as much everywhere, so dominated vectors drop out too.
+        """
+        if self.k * self.k * self.AT.shape[0] <= DOMINANCE_LIMIT:
+            alias = self.dominators()
+            used = alias[used]
+            self.succ[: self.k] = alias[self.succ[: self.k]]
+        mark = np.zeros(self.k, dtype=bool)
+        front = np.unique(used)
+        while front.size:
+            mark[front] = True
+            nxt = np.unique(self.succ[front].ravel())
+            front = nxt[~mark[nxt]]
+        keep = np.flatnonzero(mark)
+        new = np.full(self.k, -1, dtype=np.int64)
+        new[keep] = np.arange(keep.size)
+        n = keep.size
+        self.AT[:, :n] = self.AT[:, keep]
+        self.acts[:n] = self.acts[keep]
+        self.succ[:n] = new[self.succ[keep]]
+        self.k = n
+
+    def alphas(self) -> tuple[FloatArray, IntArray]:
+        """Copies of the vectors ``(K, S)`` and actions ``(K,)``."""
+        return np.ascontiguousarray(self.AT[:, : self.k].T), self.acts[: self.k].copy()
+
+
+@dataclass
+class Upper:
+    r"""Sawtooth upper bound: corner values ``vc`` and points ``(b_i, v_i)``, plus FIB vectors.
+
+    :math:`U(b) = \min\big(\max_a b \cdot f_a,\ b \cdot v_c + \min(0, \min_i d_i c_i(b))\big)`
+    with :math:`d_i = v_i - b_i \cdot v_c` and :math:`c_i(b) = \min_{x \in supp(b_i)}
+    b(x)/b_i(x)` (Hauskrecht 2000). Points are stored as CSR arrays (memory ``O(nnz)``).
+    """
+
+    vc: FloatArray
+    fibT: FloatArray
+    indptr: IntArray = field(default_factory=lambda: np.zeros(257, dtype=np.int64))
+    indices: IntArray = field(default_factory=lambda: np.zeros(1024, dtype=np.int64))
+    data: FloatArray = field(default_factory=lambda: np.zeros(1024))
+    d: FloatArray = field(default_factory=lambda: np.zeros(256))
+    v: FloatArray = field(default_factory=lambda: np.zeros(256))
+    pivot: IntArray = field(default_factory=lambda: np.zeros(256, dtype=np.int64))
+    pval: FloatArray = field(default_factory=lambda: np.ones(256))
+    n: int = 0
+    index: dict[bytes, int] = field(default_factory=dict)
+    scratch: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        self.scratch = np.zeros(self.vc.shape[0])
+
+    def batch(self, idx: IntArray, J: FloatArray, pz: FloatArray) -> FloatArray:
+        """``pz[z] U(J[:, z] / pz[z])`` for each column: the unnormalised upper bound."""
+        saw = sawtooth_batch(
+            idx,
+            J,
+            pz,
+            self.scratch,
+            self.vc,
+            self.indptr,
+            self.indices,
+            self.data,
+            self.d,
+            self.pivot,
+            self.pval,
+            self.n,
+        )
+        fib = project(idx, J, self.fibT, self.fibT.shape[1]).max(axis=1)
+        out: FloatArray = np.minimum(saw * pz, fib)
+        return out
+
+    def at(self, idx: IntArray, val: FloatArray) -> float:
+        """``U(b)`` for the sparse belief ``(idx, val)``."""
+        return float(self.batch(idx, val[:, None], np.ones(1))[0])
+
+    def update(self, idx: IntArray, val: FloatArray, value: float) -> None:
+        """Lower the point value at ``b`` to ``value`` (a new point unless ``b`` is stored)."""
+        key = idx.tobytes() + val.tobytes()
+        i = self.index.get(key)
+        dv = value - float(val @ self.vc[idx])
+        if i is not None:
+            if value < self.v[i]:
+                self.v[i] = value
+                self.d[i] = dv
+            return
+        if dv >= 0.0:
+            return  # no better than the corners: the point would never bind
+        i, start = self.n, int(self.indptr[self.n])
+        end = start + idx.shape[0]
+        self.indptr = _grow(self.indptr, i + 2)
+        self.indices = _grow(self.indices, end)
+        self.data = _grow(self.data, end)
+        self.d = _grow(self.d, i + 1)
+        self.v = _grow(self.v, i + 1)
+        self.pivot = _grow(self.pivot, i + 1)
+        self.pval = _grow(self.pval, i + 1)
+        j = int(val.argmax())
+        self.pivot[i] = idx[j]
+        self.pval[i] = val[j]
+        self.indices[start:end] = idx
+        self.data[start:end] = val
+        self.indptr[i + 1] = end
+        self.d[i] = dv
+        self.v[i] = value
+        self.index[key] = i
+        self.n += 1
+
+    def lower_corner(self, x: int, value: float) -> None:
+        """Lower the corner value ``vc[x]`` and refresh every ``d_i`` (cost ``O(nnz)``)."""
+        if value >= self.vc[x]:
+            return
+        self.vc[x] = value
+        n = self.n
+        rows = np.repeat(np.arange(n), np.diff(self.indptr[: n + 1]))
+        dots = np.bincount(rows, self.data[: self.nnz] * self.vc[self.indices[: self.nnz]], n)
+        self.d[:n] = self.v[:n] - dots
+
+    @property
+    def nnz(self) -> int:
+        """Stored belief entries."""
+        return int(self.indptr[self.n])
+
+
+@dataclass
+class Expansion:
+    """Everything one node of the search needs about its ``A Z`` successors.
+
+    ``QL[a]``, ``QU[a]``: lower and upper one-step look-ahead values; ``pz[a, z]``,
+    ``gapz[a, z] = U(b^{az}) - L(b^{az})``; ``best[a]``: the vector best at each successor;
+    ``succ[a] = (idx, J)``: the support and unnormalised successors of action ``a``.
+    """
+
+    QL: FloatArray
+    QU: FloatArray
+    pz: FloatArray
+    gapz: FloatArray
+    best: list[IntArray]
+    succ: list[tuple[IntArray, FloatArray]]
+
+
+def expand(m: SparseArrays, lo: Lower, up: Upper, b: FloatArray, idx: IntArray) -> Expansion:
+    r"""Look-ahead at the belief ``b`` (dense ``(S,)``, support ``idx``) for every action.
+
+    .. math::
+
+        Q_L(b, a) = b \cdot r_a + \gamma \sum_z \max_k \tau_{az} \cdot \alpha_k, \quad
+        Q_U(b, a) = b \cdot r_a + \gamma \sum_z \|\tau_{az}\|_1\, U(\tau_{az} / \|\tau_{az}\|_1)
+
+    where :math:`\tau_{az}(y) = O(y, a, z) \sum_x P(x, a, y) b(x)`. Cost per action:
+    ``O(nnz(P_a))`` for the prediction, ``O(n Z K)`` for the lower bound over the ``n``
+    predicted states, and the sawtooth kernel for the upper bound.
+    """
+    A = m.R.shape[0]
+    Z = m.O.shape[2]
+    g = m.gamma
+    rb = m.R[:, idx] @ b[idx]
+    QL = np.empty(A)
+    QU = np.empty(A)
+    PZ = np.zeros((A, Z))
+    GAP = np.zeros((A, Z))
+    best: list[IntArray] = []
+    succ: list[tuple[IntArray, FloatArray]] = []
+    for a in range(A):
+        pred = m.Tt[a] @ b
+        sidx = np.flatnonzero(pred)
+        J = pred[sidx, None] * m.O[a, sidx, :]
+        pz = J.sum(axis=0)
+        vals = project(sidx, J, lo.AT, lo.k)
+        kb = vals.argmax(axis=1)
+        lz = vals[np.arange(Z), kb]
+        uz = up.batch(sidx, J, pz)
+        QL[a] = rb[a] + g * float(lz.sum())
+        QU[a] = rb[a] + g * float(uz.sum())
+        PZ[a] = pz
+        ok = pz > 0
+        GAP[a, ok] = (uz[ok] - lz[ok]) / pz[ok]
+        best.append(kb)
+        succ.append((sidx, J))
+    return Expansion(QL=QL, QU=QU, pz=PZ, gapz=GAP, best=best, succ=succ)
+
+
+def backup_vector(m: SparseArrays, lo: Lower, a: int, best: IntArray) -> FloatArray:
+    r"""The vector :math:`r_a + \gamma P_a \sum_z O_{\cdot a z} \circ \alpha_{k_z}`.
+
+    Cost ``O(S Z + nnz(P_a))``. It is the exact value of the plan "do ``a``, then follow the
+    plan of vector ``k_z`` after observing ``z``", so it is a valid lower bound.
+    """
+    w = (m.O[a] * lo.AT[:, best]).sum(axis=1)
+    vec: FloatArray = m.R[a] + m.gamma * (m.T[a] @ w)
+    return vec
