@@ -88,9 +88,6 @@ FOUND_ELSEWHERE = {
     ("mdpkit", "solve_pomdp_exact", "pomdp"): "pomdp",
     ("mdpkit", "solve_pomdp_exact", "tol"): "pomdp",
     ("mdpkit", "solve_pomdp_exact", "max_vectors"): "pomdp",
-    ("worlds", "lab", "name"): "worlds",
-    ("worlds", "lab_pomdp", "name"): "worlds",
-    ("worlds", "goal_sensor_pomdp", "mdp"): "worlds",
     ("worlds", "sequential", "goal_reward"): "worlds",
     **{
         ("io", f, arg): "io"
@@ -102,24 +99,6 @@ FOUND_ELSEWHERE = {
             ("parse_mdp", "text"),
             ("parse_pomdp", "text"),
             ("from_gymnasium", "gamma"),
-        )
-    },
-    **{
-        ("plot", f, arg): "plot"
-        for f, arg in (
-            ("belief_episode", "pomdp"),
-            ("belief_episode", "max_panels"),
-            ("belief_episode", "columns"),
-            ("irl_comparison", "mdp"),
-            ("irl_comparison", "tol"),
-            ("policy", "mdp"),
-            ("policy_text", "mdp"),
-            ("values", "mdp"),
-            ("values", "vmin"),
-            ("values", "vmax"),
-            ("values_text", "mdp"),
-            ("save", "fig"),
-            ("save", "dpi"),
         )
     },
 }
@@ -240,6 +219,13 @@ RECIPES: dict[str, Recipe] = {
         model="result",
     ),
     "belief_episode": Recipe(lambda: ((_pomdp(), _belief_trace()), {})),
+    "policy_differences": Recipe(
+        lambda: ((_world(), _policy(), _policy(), mdpkit.policy_iteration(_world()).Q), {})
+    ),
+    "reward_per_action": Recipe(lambda: ((_world(), _world().r), {})),
+    "error_bar_curves": Recipe(
+        lambda: (([1.0, 2.0], {"a": np.ones((2, 2))}), {}), model="series", numeric=("x",)
+    ),
     "save_figure": Recipe(lambda: ((_fig(), "out.png"), {}), model="fig"),
 }
 

@@ -30,6 +30,8 @@ __all__ = [
     "callback",
     "choice",
     "finite_array",
+    "format_string",
+    "instance",
     "integer",
     "nonnegative",
     "positive",
@@ -149,6 +151,28 @@ def callback(value: Any, name: str = "callback") -> Callable[..., Any] | None:
     """``value`` if it is ``None`` or callable (the ``callback(info)`` form)."""
     if value is not None and not callable(value):
         raise ValidationError(f"{name} must be callable as {name}(info) or None, got {_shown(value)}")
+    return value
+
+
+def instance(value: Any, name: str, types: type | tuple[type, ...], expected: str) -> Any:
+    """``value`` if it is an instance of ``types``, else an error saying what was ``expected``.
+
+    For arguments of a library type other than the models (figures, axes, result records):
+    ``instance(fig, "fig", Figure, "a matplotlib Figure")``.
+    """
+    if not isinstance(value, types):
+        raise ValidationError(f"{name} must be {expected}, got {type(value).__name__}")
+    return value
+
+
+def format_string(value: Any, name: str = "fmt") -> str:
+    """``value`` if it is a ``str.format`` template of one number, such as ``"{:.2f}"``."""
+    if not isinstance(value, str):
+        raise ValidationError(f"{name} must be a format string such as '{{:.2f}}', got {_shown(value)}")
+    try:
+        value.format(0.0)
+    except (ValueError, IndexError, KeyError) as exc:
+        raise ValidationError(f"{name} {_shown(value)} cannot format a number: {exc}") from None
     return value
 
 

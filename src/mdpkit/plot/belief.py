@@ -11,9 +11,11 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from mdpkit._validate import choice, instance, integer, require_pomdp
 from mdpkit.errors import ValidationError
 from mdpkit.model import POMDP
 from mdpkit.plot.grid import values
+from mdpkit.pomdp.evaluate import EpisodeTrace
 
 __all__ = ["belief_episode"]
 
@@ -55,13 +57,42 @@ def belief_episode(
     steps : sequence of int, optional
         Which ``t`` in ``0..H`` to draw; default up to ``max_panels`` evenly spaced steps
         from the start to the first step where the belief is certain.
+    max_panels : int
+        Most panels drawn when ``steps`` is not given (``>= 1``).
     columns : int
-        Panels per row.
+        Panels per row (``>= 1``).
+    title : str, optional
+        Figure title; default names the discounted return.
+    cmap : str
+        A matplotlib colormap name.
 
     Returns
     -------
     matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValidationError
+        If ``pomdp`` is not a POMDP over a single-stage grid, ``trace`` is not an
+        EpisodeTrace of it, a step is out of range, or an option is of the wrong type.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds, qmdp_policy
+    >>> from mdpkit.pomdp import simulate_episode
+    >>> p = worlds.lab_pomdp()
+    >>> trace = simulate_episode(p, qmdp_policy(p), horizon=4, rng=0)
+    >>> fig = belief_episode(p, trace, steps=[0, 1])
+    >>> fig.axes[0].get_title()
+    't = 0 (start)'
     """
+    pomdp = require_pomdp(pomdp)
+    instance(trace, "trace", EpisodeTrace, "an EpisodeTrace from mdpkit.pomdp.simulate_episode")
+    max_panels = integer(max_panels, "max_panels")
+    columns = integer(columns, "columns")
+    from matplotlib import colormaps
+
+    cmap = choice(cmap, "cmap", sorted(colormaps))
     mdp = pomdp.mdp
     geo = mdp.geometry
     if geo is None or geo.n_stages != 1:
@@ -74,12 +105,12 @@ def belief_episode(
             f"trace.beliefs must have shape (H+1, {mdp.n_states}), got {beliefs.shape}"
         )
     n = beliefs.shape[0]
-    chosen = _pick_steps(beliefs, max_panels) if steps is None else [int(t) for t in steps]
+    if steps is None:
+        chosen = _pick_steps(beliefs, max_panels)
+    else:
+        chosen = [integer(t, f"steps[{k}]", minimum=0, maximum=n - 1) for k, t in enumerate(steps)]
     if not chosen:
         raise ValidationError("steps is empty: give at least one step to draw")
-    for t in chosen:
-        if not 0 <= t < n:
-            raise ValidationError(f"step {t} out of range 0..{n - 1}")
     cols = max(1, min(columns, len(chosen)))
     rows = -(-len(chosen) // cols)
     fig = Figure(figsize=(2.6 * cols + 0.8, 2.8 * rows + 0.4), layout="constrained")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io as _io
 from collections.abc import Sequence
+from os import PathLike
 from pathlib import Path
 from typing import Any
 
@@ -19,12 +20,24 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, FancyArrow, Rectangle
 
 from mdpkit._util import atomic_write
-from mdpkit._validate import as_policy
+from mdpkit._validate import (
+    as_policy,
+    boolean,
+    choice,
+    finite_array,
+    format_string,
+    instance,
+    integer,
+    nonnegative,
+    positive,
+    real,
+    require_mdp,
+)
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, Grid
 from mdpkit.planning.kernels import TIE_TOL, optimal_actions
 
-__all__ = ["grid_axes", "policy", "policy_differences", "save", "values"]
+__all__ = ["grid_axes", "policy", "policy_differences", "save", "single_axes", "values"]
 
 OBSTACLE = "#111111"
 PUDDLE = "#e05555"
@@ -49,15 +62,88 @@ def _geometry(mdp: MDP) -> Grid:
 def grid_axes(
     n_panels: int, ax: Any = None, *, panel_size: float = 3.6
 ) -> tuple[Figure, list[Axes]]:
-    """A figure with ``n_panels`` axes side by side, or the caller's axes (one per panel)."""
+    """A figure with ``n_panels`` axes side by side, or the caller's axes (one per panel).
+
+    Parameters
+    ----------
+    n_panels : int
+        Number of panels (one per stage of a task-augmented world).
+    ax : Axes or sequence of Axes, optional
+        The caller's axes, ``n_panels`` of them; default a new figure.
+    panel_size : float
+        Inches per panel of a new figure.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The new figure, or the figure holding the caller's axes.
+    axes : list of Axes
+        ``n_panels`` axes, left to right.
+
+    Raises
+    ------
+    ValidationError
+        If ``n_panels`` is not a positive integer, ``panel_size`` is not positive, or
+        ``ax`` is not ``n_panels`` matplotlib axes.
+
+    Examples
+    --------
+    >>> fig, axes = grid_axes(3)
+    >>> len(axes), len(fig.axes)
+    (3, 3)
+    """
+    n_panels = integer(n_panels, "n_panels")
+    panel_size = positive(panel_size, "panel_size")
     if ax is None:
         fig = Figure(figsize=(panel_size * n_panels + 0.4, panel_size + 0.5), layout="constrained")
         axes = list(np.atleast_1d(fig.subplots(1, n_panels)))
         return fig, axes
-    axes = list(ax) if isinstance(ax, Sequence) or isinstance(ax, np.ndarray) else [ax]
+    many = isinstance(ax, (Sequence, np.ndarray)) and not isinstance(ax, str)
+    axes = list(ax) if many else [ax]
+    for a_x in axes:
+        instance(a_x, "ax", Axes, "a matplotlib Axes or a sequence of them")
     if len(axes) != n_panels:
         raise ValidationError(f"ax must hold {n_panels} axes (one per stage), got {len(axes)}")
-    return axes[0].figure, axes
+    return _figure_of(axes[0]), axes
+
+
+def _figure_of(ax: Axes) -> Figure:
+    """The top-level figure holding ``ax`` (through a subfigure if there is one)."""
+    parent = ax.figure
+    return parent if isinstance(parent, Figure) else parent.figure  # type: ignore[return-value]
+
+
+def single_axes(ax: Any = None, *, figsize: tuple[float, float] = (6.4, 4.2)) -> tuple[Figure, Axes]:
+    """A new figure with one axes of ``figsize`` inches, or the caller's axes and its figure.
+
+    Parameters
+    ----------
+    ax : Axes, optional
+        The caller's axes; default a new figure.
+    figsize : (float, float)
+        Width and height in inches of a new figure.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+    ax : matplotlib.axes.Axes
+
+    Raises
+    ------
+    ValidationError
+        If ``ax`` is neither ``None`` nor a matplotlib Axes.
+
+    Examples
+    --------
+    >>> fig, ax = single_axes()
+    >>> fig.axes == [ax]
+    True
+    """
+    if ax is None:
+        fig = Figure(figsize=figsize, layout="constrained")
+        return fig, fig.add_subplot()
+    instance(ax, "ax", Axes, "a matplotlib Axes")
+    return _figure_of(ax), ax
 
 
 def _draw_cells(ax: Axes, geo: Grid, stage: int, fill: dict[tuple[int, int], Any] | None) -> None:
@@ -115,9 +201,40 @@ def _stage_title(geo: Grid, stage: int, title: str | None) -> str | None:
 def policy(mdp: MDP, policy: Any, ax: Any = None, *, title: str | None = None) -> Figure:
     """Draw a policy on the grid: arrows for N/S/E/W, a ring for NoOp.
 
-    ``policy`` is ``(S,)`` actions or ``(S, A)`` probabilities (arrow length and ring size
-    scale with the probability). Returns the figure.
+    A stochastic policy draws every action it takes, the arrow length and the ring size
+    scaled by the probability. A task-augmented world gets one panel per stage. Cost
+    ``O(S*A)`` patches.
+
+    Parameters
+    ----------
+    mdp : MDP
+        A grid world (built by :func:`mdpkit.worlds.grid`, one stage or several).
+    policy : (S,) int array or (S, A) array
+        Actions, or action probabilities (rows summing to 1).
+    ax : Axes or sequence of Axes, optional
+        One per stage; default a new figure.
+    title : str, optional
+        Panel title (prefixed to the stage's goal on multi-stage worlds).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValidationError
+        If ``mdp`` is not an MDP with grid geometry, ``policy`` is not a valid policy of it,
+        or ``ax`` does not hold one axes per stage.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds, policy_iteration
+    >>> m = worlds.lab("deterministic")
+    >>> fig = policy(m, policy_iteration(m).policy, title="optimal")
+    >>> fig.axes[0].get_title()
+    'optimal'
     """
+    mdp = require_mdp(mdp)
     geo = _geometry(mdp)
     pol = as_policy(mdp, policy)
     probs = np.eye(mdp.n_actions)[pol] if pol.ndim == 1 else pol
@@ -190,7 +307,7 @@ def policy_differences(
     title : str, optional
         Panel title.
     tol : float
-        Tie tolerance (default :data:`~mdpkit.planning.kernels.TIE_TOL`).
+        Tie tolerance, ``>= 0`` (default :data:`~mdpkit.planning.kernels.TIE_TOL`).
 
     Returns
     -------
@@ -199,8 +316,8 @@ def policy_differences(
     Raises
     ------
     ValidationError
-        If the model has no grid, a policy is not ``(S,)`` actions or ``Q_star`` is not
-        ``(S, A)``.
+        If ``mdp`` is not an MDP with grid geometry, a policy is not ``(S,)`` actions,
+        ``Q_star`` is not a finite ``(S, A)`` array or ``tol`` is not a number ``>= 0``.
 
     Examples
     --------
@@ -212,16 +329,14 @@ def policy_differences(
     >>> fig.axes[0].get_xlabel()
     'not optimal: 0 · other tied optimal action: 1'
     """
+    mdp = require_mdp(mdp)
+    tol = nonnegative(tol, "tol")
     geo = _geometry(mdp)
     pol = np.asarray(as_policy(mdp, policy, "policy"))
     ref = np.asarray(as_policy(mdp, reference, "reference"))
     if pol.ndim != 1 or ref.ndim != 1:
         raise ValidationError("policy and reference must be (S,) arrays of actions")
-    Q = np.asarray(Q_star, dtype=np.float64)
-    if Q.shape != (mdp.n_states, mdp.n_actions):
-        raise ValidationError(
-            f"Q_star must have shape ({mdp.n_states}, {mdp.n_actions}), got {Q.shape}"
-        )
+    Q = finite_array(Q_star, "Q_star", (mdp.n_states, mdp.n_actions))
     fig = _draw_policy(mdp, pol, ax, title=title)
     axes = grid_axes(geo.n_stages, ax)[1] if ax is not None else fig.axes[: geo.n_stages]
     good = optimal_actions(Q, tol)[np.arange(mdp.n_states), pol]
@@ -264,19 +379,67 @@ def values(
 ) -> Figure:
     """Heat map of a per-state quantity ``V`` ``(S,)`` (values, rewards, beliefs) on the grid.
 
-    Obstacles stay black; the goal gets a green frame and a puddle a red dashed frame.
+    Obstacles stay black; the goal gets a green frame and a puddle a red dashed frame. A
+    task-augmented world gets one panel per stage on a common colour scale. Cost ``O(S)``
+    patches.
+
+    Parameters
+    ----------
+    mdp : MDP
+        A grid world (one stage or several).
+    V : (S,) array
+        The finite quantity drawn.
+    ax : Axes or sequence of Axes, optional
+        One per stage; default a new figure.
+    title : str, optional
+        Panel title.
+    cmap : str
+        A matplotlib colormap name.
+    annotate : bool
+        Write each value in its cell.
+    fmt : str
+        Format of the annotations, e.g. ``"{:.2f}"``.
+    vmin, vmax : float, optional
+        Ends of the colour scale; default the smallest and largest entry of ``V``.
+    colorbar : bool
+        Add a colour bar.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValidationError
+        If ``mdp`` is not an MDP with grid geometry, ``V`` is not a finite ``(S,)`` array,
+        or an option is of the wrong type (``cmap`` unknown, ``vmin`` not a number, ...).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mdpkit import worlds
+    >>> m = worlds.lab("hard_obstacle")
+    >>> fig = values(m, np.arange(15.0), fmt="{:.0f}")
+    >>> len(fig.axes)   # the grid and its colour bar
+    2
     """
+    mdp = require_mdp(mdp)
     geo = _geometry(mdp)
-    arr = np.asarray(V, dtype=np.float64)
-    if arr.shape != (mdp.n_states,):
-        raise ValidationError(f"V must have shape ({mdp.n_states},), got {arr.shape}")
+    arr = finite_array(V, "V", (mdp.n_states,))
+    from matplotlib import colormaps
+
+    cmap = choice(cmap, "cmap", sorted(colormaps))
+    annotate = boolean(annotate, "annotate")
+    colorbar = boolean(colorbar, "colorbar")
+    fmt = format_string(fmt, "fmt")
+    vmin = None if vmin is None else real(vmin, "vmin")
+    vmax = None if vmax is None else real(vmax, "vmax")
     fig, axes = grid_axes(geo.n_stages, ax)
     lo = float(np.min(arr)) if vmin is None else vmin
     hi = float(np.max(arr)) if vmax is None else vmax
     if hi <= lo:
         hi = lo + 1.0
     norm = Normalize(lo, hi)
-    from matplotlib import colormaps
     from matplotlib.cm import ScalarMappable
 
     cm = colormaps[cmap]
@@ -306,7 +469,42 @@ def values(
 
 
 def save(fig: Figure, path: str | Path, *, dpi: int = 120) -> Path:
-    """Write ``fig`` as a PNG at ``path`` atomically (all or nothing); return the path."""
+    """Write ``fig`` as a PNG at ``path`` atomically (all or nothing); return the path.
+
+    The image is rendered in memory first, then written through
+    :func:`mdpkit._util.atomic_write`: an existing file is replaced only by a complete one.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure to write.
+    path : str or Path
+        Destination file; its folder must exist.
+    dpi : int
+        Resolution, ``>= 1``.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    ValidationError
+        If ``fig`` is not a matplotlib Figure, ``path`` not a path, ``dpi`` not a positive
+        integer, or the folder does not exist.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from mdpkit import worlds
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> save(values(worlds.lab("deterministic"), range(16)), folder / "v.png").name
+    'v.png'
+    """
+    instance(fig, "fig", Figure, "a matplotlib Figure")
+    instance(path, "path", (str, PathLike), "a file path (str or os.PathLike)")
+    dpi = integer(dpi, "dpi")
     buf = _io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     data = buf.getvalue()

@@ -9,6 +9,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, FancyArrow, Rectangle
 
 from mdpkit._typing import FloatArray
+from mdpkit._validate import finite_array, nonnegative, positive, require_mdp
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 from mdpkit.planning.kernels import TIE_TOL, optimal_actions, policy_optimal
@@ -30,6 +31,23 @@ def optimal_action_sets(Q: FloatArray, tol: float = TIE_TOL) -> FloatArray:
     """``(S, A)`` policy spreading each state's probability evenly over its tied best actions.
 
     The tied best actions are :func:`mdpkit.planning.kernels.optimal_actions` of ``Q``.
+
+    Parameters
+    ----------
+    Q : (S, A) array
+        Action values.
+    tol : float
+        Tie tolerance.
+
+    Returns
+    -------
+    (S, A) float array
+        Rows summing to 1, uniform over each state's tied best actions.
+
+    Examples
+    --------
+    >>> optimal_action_sets(np.array([[1.0, 1.0, 0.0]])).tolist()
+    [[0.5, 0.5, 0.0]]
     """
     best = optimal_actions(np.asarray(Q, dtype=np.float64), tol)
     return np.asarray(best / best.sum(axis=1, keepdims=True), dtype=np.float64)
@@ -65,7 +83,8 @@ def reward_per_action(
     Raises
     ------
     ValidationError
-        If the model has no single-stage grid or ``r`` is not a finite ``(S, A)`` array.
+        If ``mdp`` is not an MDP with a single-stage grid, ``r`` is not a finite ``(S, A)``
+        array or ``panel_size`` is not positive.
 
     Examples
     --------
@@ -75,11 +94,13 @@ def reward_per_action(
     >>> [ax.get_title() for ax in fig.axes[:5]][-1]
     'NoOp (max 1)'
     """
+    mdp = require_mdp(mdp)
+    panel_size = positive(panel_size, "panel_size")
     geo = mdp.geometry
     if geo is None or geo.n_stages != 1:
         raise ValidationError("reward_per_action draws single-stage grid worlds")
-    arr = np.asarray(r, dtype=np.float64)
-    if arr.shape != (mdp.n_states, mdp.n_actions) or not np.all(np.isfinite(arr)):
+    arr = finite_array(r, "r")
+    if arr.shape != (mdp.n_states, mdp.n_actions):
         raise ValidationError(
             f"r must be a finite array of shape (S, A) = ({mdp.n_states}, {mdp.n_actions}), "
             f"got shape {arr.shape}"
@@ -125,7 +146,7 @@ def _tied_glyph(ax: Any, a: int, cx: float, cy: float) -> None:
 
 def _state_map(mdp: MDP, r: Any, name: str) -> tuple[FloatArray, bool]:
     """A reward as one number per state, ``max_a r(x, a)``; also whether it varied over actions."""
-    arr = np.asarray(r, dtype=np.float64)
+    arr = finite_array(r, name)
     if arr.shape == (mdp.n_states,):
         return arr, False
     if arr.shape != (mdp.n_states, mdp.n_actions):
@@ -133,8 +154,6 @@ def _state_map(mdp: MDP, r: Any, name: str) -> tuple[FloatArray, bool]:
             f"{name} must have shape (S,) = ({mdp.n_states},) or (S, A) = "
             f"({mdp.n_states}, {mdp.n_actions}), got {arr.shape}"
         )
-    if not np.all(np.isfinite(arr)):
-        raise ValidationError(f"{name} holds a non-finite entry")
     varies = bool(np.any(arr.max(axis=1) - arr.min(axis=1) > 1e-12))
     return arr.max(axis=1), varies
 
@@ -149,6 +168,7 @@ def irl_comparison(
 ) -> Figure:
     """Three grid panels: the true reward, the recovered reward, and the policy it induces.
 
+    Cost: two solves (:func:`mdpkit.solve`) plus ``O(S*A)`` patches.
     The first two are heat maps of ``max_a r(x, a)`` (a state reward is drawn as is), each with
     its own colour scale. The third draws the optimal policy under the recovered reward (dark,
     ties toward the lowest index) and, in light blue, every other action tied with it (``Q``
@@ -173,7 +193,23 @@ def irl_comparison(
     Returns
     -------
     matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValidationError
+        If ``mdp`` is not an MDP with a single-stage grid, ``r`` is not a finite ``(S,)`` or
+        ``(S, A)`` array, ``tol`` is not a number ``>= 0`` or ``ax`` is not three axes.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> m = worlds.lab("deterministic")
+    >>> fig = irl_comparison(m, m.r.max(axis=1))
+    >>> [ax.get_title() for ax in fig.axes[:3]]
+    ['true reward (max over actions)', 'recovered reward', 'policy under recovered reward']
     """
+    mdp = require_mdp(mdp)
+    tol = nonnegative(tol, "tol")
     geo = mdp.geometry
     if geo is None or geo.n_stages != 1:
         raise ValidationError("irl_comparison draws single-stage grid worlds (mdpkit.worlds.grid)")

@@ -9,8 +9,11 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from mdpkit._typing import FloatArray
+from mdpkit._validate import boolean, finite_array, instance
 from mdpkit.errors import ValidationError
 from mdpkit.learning.result import Estimate, History
+from mdpkit.plot.grid import single_axes
 
 __all__ = ["error_bar_curves", "learning_curve"]
 
@@ -52,6 +55,12 @@ def learning_curve(
     -------
     matplotlib.figure.Figure
 
+    Raises
+    ------
+    ValidationError
+        If a result is not an Estimate or History, has no error curve (run without
+        ``reference=``), ``results`` is an empty mapping or ``ax`` is not an Axes.
+
     Examples
     --------
     >>> from mdpkit import worlds, policy_iteration, q_learning
@@ -69,12 +78,7 @@ def learning_curve(
         name = results.algorithm if isinstance(results, Estimate) else "estimate"
         items = [(NAMES.get(name, name), results)]
     curves = [(lab, _history(v, f"results[{lab!r}]")) for lab, v in items]
-    if ax is None:
-        fig = Figure(figsize=(6.4, 4.2), layout="constrained")
-        ax = fig.add_subplot()
-    else:
-        parent = ax.figure
-        fig = parent if isinstance(parent, Figure) else parent.figure
+    fig, ax = single_axes(ax)
     positive = True
     for lab, hist in curves:
         err = np.asarray(hist.error, dtype=np.float64)
@@ -130,7 +134,9 @@ def error_bar_curves(
     Raises
     ------
     ValidationError
-        If ``series`` is empty or an entry does not have ``len(x)`` columns.
+        If ``x`` is not a finite 1-D sequence, ``series`` is not a non-empty mapping, an
+        entry is not a finite array with ``len(x)`` columns, ``logx`` or ``logy`` is not a
+        bool, or ``ax`` is not an Axes.
 
     Examples
     --------
@@ -139,21 +145,28 @@ def error_bar_curves(
     >>> [round(float(v), 1) for v in fig.axes[0].lines[0].get_ydata()]
     [2.0, 2.0, 2.0]
     """
-    xs = np.asarray(x, dtype=np.float64)
+    xs = finite_array(x, "x")
+    if xs.ndim != 1:
+        raise ValidationError(f"x must be a sequence of numbers (1-D), got shape {xs.shape}")
+    instance(series, "series", Mapping, "a mapping of label to (R, len(x)) arrays")
     if not series:
         raise ValidationError("series is empty: nothing to draw")
-    if ax is None:
-        fig = Figure(figsize=(6.4, 4.2), layout="constrained")
-        ax = fig.add_subplot()
-    else:
-        parent = ax.figure
-        fig = parent if isinstance(parent, Figure) else parent.figure
+    logx = boolean(logx, "logx")
+    logy = boolean(logy, "logy")
+    data_of: dict[Any, FloatArray] = {}
     for label, data in series.items():
-        arr = np.atleast_2d(np.asarray(data, dtype=np.float64))
+        arr = np.atleast_2d(finite_array(data, f"series[{label!r}]"))
+        if arr.ndim != 2:
+            raise ValidationError(
+                f"series[{label!r}] must be an (R, len(x)) array, got shape {arr.shape}"
+            )
         if arr.shape[1] != xs.size:
             raise ValidationError(
                 f"series[{label!r}] has {arr.shape[1]} columns, expected len(x) = {xs.size}"
             )
+        data_of[label] = arr
+    fig, ax = single_axes(ax)
+    for label, arr in data_of.items():
         mean = arr.mean(axis=0)
         err = arr.std(axis=0, ddof=1) / np.sqrt(arr.shape[0]) if arr.shape[0] > 1 else None
         ax.errorbar(xs, mean, yerr=err, marker="o", ms=4, lw=1.6, capsize=3, label=f"{label}")

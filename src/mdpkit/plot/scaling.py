@@ -5,7 +5,8 @@ from __future__ import annotations
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from mdpkit.errors import ValidationError
+from mdpkit._validate import instance
+from mdpkit.plot.grid import single_axes
 from mdpkit.scaling import ScalingResult
 
 __all__ = ["scaling_curve"]
@@ -34,18 +35,23 @@ def scaling_curve(
     Returns
     -------
     matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValidationError
+        If ``result`` is not a ScalingResult or ``ax`` is not an Axes.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> from mdpkit.scaling import scaling_study
+    >>> study = scaling_study(worlds.lab("deterministic"), max_goals=2, repeats=1)
+    >>> fig = scaling_curve(study)
+    >>> fig.axes[0].get_xlabel()
+    'task length (number of goals)'
     """
-    if not isinstance(result, ScalingResult):
-        raise ValidationError(
-            f"result must be a ScalingResult from mdpkit.scaling.scaling_study, "
-            f"got {type(result).__name__}"
-        )
-    if ax is None:
-        fig = Figure(figsize=(6.4, 4.2), layout="constrained")
-        ax = fig.add_subplot()
-    else:
-        parent = ax.figure
-        fig = parent if isinstance(parent, Figure) else parent.figure
+    instance(result, "result", ScalingResult, "a ScalingResult from mdpkit.scaling.scaling_study")
+    fig, ax = single_axes(ax)
     for row in result.rows:
         ax.scatter(
             [row.length] * len(row.seconds), row.seconds, s=12, color=TIME, alpha=0.3, linewidths=0

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from mdpkit._validate import as_policy
+from mdpkit._validate import as_policy, finite_array, format_string, require_mdp
 from mdpkit.model import MDP
 
 __all__ = ["policy_text", "values_text", "SYMBOLS"]
@@ -54,8 +54,27 @@ def policy_text(mdp: MDP, policy: Any) -> str:
     """The policy as arrows on the grid (``○`` = NoOp, ``#`` = obstacle); stages side by side.
 
     A stochastic policy shows its most probable action. A model without grid geometry is
-    listed state by state with the action labels.
+    listed state by state with the action labels. Cost ``O(S*A)``.
 
+    Parameters
+    ----------
+    mdp : MDP
+        The model; drawn on its grid if it has one.
+    policy : (S,) int array or (S, A) array
+        Actions, or action probabilities.
+
+    Returns
+    -------
+    str
+        One line per grid row (or per state), no trailing newline.
+
+    Raises
+    ------
+    ValidationError
+        If ``mdp`` is not an MDP or ``policy`` is not a valid policy of it.
+
+    Examples
+    --------
     >>> from mdpkit import worlds, value_iteration
     >>> m = worlds.lab("deterministic")
     >>> print(policy_text(m, value_iteration(m).policy))
@@ -64,6 +83,7 @@ def policy_text(mdp: MDP, policy: Any) -> str:
     ↓ ↓ ↓ ↓
     → → → ○
     """
+    mdp = require_mdp(mdp)
     pol = as_policy(mdp, policy)
     acts = pol if pol.ndim == 1 else np.argmax(pol, axis=1)
     if mdp.geometry is None:
@@ -73,7 +93,41 @@ def policy_text(mdp: MDP, policy: Any) -> str:
 
 
 def values_text(mdp: MDP, V: Any, fmt: str = "{:.3f}") -> str:
-    """A per-state quantity printed on the grid; stages side by side."""
-    texts = [fmt.format(v) for v in np.asarray(V, dtype=np.float64)]
+    """A per-state quantity printed on the grid; stages side by side.
+
+    Parameters
+    ----------
+    mdp : MDP
+        The model; drawn on its grid if it has one, else listed state by state.
+    V : (S,) array
+        The finite quantity printed.
+    fmt : str
+        Format of each entry, e.g. ``"{:.3f}"``.
+
+    Returns
+    -------
+    str
+        One line per grid row (or per state), entries centred in equal widths.
+
+    Raises
+    ------
+    ValidationError
+        If ``mdp`` is not an MDP, ``V`` is not a finite ``(S,)`` array or ``fmt`` cannot
+        format a number.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mdpkit import worlds
+    >>> print(values_text(worlds.lab("hard_obstacle"), np.arange(15), "{:.0f}"))
+    0  4  8  11
+    1  5  ## 12
+    2  6  9  13
+    3  7  10 14
+    """
+    mdp = require_mdp(mdp)
+    arr = finite_array(V, "V", (mdp.n_states,))
+    fmt = format_string(fmt, "fmt")
+    texts = [fmt.format(v) for v in arr]
     width = max(len(t) for t in texts)
     return _panels(mdp, texts, width)

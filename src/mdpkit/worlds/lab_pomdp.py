@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mdpkit._validate import require_mdp
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, POMDP
 from mdpkit.worlds.lab import lab
@@ -24,8 +25,28 @@ def goal_sensor_pomdp(mdp: MDP) -> POMDP:
     Parameters
     ----------
     mdp : MDP
-        A grid world built by :func:`mdpkit.worlds.grid` (it must carry its map).
+        A single-stage grid world built by :func:`mdpkit.worlds.grid` (it must carry its
+        map) with at least one goal cell and one other cell.
+
+    Returns
+    -------
+    POMDP
+        The model with ``O`` of shape ``(S, A, 2)`` and observation labels ``None, Goal``.
+
+    Raises
+    ------
+    ValidationError
+        If ``mdp`` is not an MDP over a single-stage grid, or its map has no goal cell or
+        nothing but goal cells.
+
+    Examples
+    --------
+    >>> from mdpkit import worlds
+    >>> p = goal_sensor_pomdp(worlds.grid(["..G"]))
+    >>> p.O[:, 0, 1].tolist(), p.start.tolist()
+    ([0.0, 0.0, 1.0], [0.5, 0.5, 0.0])
     """
+    mdp = require_mdp(mdp)
     geo = mdp.geometry
     if geo is None or geo.n_stages != 1:
         raise ValidationError(
@@ -52,6 +73,29 @@ def lab_pomdp(name: str = "stochastic") -> POMDP:
     is in the goal cell, whatever the action. The start belief is uniform over the 15
     non-goal states.
 
+    Parameters
+    ----------
+    name : str
+        One of :data:`mdpkit.worlds.LAB_WORLDS`.
+
+    Returns
+    -------
+    POMDP
+        :func:`goal_sensor_pomdp` of :func:`mdpkit.worlds.lab` ``(name)``: ``O`` of shape
+        ``(S, A, 2)``.
+
+    Raises
+    ------
+    ValidationError
+        If ``name`` is not a lab world.
+
+    References
+    ----------
+    F. S. Melo, *RLSS09 Reinforcement Learning Lab Session* (Robot Learning Summer
+    School 2009), assignment 1.4 (``POMDPLoad``).
+
+    Examples
+    --------
     >>> p = lab_pomdp()
     >>> p.n_states, p.n_observations, p.observation_labels
     (16, 2, ('None', 'Goal'))
