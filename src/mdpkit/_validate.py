@@ -168,7 +168,9 @@ def instance(value: Any, name: str, types: type | tuple[type, ...], expected: st
 def format_string(value: Any, name: str = "fmt") -> str:
     """``value`` if it is a ``str.format`` template of one number, such as ``"{:.2f}"``."""
     if not isinstance(value, str):
-        raise ValidationError(f"{name} must be a format string such as '{{:.2f}}', got {_shown(value)}")
+        raise ValidationError(
+            f"{name} must be a format string such as '{{:.2f}}', got {_shown(value)}"
+        )
     try:
         value.format(0.0)
     except (ValueError, IndexError, KeyError) as exc:

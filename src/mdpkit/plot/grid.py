@@ -110,10 +110,12 @@ def grid_axes(
 def _figure_of(ax: Axes) -> Figure:
     """The top-level figure holding ``ax`` (through a subfigure if there is one)."""
     parent = ax.figure
-    return parent if isinstance(parent, Figure) else parent.figure  # type: ignore[return-value]
+    return parent if isinstance(parent, Figure) else parent.figure
 
 
-def single_axes(ax: Any = None, *, figsize: tuple[float, float] = (6.4, 4.2)) -> tuple[Figure, Axes]:
+def single_axes(
+    ax: Any = None, *, figsize: tuple[float, float] = (6.4, 4.2)
+) -> tuple[Figure, Axes]:
     """A new figure with one axes of ``figsize`` inches, or the caller's axes and its figure.
 
     Parameters
