@@ -113,6 +113,10 @@ def _zeros() -> np.ndarray:
             lambda: plot.belief_episode(*_trace(), steps=[0, 9]),
             r"steps\[1\] must be an integer in 0\.\.3, got 9",
         ),
+        (
+            lambda: plot.belief_episode(*_trace(), steps=3),
+            r"steps must be a sequence of int steps, got int",
+        ),
         (lambda: plot.error_bar_curves([1, 2], "1"), r"series must be a mapping .*got str"),
         (
             lambda: plot.error_bar_curves([1, np.nan], {"a": np.ones((2, 2))}),

@@ -1,4 +1,4 @@
-"""Arguments of the lab worlds and the goal-sensor POMDP (src/mdpkit/worlds/lab.py, lab_pomdp.py)."""
+"""Arguments of the lab worlds and their goal-sensor POMDP (worlds/lab.py, lab_pomdp.py)."""
 
 from __future__ import annotations
 

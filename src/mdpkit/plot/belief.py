@@ -46,7 +46,7 @@ def belief_episode(
 
     Each panel is :func:`mdpkit.plot.values` of ``b_t`` on a common 0..1 colour scale,
     titled with the step, the action that led there and the observation received; a ring
-    marks the true hidden state.
+    marks the true hidden state. Cost ``O(S)`` patches per panel.
 
     Parameters
     ----------
@@ -108,6 +108,7 @@ def belief_episode(
     if steps is None:
         chosen = _pick_steps(beliefs, max_panels)
     else:
+        instance(steps, "steps", (Sequence, np.ndarray), "a sequence of int steps")
         chosen = [integer(t, f"steps[{k}]", minimum=0, maximum=n - 1) for k, t in enumerate(steps)]
     if not chosen:
         raise ValidationError("steps is empty: give at least one step to draw")
