@@ -73,7 +73,7 @@ def test_bad_input():
     m = worlds.lab("deterministic")
     with pytest.raises(MDPKitError, match=r"r must have shape \(S,\) = \(16,\)"):
         plot.irl_comparison(m, np.zeros(3))
-    with pytest.raises(MDPKitError, match="r holds a non-finite entry"):
+    with pytest.raises(MDPKitError, match=r"r\[0, 0\] is inf, expected a finite number"):
         plot.irl_comparison(m, np.full((16, 5), np.inf))
     with pytest.raises(MDPKitError, match="draws single-stage grid worlds"):
         plot.irl_comparison(m.with_geometry(None), np.zeros(16))

@@ -29,7 +29,7 @@ def test_panels_for_chosen_steps_and_a_png(tmp_path, lab_pomdp):
 
 def test_bad_steps_and_models_without_a_grid(lab_pomdp, tiger):
     trace = simulate_episode(lab_pomdp, mls_policy(lab_pomdp), horizon=5, rng=0)
-    with pytest.raises(MDPKitError, match=r"step 9 out of range 0..5"):
+    with pytest.raises(MDPKitError, match=r"steps\[1\] must be an integer in 0\.\.5, got 9"):
         mdpkit.plot.belief_episode(lab_pomdp, trace, steps=[0, 9])
     with pytest.raises(MDPKitError, match="steps is empty"):
         mdpkit.plot.belief_episode(lab_pomdp, trace, steps=[])
