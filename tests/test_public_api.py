@@ -40,11 +40,11 @@ NOT_WALKED = {
     "Result": "a protocol",
     "Estimate": "a result the learners build",
     "Solution": "a result the planners build",
+    "AverageRewardSolution": "a result relative_value_iteration builds",
+    "FiniteHorizonSolution": "a result finite_horizon builds",
     "LPIRLResult": "a result lp_irl_result builds",
     "MaxEntIRLResult": "a result maxent_irl_result builds",
     "ExactSolution": "a result solve_pomdp_exact builds",
-    "PomdpEvaluation": "a result evaluate_pomdp_policy builds",
-    "PomdpSolution": "a result solve_pomdp builds",
     "POMDPEvaluation": "a result evaluate_pomdp_policy builds",
     "POMDPSolution": "a result solve_pomdp builds",
     "AlphaVectorPolicy": "a rule the POMDP solvers build",
@@ -58,50 +58,6 @@ NOT_WALKED = {
     "worlds": "a module",
 }
 
-#: (function, argument) pairs whose fix is in flight on another engineer's branch: the
-#: functions of the examples issue 12 lists for planning, pomdp and grid.
-IN_FLIGHT = {
-    **{
-        ("mdpkit", f, arg): "issue 12 example; fixed on branch planning"
-        for f in ("value_iteration", "policy_iteration", "evaluate_policy", "solve")
-        for arg in ("mdp", "tol", "max_iter")
-    },
-    **{
-        ("mdpkit", "solve_pomdp", arg): "issue 12 example; fixed on branch pomdp"
-        for arg in ("pomdp", "rtol", "atol", "tol", "max_seconds")
-    },
-    **{
-        ("worlds", "grid", arg): "issue 12 example; fixed on branch harden"
-        for arg in ("layout", "success", "fail", "slip", "gamma", "goal_reward", "puddle_reward")
-    },
-}
-
-#: What else this walk found in modules owned by other engineers, who apply issue 12 there
-#: (not among the issue's listed examples); the coordinator removes the marks at merge.
-FOUND_ELSEWHERE = {
-    ("mdpkit", "MDP", "gamma"): "model",
-    ("mdpkit", "q_from_v", "mdp"): "planning",
-    ("mdpkit", "belief_update", "pomdp"): "pomdp",
-    ("mdpkit", "evaluate_pomdp_policy", "pomdp"): "pomdp",
-    ("mdpkit", "mls_policy", "pomdp"): "pomdp",
-    ("mdpkit", "qmdp_policy", "pomdp"): "pomdp",
-    ("mdpkit", "solve_pomdp_exact", "pomdp"): "pomdp",
-    ("mdpkit", "solve_pomdp_exact", "tol"): "pomdp",
-    ("mdpkit", "solve_pomdp_exact", "max_vectors"): "pomdp",
-    ("worlds", "sequential", "goal_reward"): "worlds",
-    **{
-        ("io", f, arg): "io"
-        for f, arg in (
-            ("load", "path"),
-            ("read_mdp", "path"),
-            ("read_pomdp", "path"),
-            ("read_model", "path"),
-            ("parse_mdp", "text"),
-            ("parse_pomdp", "text"),
-            ("from_gymnasium", "gamma"),
-        )
-    },
-}
 
 
 @cache
@@ -174,7 +130,7 @@ RECIPES: dict[str, Recipe] = {
             {"n_episodes": 5, "horizon": 5, "rng": 0},
         )
     ),
-    "solve_pomdp": Recipe(lambda: ((_pomdp(),), {"max_seconds": 2.0, "n_beliefs": 20})),
+    "solve_pomdp": Recipe(lambda: ((_pomdp(),), {"max_seconds": 2.0, "max_backups": 20, "rng": 0})),
     "solve_pomdp_exact": Recipe(lambda: ((_pomdp(),), {"horizon": 2})),
     # worlds
     "lab": Recipe(lambda: (("stochastic",), {}), model="name"),
@@ -189,6 +145,7 @@ RECIPES: dict[str, Recipe] = {
     "format_pomdp": Recipe(lambda: ((_pomdp(),), {})),
     "from_gymnasium": Recipe(lambda: ((_gym_env(), 0.9), {}), model="env"),
     "load": Recipe(lambda: (("missing.npz",), {}), model="path"),
+    "load_sharded": Recipe(lambda: (("missing-shards",), {}), model="folder"),
     "read_mdp": Recipe(lambda: (("missing.MDP",), {}), model="path"),
     "read_pomdp": Recipe(lambda: (("missing.POMDP",), {}), model="path"),
     "read_model": Recipe(lambda: (("missing.npz",), {}), model="path"),
@@ -318,15 +275,7 @@ def _cases() -> list[Any]:
             for label, value in GARBAGE.items():
                 if value is None and optional:
                     continue
-                marks = []
-                reason = IN_FLIGHT.get((ns, name, arg))
-                if (ns, name, arg) in FOUND_ELSEWHERE:
-                    reason = f"found by this walk; owner: {FOUND_ELSEWHERE[ns, name, arg]}"
-                if reason is not None:
-                    marks.append(pytest.mark.xfail(strict=False, reason=reason))
-                cases.append(
-                    pytest.param(ns, name, arg, value, marks=marks, id=f"{ns}.{name}-{arg}-{label}")
-                )
+                cases.append(pytest.param(ns, name, arg, value, id=f"{ns}.{name}-{arg}-{label}"))
     return cases
 
 
@@ -367,7 +316,7 @@ def test_garbage_raises_an_mdpkit_error(ns, name, arg, value, tmp_path, monkeypa
 )
 def test_recipes_are_valid_calls(ns, name, tmp_path, monkeypatch):
     """Each recipe itself runs, so the errors above come from the garbage alone."""
-    if name in ("load", "read_mdp", "read_pomdp", "read_model"):
+    if name in ("load", "load_sharded", "read_mdp", "read_pomdp", "read_model"):
         pytest.skip("the recipe names a missing file; the garbage is the path itself")
     monkeypatch.chdir(tmp_path)
     obj = _obj(ns, name)
@@ -417,26 +366,21 @@ def _env_nan_start():
     MDPEnv(_world(), start=np.r_[np.nan, np.full(15, 1 / 15)])
 
 
-def _issue(fn: Callable[[], None], branch: str | None = None) -> Any:
-    marks = (
-        []
-        if branch is None
-        else [pytest.mark.xfail(strict=False, reason=f"fixed on branch {branch}")]
-    )
-    return pytest.param(fn, marks=marks, id=fn.__name__.strip("_"))
+def _issue(fn: Callable[[], None]) -> Any:
+    return pytest.param(fn, id=fn.__name__.strip("_"))
 
 
 @pytest.mark.parametrize(
     "example",
     [
-        _issue(_vi_max_iter_float, "planning"),
-        _issue(_vi_dict, "planning"),
-        _issue(_vi_tol_string, "planning"),
-        _issue(_pi_max_iter_zero, "planning"),
-        _issue(_evaluate_max_iter_zero, "planning"),
-        _issue(_solve_pi_v0, "planning"),
-        _issue(_pomdp_rtol_string, "pomdp"),
-        _issue(_grid_success_string, "harden"),
+        _issue(_vi_max_iter_float),
+        _issue(_vi_dict),
+        _issue(_vi_tol_string),
+        _issue(_pi_max_iter_zero),
+        _issue(_evaluate_max_iter_zero),
+        _issue(_solve_pi_v0),
+        _issue(_pomdp_rtol_string),
+        _issue(_grid_success_string),
         _issue(_env_nan_start),
     ],
 )

@@ -10,7 +10,9 @@ the value it got, and raises :class:`~mdpkit.errors.ValidationError` (an
 from __future__ import annotations
 
 import numbers
+import os
 from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -34,6 +36,8 @@ __all__ = [
     "instance",
     "integer",
     "nonnegative",
+    "path",
+    "text",
     "positive",
     "probability",
     "probability_vector",
@@ -218,6 +222,22 @@ def probability_vector(
     if abs(total - 1.0) > tol:
         raise ValidationError(f"{name} sums to {total:.10g}, expected 1 (tolerance {tol:g})")
     return out
+
+
+def path(value: Any, name: str = "path") -> Path:
+    """``value`` as a :class:`pathlib.Path` if it is a non-empty ``str`` or ``os.PathLike``."""
+    if isinstance(value, (str, os.PathLike)):
+        out = Path(value)
+        if str(value) != "":
+            return out
+    raise ValidationError(f"{name} must be a file or folder path (str or os.PathLike), got {_shown(value)}")
+
+
+def text(value: Any, name: str = "text") -> str:
+    """``value`` if it is a ``str``, else a ValidationError."""
+    if not isinstance(value, str):
+        raise ValidationError(f"{name} must be a str, got {type(value).__name__}")
+    return value
 
 
 def require_mdp(value: Any, name: str = "mdp") -> MDP:

@@ -150,7 +150,7 @@ def test_the_result_follows_the_protocol(tiger):
     sol = solve_pomdp(tiger)
     for f in ("method", "converged", "message", "iterations", "seconds"):
         assert hasattr(sol, f)
-    assert isinstance(sol, mdpkit.POMDPSolution) and mdpkit.PomdpSolution is mdpkit.POMDPSolution
+    assert isinstance(sol, mdpkit.POMDPSolution) and not hasattr(mdpkit, "PomdpSolution")
     with pytest.raises(ValueError):
         sol.alphas[0, 0] = 1.0
     assert not hasattr(sol, "policy") and sol.rule(tiger.start) in (0, 1, 2)

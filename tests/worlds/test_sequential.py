@@ -323,8 +323,8 @@ def test_numpy_goals_are_accepted():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"goal_reward": float("nan")}, r"goal_reward is nan, expected a finite number"),
-        ({"goal_reward": "big"}, r"goal_reward must be a number, got 'big'"),
+        ({"goal_reward": float("nan")}, r"goal_reward must be a finite number, got nan"),
+        ({"goal_reward": "big"}, r"goal_reward must be a real number, got 'big'"),
         ({"cell_reward": np.zeros(15)}, r"cell_reward must have shape \(S, A\) = \(16, 5\)"),
         ({"cell_reward": np.full((16, 5), np.inf)}, r"cell_reward\[0, 0\] is inf"),
         ({"cell_reward": ["a"] * 16}, r"cell_reward must be a real numeric array"),

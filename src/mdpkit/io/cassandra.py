@@ -57,6 +57,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._util import atomic_write_text
+from mdpkit._validate import path as check_path
+from mdpkit._validate import text as check_text
 from mdpkit.errors import ParseError, ValidationError
 from mdpkit.io._lexer import RESERVED, position, show, tokenize
 from mdpkit.model import MDP, POMDP
@@ -866,6 +868,7 @@ def _ranges(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
 
 # ------------------------------------------------------------------------------ public API
 def _read_text(path: str | os.PathLike[str]) -> str:
+    check_path(path, "path")
     try:
         return Path(path).read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
@@ -874,12 +877,12 @@ def _read_text(path: str | os.PathLike[str]) -> str:
 
 def parse_pomdp(text: str, *, filename: str = "<string>") -> POMDP:
     """Parse the text of a ``.POMDP`` file (see :func:`read_pomdp`)."""
-    return cast(POMDP, _Parser(text, filename, "pomdp").parse())
+    return cast(POMDP, _Parser(check_text(text), filename, "pomdp").parse())
 
 
 def parse_mdp(text: str, *, filename: str = "<string>") -> MDP:
     """Parse the text of a ``.MDP`` file (see :func:`read_mdp`)."""
-    return cast(MDP, _Parser(text, filename, "mdp").parse())
+    return cast(MDP, _Parser(check_text(text), filename, "mdp").parse())
 
 
 def read_pomdp(path: str | os.PathLike[str]) -> POMDP:

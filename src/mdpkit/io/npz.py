@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from mdpkit._util import atomic_write
+from mdpkit._validate import path as check_path
 from mdpkit.errors import MDPKitError, ParseError, ValidationError
 from mdpkit.model import MDP, POMDP, Grid, csr_from_arrays
 
@@ -164,7 +165,7 @@ def load(path: str | os.PathLike[str]) -> MDP | POMDP:
         (the message names it), declares arrays larger than the file holds, or holds arrays
         that do not make a valid model.
     """
-    name = os.fspath(path)
+    name = os.fspath(check_path(path, "path"))
     if not Path(path).is_file():
         raise ParseError(f"{name}: no such file")
     try:

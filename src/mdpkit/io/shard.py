@@ -34,6 +34,7 @@ import scipy.sparse as sp
 from mdpkit._typing import FloatArray
 from mdpkit._util import atomic_write, atomic_write_text
 from mdpkit._validate import boolean, integer, require_mdp
+from mdpkit._validate import path as check_path
 from mdpkit.errors import ParseError, ValidationError
 from mdpkit.model import MDP
 
@@ -135,7 +136,7 @@ def save_sharded(
     m = require_mdp(mdp)
     k = integer(n_shards, "n_shards", maximum=m.n_states)
     boolean(overwrite, "overwrite")
-    path = Path(folder)
+    path = check_path(folder, "folder")
     if path.exists() and not path.is_dir():
         raise ValidationError(f"folder {str(path)!r} exists and is not a folder")
     if path.is_dir() and any(path.iterdir()):
@@ -199,7 +200,7 @@ def read_manifest(folder: str | os.PathLike[str]) -> ShardManifest:
     ParseError
         When the folder or its manifest is missing or malformed.
     """
-    path = Path(folder)
+    path = check_path(folder, "folder")
     name = str(path)
     if not path.is_dir():
         raise ParseError(f"{name}: no such shard folder")

@@ -18,13 +18,12 @@ from mdpkit.pomdp.evaluate import (
     EpisodeStats,
     EpisodeTrace,
     POMDPEvaluation,
-    PomdpEvaluation,
     default_goal_states,
     evaluate_pomdp_policy,
     simulate_episode,
 )
 from mdpkit.pomdp.exact import ExactSolution, exact_backup, prune, solve_pomdp_exact
-from mdpkit.pomdp.pointbased import POMDPSolution, PomdpSolution, point_backup, solve_pomdp
+from mdpkit.pomdp.pointbased import POMDPSolution, point_backup, solve_pomdp
 from mdpkit.pomdp.rules import AlphaVectorPolicy, BeliefRule, MLSPolicy, mls_policy, qmdp_policy
 
 __all__ = [
@@ -35,9 +34,7 @@ __all__ = [
     "ExactSolution",
     "MLSPolicy",
     "POMDPEvaluation",
-    "PomdpEvaluation",
     "POMDPSolution",
-    "PomdpSolution",
     "belief_update",
     "blind_lower_bound",
     "default_goal_states",

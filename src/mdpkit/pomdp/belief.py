@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
+from mdpkit._validate import require_pomdp
 from mdpkit.errors import MDPKitError, ValidationError
 from mdpkit.model import POMDP
 from mdpkit.pomdp._arrays import sparse_transitions
@@ -22,7 +23,7 @@ def check_beliefs(pomdp: POMDP, b: Any, name: str = "b") -> FloatArray:
 
     Returns a float64 copy of the same shape.
     """
-    S = pomdp.n_states
+    S = require_pomdp(pomdp).n_states
     arr = np.asarray(b)
     if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.complexfloating):
         raise ValidationError(f"{name} must be a real numeric array, got dtype {arr.dtype}")

@@ -23,7 +23,6 @@ __all__ = [
     "EpisodeTrace",
     "POMDPEvaluation",
     "POMDPEvaluation",
-    "PomdpEvaluation",
     "default_goal_states",
     "evaluate_pomdp_policy",
     "simulate_episode",
@@ -321,7 +320,6 @@ def evaluate_pomdp_policy(
 
 
 #: Former name, kept importable.
-PomdpEvaluation = POMDPEvaluation
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ from mdpkit.pomdp.belief import check_beliefs
 from mdpkit.pomdp.bounds import blind_lower_bound, fib_iterate, qmdp_upper_bound
 from mdpkit.pomdp.rules import AlphaVectorPolicy
 
-__all__ = ["POMDPSolution", "PomdpSolution", "point_backup", "solve_pomdp"]
+__all__ = ["POMDPSolution", "point_backup", "solve_pomdp"]
 
 #: Each trial aims at this fraction of the current gap at ``b0`` (never below the target).
 TRIAL_FRACTION = 0.9
@@ -137,7 +137,6 @@ class POMDPSolution:
 
 
 #: Former name, kept importable.
-PomdpSolution = POMDPSolution
 
 
 def point_backup(

@@ -15,7 +15,7 @@ import numpy as np
 from mdpkit._typing import FloatArray, IntArray
 from mdpkit.errors import ValidationError
 from mdpkit.model import POMDP
-from mdpkit._validate import require_discounted
+from mdpkit._validate import require_discounted, require_pomdp
 from mdpkit.planning import as_policy, value_iteration
 
 __all__ = [
@@ -148,6 +148,7 @@ def mls_policy(pomdp: POMDP, mdp_policy: Any = None) -> MLSPolicy:
     >>> rule(p.start) == int(rule.mdp_policy[0])    # uniform belief: ties go to state 0
     True
     """
+    require_pomdp(pomdp)
     if mdp_policy is None:
         require_discounted(pomdp.mdp, "mls_policy without an mdp_policy")
         mdp_policy = value_iteration(pomdp.mdp).policy
@@ -164,6 +165,6 @@ def qmdp_policy(pomdp: POMDP) -> AlphaVectorPolicy:
     never takes an action only to gather information (Littman et al. 1995). Ties go to the
     lowest action. Cost per belief ``O(S A)``.
     """
-    require_discounted(pomdp.mdp, "qmdp_policy")
+    require_discounted(require_pomdp(pomdp).mdp, "qmdp_policy")
     Q = value_iteration(pomdp.mdp).Q
     return AlphaVectorPolicy(Q.T, np.arange(pomdp.n_actions))

@@ -14,6 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
+from mdpkit._validate import real
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, Grid
 
@@ -86,7 +87,7 @@ def sequential(
     S = world.n_states
     g = _check_goals(goals, S)
     k = int(g.size)
-    reward_value = _check_finite(goal_reward, "goal_reward")
+    reward_value = real(goal_reward, "goal_reward")
     stop = _stop_action(world, stop_action)
     base_r = _cell_reward(world, cell_reward)
 
@@ -119,16 +120,6 @@ def _check_goals(goals: Any, S: int) -> IntArray:
             raise ValidationError(f"goals[{n}] = {x} is not a state (valid 0..{S - 1})")
         out[n] = x
     return out
-
-
-def _check_finite(value: Any, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValidationError(f"{name} must be a number, got {value!r}") from None
-    if not np.isfinite(v):
-        raise ValidationError(f"{name} is {value!r}, expected a finite number")
-    return v
 
 
 def _stop_action(world: MDP, stop_action: int | None) -> int:
