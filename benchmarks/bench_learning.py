@@ -64,24 +64,36 @@ def bench_toolbox(mdp: mdpkit.MDP, n_iter: int, repeats: int) -> tuple[float, fl
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20_000_000, help="mdpkit samples per run")
-    parser.add_argument("--toolbox-iter", type=int, default=100_000,
-                        help="pymdptoolbox n_iter per run (its minimum is 10000)")
+    parser.add_argument(
+        "--toolbox-iter",
+        type=int,
+        default=100_000,
+        help="pymdptoolbox n_iter per run (its minimum is 10000)",
+    )
     parser.add_argument("--repeats", type=int, default=3, help="runs of each; best is kept")
     args = parser.parse_args(argv)
     mdp = worlds.lab("stochastic")
     ours, our_err = bench_mdpkit(mdp, args.steps, args.repeats)
     theirs, their_err = bench_toolbox(mdp, args.toolbox_iter, args.repeats)
     ratio = ours / theirs
-    print(f"Q-learning on 'stochastic' ({mdp.n_states} states, {mdp.n_actions} actions), "
-          f"best of {args.repeats}")
-    print(f"  mdpkit.q_learning        {ours:14,.0f} updates/s  ({args.steps:,} updates, "
-          f"max |Q - Q*| = {our_err:.3g})")
-    print(f"  mdptoolbox QLearning     {theirs:14,.0f} updates/s  ({args.toolbox_iter:,} updates, "
-          f"max |Q - Q*| = {their_err:.3g})")
+    print(
+        f"Q-learning on 'stochastic' ({mdp.n_states} states, {mdp.n_actions} actions), "
+        f"best of {args.repeats}"
+    )
+    print(
+        f"  mdpkit.q_learning        {ours:14,.0f} updates/s  ({args.steps:,} updates, "
+        f"max |Q - Q*| = {our_err:.3g})"
+    )
+    print(
+        f"  mdptoolbox QLearning     {theirs:14,.0f} updates/s  ({args.toolbox_iter:,} updates, "
+        f"max |Q - Q*| = {their_err:.3g})"
+    )
     print(f"  ratio                    {ratio:14,.1f} x")
     ok = ours >= MIN_RATE and ratio >= MIN_RATIO
-    print(f"  target: >= {MIN_RATE:,.0f} updates/s and >= {MIN_RATIO:g} x: "
-          f"{'met' if ok else 'NOT met'}")
+    print(
+        f"  target: >= {MIN_RATE:,.0f} updates/s and >= {MIN_RATIO:g} x: "
+        f"{'met' if ok else 'NOT met'}"
+    )
     return 0 if ok else 1
 
 

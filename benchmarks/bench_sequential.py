@@ -40,8 +40,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"base world: {n} x {n} noisy grid, {base.n_states} states, nnz(P) = {base.nnz}")
     print(f"task: {args.goals} goals, {task.n_states} states, nnz(P) = {task.nnz}")
     print(f"build: {build:.4f} s (best of {len(builds)})")
-    print(f"solve: {sol.seconds:.4f} s, value iteration, {sol.iterations} iterations, "
-          f"{sol.seconds_per_iteration * 1e3:.3f} ms per sweep")
+    print(
+        f"solve: {sol.seconds:.4f} s, value iteration, {sol.iterations} iterations, "
+        f"{sol.seconds_per_iteration * 1e3:.3f} ms per sweep"
+    )
     print(f"build / solve = {build / sol.seconds:.4f}")
     return 0 if build < sol.seconds else 1
 

@@ -82,14 +82,17 @@ def test_empty_integer_batch():
     assert ys.shape == rs.shape == (0,)
 
 
-@pytest.mark.parametrize("x, a, msg", [
-    ([0, 1], [0], r"x and a must be scalars or arrays of equal shape, got shapes \(2,\)"),
-    ([[0, 1]], [[1], [2]], "arrays of equal shape"),
-    ([16], [0], r"x must hold integers in 0..15, got \[16\]"),
-    ([-1], [0], r"x must hold integers in 0..15, got \[-1\]"),
-    ([0], [5], r"a must hold integers in 0..4, got \[5\]"),
-    ([0.5], [1], "x must hold integers in 0..15, got float64"),
-])
+@pytest.mark.parametrize(
+    "x, a, msg",
+    [
+        ([0, 1], [0], r"x and a must be scalars or arrays of equal shape, got shapes \(2,\)"),
+        ([[0, 1]], [[1], [2]], "arrays of equal shape"),
+        ([16], [0], r"x must hold integers in 0..15, got \[16\]"),
+        ([-1], [0], r"x must hold integers in 0..15, got \[-1\]"),
+        ([0], [5], r"a must hold integers in 0..4, got \[5\]"),
+        ([0.5], [1], "x must hold integers in 0..15, got float64"),
+    ],
+)
 def test_bad_states_and_actions(x, a, msg):
     with pytest.raises(ValidationError, match=msg):
         worlds.lab("deterministic").step(np.array(x), np.array(a), 0)

@@ -33,8 +33,8 @@ from mdpkit.pomdp import (
     AlphaVectorPolicy,
     ExactSolution,
     POMDPEvaluation,
-    POMDPSolution,
     PomdpEvaluation,
+    POMDPSolution,
     PomdpSolution,
     belief_update,
     evaluate_pomdp_policy,
@@ -56,6 +56,7 @@ def __getattr__(name: str):
 
         return importlib.import_module(f"mdpkit.{name}")
     raise AttributeError(f"module 'mdpkit' has no attribute {name!r}")
+
 
 __all__ = [
     "MDP",

@@ -20,6 +20,7 @@ def progress(
 ) -> Iterator[Callable[[float], None]]:
     """Context manager yielding ``advance(n)``; draws a rich bar on stderr only on a terminal."""
     if not (is_terminal() if enabled is None else enabled):
+
         def skip(n: float = 1) -> None:
             return None
 

@@ -150,7 +150,9 @@ def choice(value: Any, name: str, options: Iterable[str]) -> str:
 def callback(value: Any, name: str = "callback") -> Callable[..., Any] | None:
     """``value`` if it is ``None`` or callable (the ``callback(info)`` form)."""
     if value is not None and not callable(value):
-        raise ValidationError(f"{name} must be callable as {name}(info) or None, got {_shown(value)}")
+        raise ValidationError(
+            f"{name} must be callable as {name}(info) or None, got {_shown(value)}"
+        )
     return value
 
 
@@ -268,9 +270,7 @@ def as_policy(mdp: MDP, policy: Any, name: str = "policy") -> FloatArray | IntAr
         bad = ~np.isfinite(out_f) | (out_f < 0)
         if bad.any():
             x, a = (int(v) for v in np.argwhere(bad)[0])
-            raise ValidationError(
-                f"{name}[{x}, {a}] is {out_f[x, a]}, expected a probability >= 0"
-            )
+            raise ValidationError(f"{name}[{x}, {a}] is {out_f[x, a]}, expected a probability >= 0")
         sums = out_f.sum(axis=1)
         off = np.abs(sums - 1) > POLICY_SUM_TOL
         if off.any():

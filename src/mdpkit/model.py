@@ -22,7 +22,15 @@ from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import as_generator
 from mdpkit.errors import ValidationError
 
-__all__ = ["GRID_CHARS", "MDP", "POMDP", "ROW_SUM_TOL", "Grid", "canonical_block", "csr_from_arrays"]
+__all__ = [
+    "GRID_CHARS",
+    "MDP",
+    "POMDP",
+    "ROW_SUM_TOL",
+    "Grid",
+    "canonical_block",
+    "csr_from_arrays",
+]
 
 #: The characters of a grid layout: free cell, obstacle, goal, puddle.
 GRID_CHARS = frozenset(".#G~")

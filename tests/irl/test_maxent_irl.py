@@ -43,7 +43,8 @@ def test_recovered_reward_optimal_policy_matches_the_demonstrator(
 
 def test_soft_policy_follows_the_demonstrator_at_eta_10(solved, fits, goal_state, optimal_sets):
     """At eta = 10 the soft-optimal policy's favourite action is optimal in every non-goal
-    state, though the *hard*-optimal policy of the same reward may differ in near-ties."""
+    state, though the *hard*-optimal policy of the same reward may differ in near-ties.
+    """
     mdp, sol = solved["stochastic"]
     _, res = fits["stochastic", 10.0]
     others = np.arange(mdp.n_states) != goal_state(mdp)

@@ -68,7 +68,8 @@ def h():
     3 successors per pair, rewards in [0, 1), gamma 0.9), ``arbitrary_policy(mdp)`` (random
     moves, NoOp in the last state), ``uniform_policy(mdp)``, ``gaps(sol)`` (per state, V* minus
     the best strictly suboptimal Q*), ``value_optimal(sol, policy, slack)`` (per state,
-    Q*(x, policy(x)) >= V*(x) - slack: tied actions count as optimal)."""
+    Q*(x, policy(x)) >= V*(x) - slack: tied actions count as optimal).
+    """
     return SimpleNamespace(
         solved=_solved,
         random_mdp=_random_mdp,

@@ -34,7 +34,8 @@ def test_q_is_within_tolerance_of_q_star(h, name):
 @pytest.mark.parametrize("name", worlds.LAB_WORLDS)
 def test_greedy_policy_is_optimal_judged_by_values(h, name):
     """Ties count as optimal; only near-ties (gap < NEAR_TIE: 2 states on each obstacle world)
-    may be resolved either way, within 2 * Q_TOL."""
+    may be resolved either way, within 2 * Q_TOL.
+    """
     mdp, sol = h.solved(name)
     est = _learned(name)
     clear = h.gaps(sol) > NEAR_TIE

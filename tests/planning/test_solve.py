@@ -1,5 +1,6 @@
 """Every discounted method through ``solve``: agreement with an exact dense solve, the
-certified error bound, the method table and its error messages (planning/solve.py)."""
+certified error bound, the method table and its error messages (planning/solve.py).
+"""
 
 from __future__ import annotations
 

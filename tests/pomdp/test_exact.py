@@ -105,7 +105,10 @@ def test_growth_beyond_max_vectors_stops_with_a_clear_error(data):
     [
         ({"horizon": -1}, "horizon must be an integer >= 0, got -1"),
         ({"horizon": 2.0}, "horizon must be an integer >= 0, got 2.0"),
-        ({"horizon": 2, "initial": "best"}, "initial must be one of zero, lower, upper; got 'best'"),
+        (
+            {"horizon": 2, "initial": "best"},
+            "initial must be one of zero, lower, upper; got 'best'",
+        ),
         ({"horizon": 2, "tol": -1.0}, "tol must be a finite number >= 0, got -1.0"),
     ],
 )

@@ -31,7 +31,11 @@ def register(subparsers: Any) -> None:
         help=f"base world: {', '.join(LAB_WORLDS)} or a model file (default: deterministic)",
     )
     p.add_argument(
-        "--max-goals", type=count(), default=10, metavar="K", help="longest task length (default: 10)"
+        "--max-goals",
+        type=count(),
+        default=10,
+        metavar="K",
+        help="longest task length (default: 10)",
     )
     p.add_argument(
         "--repeats",

@@ -715,9 +715,7 @@ def build_1_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     st = ctx.settings
     pomdp = lab_pomdp()
     mdp = pomdp.mdp
-    sol = solve_pomdp(
-        pomdp, rtol=st.pomdp_rtol, rng=ctx.rng("1.4", "solver")
-    )
+    sol = solve_pomdp(pomdp, rtol=st.pomdp_rtol, rng=ctx.rng("1.4", "solver"))
     ctx.advance(1)
     rules = {
         "mls": ("MLS (most likely state)", mls_policy(pomdp)),

@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
+from mdpkit._validate import require_discounted
 from mdpkit.errors import ValidationError
 from mdpkit.model import POMDP
-from mdpkit._validate import require_discounted
 from mdpkit.planning import as_policy, value_iteration
 
 __all__ = [

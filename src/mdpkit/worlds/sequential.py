@@ -95,7 +95,9 @@ def sequential(
     r[(k - 1) * S + g[-1], stop] += reward_value
     labels = [f"{lab}|g{i + 1}" for i in range(k) for lab in world.state_labels]
     return MDP(
-        P, r, world.gamma,
+        P,
+        r,
+        world.gamma,
         state_labels=labels,
         action_labels=world.action_labels,
         geometry=_geometry(world, g),
@@ -187,7 +189,7 @@ def _augmented_P(P: sp.csr_array, goals: IntArray, S: int) -> sp.csr_array:
     rows = P.shape[0]
     indices = np.empty(k * nnz, dtype=np.int64)
     for i in range(k):
-        block = indices[i * nnz:(i + 1) * nnz]
+        block = indices[i * nnz : (i + 1) * nnz]
         np.add(P.indices, i * S, out=block, casting="unsafe")
         if i < k - 1:
             block[P.indices == goals[i]] += S
