@@ -88,6 +88,7 @@ class PeakRSS:
             time.sleep(0.002)
 
     def __enter__(self) -> PeakRSS:
+        """Record the baseline RSS and start sampling it every 2 ms."""
         self.base = self._rss()
         self.peak = self.base
         self._thread = threading.Thread(target=self._watch, daemon=True)
@@ -95,6 +96,7 @@ class PeakRSS:
         return self
 
     def __exit__(self, *exc: Any) -> None:
+        """Stop the sampler and take a last sample; exceptions propagate."""
         self._stop.set()
         self._thread.join()
         self.peak = max(self.peak, self._rss())

@@ -40,8 +40,9 @@ CORRUPTIONS = (
 
 
 def bare_csr(data, indices, indptr, shape) -> sp.csr_array:
-    """A csr_array holding exactly these arrays, scipy's checks bypassed (as after a user
-    mutates ``.indices`` in place).
+    """Build a csr_array holding exactly these arrays, scipy's checks bypassed.
+
+    As after a user mutates ``.indices`` in place.
     """
     return build("csr", data, indices, indptr, shape)
 

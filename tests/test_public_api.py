@@ -270,8 +270,10 @@ def _skipped(obj: Any) -> bool:
 
 
 def _recipe(ns: str, name: str, obj: Any) -> Recipe | None:
-    """The recipe of a public callable; a function whose only required argument is the model
-    gets one built from its signature (so new planners are walked without a new entry).
+    """Return the recipe of a public callable.
+
+    A function whose only required argument is the model gets one built from its signature
+    (so new planners are walked without a new entry).
     """
     key = _key(ns, name)
     if key in RECIPES:

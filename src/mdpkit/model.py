@@ -402,10 +402,12 @@ class Grid:
 
     @property
     def n_rows(self) -> int:
+        """Number of rows of the layout."""
         return len(self.layout)
 
     @property
     def n_cols(self) -> int:
+        """Number of columns of the layout (all rows have the same length)."""
         return len(self.layout[0])
 
     @property
@@ -502,10 +504,12 @@ class MDP:
     # ----------------------------------------------------------------- basics
     @property
     def n_states(self) -> int:
+        """Number of states ``S`` (rows of ``r``)."""
         return int(self.r.shape[0])
 
     @property
     def n_actions(self) -> int:
+        """Number of actions ``A`` (columns of ``r``)."""
         return int(self.r.shape[1])
 
     @property
@@ -514,6 +518,7 @@ class MDP:
         return int(self.P.nnz)
 
     def __repr__(self) -> str:
+        """Summarize the model by its sizes, nnz(P) and discount (not its arrays)."""
         return (
             f"MDP(n_states={self.n_states}, n_actions={self.n_actions}, "
             f"nnz={self.nnz}, gamma={self.gamma})"
@@ -720,21 +725,26 @@ class POMDP:
 
     @property
     def n_states(self) -> int:
+        """Number of hidden states ``S`` of the underlying MDP."""
         return self.mdp.n_states
 
     @property
     def n_actions(self) -> int:
+        """Number of actions ``A`` of the underlying MDP."""
         return self.mdp.n_actions
 
     @property
     def n_observations(self) -> int:
+        """Number of observations ``Z`` (last axis of ``O``, shape ``(S, A, Z)``)."""
         return int(self.O.shape[2])
 
     @property
     def gamma(self) -> float:
+        """Discount factor of the underlying MDP."""
         return self.mdp.gamma
 
     def __repr__(self) -> str:
+        """Summarize the model by its sizes and discount (not its arrays)."""
         return (
             f"POMDP(n_states={self.n_states}, n_actions={self.n_actions}, "
             f"n_observations={self.n_observations}, gamma={self.gamma})"

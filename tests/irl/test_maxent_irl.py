@@ -42,8 +42,9 @@ def test_recovered_reward_optimal_policy_matches_the_demonstrator(
 
 
 def test_soft_policy_follows_the_demonstrator_at_eta_10(solved, fits, goal_state, optimal_sets):
-    """At eta = 10 the soft-optimal policy's favourite action is optimal in every non-goal
-    state, though the *hard*-optimal policy of the same reward may differ in near-ties.
+    """At eta = 10 the soft-optimal favourite action is optimal in every non-goal state.
+
+    The *hard*-optimal policy of the same reward may differ in near-ties.
     """
     mdp, sol = solved["stochastic"]
     _, res = fits["stochastic", 10.0]

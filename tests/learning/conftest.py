@@ -64,7 +64,9 @@ def _value_optimal(sol, policy, slack=TIE_TOL) -> np.ndarray:
 
 @pytest.fixture(scope="session")
 def h():
-    """Helpers: ``solved(name) -> (mdp, Solution)``, ``random_mdp(seed)`` (12 states, 3 actions,
+    """Return the shared test helpers.
+
+    ``solved(name) -> (mdp, Solution)``, ``random_mdp(seed)`` (12 states, 3 actions,
     3 successors per pair, rewards in [0, 1), gamma 0.9), ``arbitrary_policy(mdp)`` (random
     moves, NoOp in the last state), ``uniform_policy(mdp)``, ``gaps(sol)`` (per state, V* minus
     the best strictly suboptimal Q*), ``value_optimal(sol, policy, slack)`` (per state,

@@ -54,8 +54,10 @@ def test_transitions_are_read_only():
 
 @pytest.mark.parametrize("name", sorted(LEARNERS))
 def test_a_callback_stop_is_visible(name):
-    """Returning True stops the run after the block: converged=False, one warning, and a
-    history holding only the checkpoints reached (with their true values).
+    """Returning True stops the run after the block.
+
+    The result has converged=False, one warning, and a history holding only the
+    checkpoints reached (with their true values).
     """
     seen: list[Progress] = []
 

@@ -33,8 +33,9 @@ def test_q_is_within_tolerance_of_q_star(h, name):
 
 @pytest.mark.parametrize("name", worlds.LAB_WORLDS)
 def test_greedy_policy_is_optimal_judged_by_values(h, name):
-    """Ties count as optimal; only near-ties (gap < NEAR_TIE: 2 states on each obstacle world)
-    may be resolved either way, within 2 * Q_TOL.
+    """Ties count as optimal; only near-ties may be resolved either way.
+
+    Near-ties (gap < NEAR_TIE: 2 states on each obstacle world) are checked within 2 * Q_TOL.
     """
     mdp, sol = h.solved(name)
     est = _learned(name)

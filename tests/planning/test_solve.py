@@ -1,5 +1,7 @@
-"""Every discounted method through ``solve``: agreement with an exact dense solve, the
-certified error bound, the method table and its error messages (planning/solve.py).
+"""Every discounted method through ``solve`` (planning/solve.py).
+
+Agreement with an exact dense solve, the certified error bound, the method table and its
+error messages.
 """
 
 from __future__ import annotations

@@ -64,14 +64,17 @@ class LabReport:
 
     @property
     def index_html(self) -> Path:
+        """The HTML report, ``out_dir / "index.html"``."""
         return self.out_dir / "index.html"
 
     @property
     def report_md(self) -> Path:
+        """The Markdown report, ``out_dir / "report.md"``."""
         return self.out_dir / "report.md"
 
     @property
     def results_json(self) -> Path:
+        """The machine-readable results, ``out_dir / "results.json"``."""
         return self.out_dir / "results.json"
 
     @property

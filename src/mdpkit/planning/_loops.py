@@ -98,7 +98,10 @@ def finish(
     sweeps: int,
     what: str,
 ) -> Solution:
-    """Build the :class:`Solution` of ``V``, warning once (``warn_not_converged``) if not converged."""
+    """Build the :class:`Solution` of ``V``.
+
+    Warns once (``warn_not_converged``) if not converged.
+    """
     from mdpkit.planning.kernels import q_values
     from mdpkit.planning.result import Solution
 

@@ -47,7 +47,10 @@ def bellman_sweep(indptr, indices, data, r_flat, gamma, V, n_actions, V_out, pol
 
 @njit(cache=True, parallel=True)
 def policy_sweep(indptr, indices, data, r_flat, gamma, V, n_actions, pol, V_out):  # type: ignore[no-untyped-def]  # noqa: E501
-    """``V_out[i] = r[i*A+pol[i]] + gamma * sum_k data[k] V[indices[k]]`` over row ``i*A+pol[i]``."""
+    """Evaluate one policy sweep: ``V_out[i] = r[k] + gamma * sum_j data[j] V[indices[j]]``.
+
+    The sum runs over CSR row ``k = i*A + pol[i]``.
+    """
     S = V_out.shape[0]
     for i in prange(S):
         row = i * n_actions + pol[i]
@@ -104,7 +107,10 @@ def bellman_sweep_stats(indptr, indices, data, r_flat, gamma, V, n_actions, V_ou
 
 @njit(cache=True, parallel=True)
 def policy_sweep_stats(indptr, indices, data, r_flat, gamma, V, n_actions, pol, V_out):  # type: ignore[no-untyped-def]  # noqa: E501
-    """:func:`policy_sweep` fused with ``(min, max)`` of ``V_out - V[:S]`` and a non-finite count."""
+    """Run :func:`policy_sweep` fused with the statistics of the change.
+
+    Returns ``(min, max, n_bad)`` of ``d = V_out - V[:S]``; ``n_bad`` counts non-finite ``d``.
+    """
     S = V_out.shape[0]
     n_chunks = min(_CHUNKS, S)
     lo = np.full(n_chunks, np.inf)
@@ -170,7 +176,10 @@ def gauss_seidel_sweep(indptr, indices, data, r_flat, gamma, V, n_actions, pol_o
 
 @njit(cache=True)
 def row_sums(indptr, indices, data, V, out):  # type: ignore[no-untyped-def]  # noqa: E501
-    """Compute the unavoidable kernel on one thread: ``out[j] = sum_k data[k] V[indices[k]]`` per CSR row."""
+    """Compute the unavoidable kernel on one thread.
+
+    ``out[j] = sum_k data[k] V[indices[k]]`` per CSR row ``j``.
+    """
     for j in range(out.shape[0]):
         acc = 0.0
         for k in range(indptr[j], indptr[j + 1]):

@@ -84,7 +84,7 @@ def policy_optimal(Q_star: FloatArray, policy: Any, tol: float = TIE_TOL) -> Boo
 
 
 def bellman_residual(mdp: MDP, V: FloatArray) -> float:
-    """Sup-norm Bellman residual :math:`\\max_x |\\max_a Q_V(x, a) - V(x)|`."""
+    r"""Sup-norm Bellman residual :math:`\max_x |\max_a Q_V(x, a) - V(x)|`."""
     return float(np.max(np.abs(row_max(q_values(mdp, V)) - V)))
 
 

@@ -1,5 +1,6 @@
-"""The result types of the planners: :class:`Solution` (discounted), and the average-reward
-and finite-horizon results.
+"""The result types of the planners.
+
+:class:`Solution` (discounted), and the average-reward and finite-horizon results.
 """
 
 from __future__ import annotations

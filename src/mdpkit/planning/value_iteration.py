@@ -177,8 +177,9 @@ def gauss_seidel(
     States later in the sweep already see the new values of earlier ones, which speeds up
     propagation along the state order (Puterman 1994, §6.3.3). The sweep is sequential
     (one thread). Once the span of the in-place changes suggests convergence, one Jacobi
-    sweep (and one every 16 sweeps in any case) certifies the result with the MacQueen bounds (:mod:`mdpkit.planning.stopping`)
-    and the bound-corrected values are returned. Cost per sweep ``O(nnz(P) + S*A)``.
+    sweep (and one every 16 sweeps in any case) certifies the result with the MacQueen
+    bounds (:mod:`mdpkit.planning.stopping`) and the bound-corrected values are returned.
+    Cost per sweep ``O(nnz(P) + S*A)``.
 
     Parameters
     ----------

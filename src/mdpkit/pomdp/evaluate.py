@@ -32,13 +32,13 @@ __all__ = [
 
 @dataclass(frozen=True)
 class EpisodeStats:
-    """Statistics of ``N`` simulated episodes of one controller.
+    r"""Statistics of ``N`` simulated episodes of one controller.
 
     Attributes
     ----------
     mean, std : float
         Mean and sample standard deviation (``ddof=1``) of the total discounted reward
-        :math:`\\sum_{t=0}^{H-1} \\gamma^t r(x_t, a_t)`.
+        :math:`\sum_{t=0}^{H-1} \gamma^t r(x_t, a_t)`.
     success_rate : float or None
         Fraction of episodes whose hidden state is a goal state at some time ``0..H``;
         ``None`` when the model has no goal.
@@ -90,6 +90,7 @@ class POMDPEvaluation:
     method: str = "monte_carlo"
 
     def __post_init__(self) -> None:
+        """Make the arrays of the result read-only."""
         freeze(self)
 
     @property

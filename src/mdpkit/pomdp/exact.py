@@ -85,6 +85,7 @@ class ExactSolution:
     method: str = "exact"
 
     def __post_init__(self) -> None:
+        """Make the arrays of the result read-only."""
         freeze(self)
 
 
@@ -129,7 +130,9 @@ def _best_at(W: FloatArray, b: FloatArray) -> int:
 
 
 def _witnesses(D: FloatArray, W: FloatArray) -> tuple[FloatArray, FloatArray]:
-    r"""For each row ``w`` of ``W``: :math:`\max_{b, \delta} \delta` subject to
+    r"""Solve the witness LP of every row ``w`` of ``W``.
+
+    Each LP is :math:`\max_{b, \delta} \delta` subject to
     :math:`b \cdot (w - d) \ge \delta` for all ``d`` in ``D``, ``b`` in the simplex.
 
     The ``m`` independent LPs are solved as one block-diagonal HiGHS LP (``m (S + 1)``

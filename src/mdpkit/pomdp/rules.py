@@ -43,6 +43,23 @@ class BeliefRule:
     n_states: int
 
     def __call__(self, b: Any) -> Any:
+        """Choose the action of one belief or of a batch of beliefs.
+
+        Parameters
+        ----------
+        b : (S,) or (N, S) array_like
+            One belief or ``N`` beliefs over the ``S`` hidden states.
+
+        Returns
+        -------
+        int or (N,) int array
+            The action of ``b``, or one action per row of a batch.
+
+        Raises
+        ------
+        ValidationError
+            If ``b`` is not of shape ``(S,)`` or ``(N, S)``.
+        """
         B = np.asarray(b, dtype=np.float64)
         if B.ndim not in (1, 2) or B.shape[-1] != self.n_states:
             raise ValidationError(
@@ -53,6 +70,7 @@ class BeliefRule:
         return self.batch(B)
 
     def batch(self, B: FloatArray) -> IntArray:  # pragma: no cover - abstract
+        """Return one action per row of a batch of beliefs ``B`` of shape ``(N, S)``."""
         raise NotImplementedError
 
 
@@ -76,10 +94,12 @@ class MLSPolicy(BeliefRule):
     mdp_policy: IntArray
 
     def __post_init__(self) -> None:
+        """Store ``mdp_policy`` as a read-only int64 copy."""
         object.__setattr__(self, "mdp_policy", _frozen(self.mdp_policy, np.int64))
 
     @property
     def n_states(self) -> int:  # type: ignore[override]
+        """Number of states ``S`` (the length of ``mdp_policy``)."""
         return int(self.mdp_policy.shape[0])
 
     def batch(self, B: FloatArray) -> IntArray:
@@ -103,6 +123,13 @@ class AlphaVectorPolicy(BeliefRule):
     actions: IntArray
 
     def __post_init__(self) -> None:
+        """Store read-only copies and check that ``actions`` has one entry per vector.
+
+        Raises
+        ------
+        ValidationError
+            If ``alphas`` is not ``(K, S)`` with ``K >= 1`` or ``actions`` is not ``(K,)``.
+        """
         alphas = _frozen(self.alphas, np.float64)
         actions = _frozen(self.actions, np.int64)
         if alphas.ndim != 2 or alphas.shape[0] == 0:
@@ -116,6 +143,7 @@ class AlphaVectorPolicy(BeliefRule):
 
     @property
     def n_states(self) -> int:  # type: ignore[override]
+        """Number of states ``S`` (the columns of ``alphas``)."""
         return int(self.alphas.shape[1])
 
     def values(self, b: Any) -> Any:

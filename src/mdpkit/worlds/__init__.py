@@ -1,4 +1,7 @@
-"""Model builders: ASCII grid worlds, the lab's worlds, task augmentation, the lab POMDP, Tag and RockSample."""
+"""Model builders.
+
+ASCII grid worlds, the lab's worlds, task augmentation, the lab POMDP, Tag and RockSample.
+"""
 
 from __future__ import annotations
 
