@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from mdpkit import io, worlds
 from mdpkit._result import Progress, Result
 from mdpkit.errors import ConvergenceWarning, MDPKitError, ParseError, SolverError, ValidationError
@@ -44,13 +46,23 @@ from mdpkit.pomdp import (
     solve_pomdp_exact,
 )
 
+if TYPE_CHECKING:
+    from types import ModuleType
+
 __version__ = "0.1.0"
 
 #: Submodules imported on first use (they pull in matplotlib or gymnasium).
 _LAZY = ("envs", "lab", "plot", "scaling", "testing")
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> ModuleType:
+    """Import the lazy submodule ``name`` on first access (PEP 562).
+
+    Raises
+    ------
+    AttributeError
+        If ``name`` is not a lazy submodule.
+    """
     if name in _LAZY:
         import importlib
 

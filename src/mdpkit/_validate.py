@@ -153,7 +153,8 @@ def callback(value: Any, name: str = "callback") -> Callable[..., Any] | None:
         raise ValidationError(
             f"{name} must be callable as {name}(info) or None, got {_shown(value)}"
         )
-    return value
+    checked: Callable[..., Any] | None = value
+    return checked
 
 
 def instance(value: Any, name: str, types: type | tuple[type, ...], expected: str) -> Any:

@@ -33,7 +33,7 @@ DEFAULT_MAX_SECONDS = 60.0
 DEFAULT_GAP = 1e-3
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``pomdp`` subcommand to the CLI."""
     p = sub.add_parser(
         "pomdp",

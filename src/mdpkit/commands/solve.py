@@ -16,7 +16,7 @@ from mdpkit.planning import ALIASES, METHODS, solve
 from mdpkit.plot.text import policy_text, values_text
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``solve`` subcommand to ``sub``."""
     p = sub.add_parser(
         "solve",

@@ -161,7 +161,7 @@ def evaluate_policy(
     V = start_values(m, V0)
     delta = np.inf
     for k in range(max_iter):
-        V_new = r_pi + g * (P_pi @ V)
+        V_new: FloatArray = r_pi + g * (P_pi @ V)
         delta = float(np.max(np.abs(V_new - V)))
         V = V_new
         if not np.isfinite(delta):

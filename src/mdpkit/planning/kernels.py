@@ -37,7 +37,7 @@ def q_values(mdp: MDP, V: FloatArray) -> FloatArray:
     One sparse mat-vec: cost ``O(nnz(P) + S*A)``.
     """
     PV = mdp.P @ V
-    Q = PV.reshape(mdp.n_states, mdp.n_actions)
+    Q: FloatArray = PV.reshape(mdp.n_states, mdp.n_actions)
     Q *= mdp.gamma
     Q += mdp.r
     return Q
@@ -70,7 +70,8 @@ def greedy(Q: FloatArray, tol: float = 0.0) -> IntArray:
     ``tol`` absorbs round-off so that actions tied in exact arithmetic break toward the
     lowest index deterministically.
     """
-    return np.argmax(optimal_actions(Q, tol), axis=1).astype(np.int64)
+    actions: IntArray = np.argmax(optimal_actions(Q, tol), axis=1).astype(np.int64)
+    return actions
 
 
 def policy_optimal(Q_star: FloatArray, policy: Any, tol: float = TIE_TOL) -> BoolArray:

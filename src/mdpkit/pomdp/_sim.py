@@ -30,4 +30,5 @@ def sample_observations(
     cdf = _cdf(pomdp)[y, a]
     u = np.asarray(gen.random(y.shape[0]))
     z = (u[:, None] >= cdf).sum(axis=1)
-    return np.minimum(z, pomdp.n_observations - 1).astype(np.int64)
+    out: IntArray = np.minimum(z, pomdp.n_observations - 1).astype(np.int64)
+    return out

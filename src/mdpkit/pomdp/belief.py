@@ -152,5 +152,5 @@ def observation_probabilities(pomdp: POMDP, b: Any, a: Any) -> FloatArray:
     B2 = B.reshape(-1, pomdp.n_states)
     acts = _check_index(a, pomdp.n_actions, B2.shape[0], "a")
     pred = predict(pomdp, B2, acts)
-    out = np.einsum("ny,nyz->nz", pred, pomdp.O[:, acts, :].transpose(1, 0, 2))
+    out: FloatArray = np.einsum("ny,nyz->nz", pred, pomdp.O[:, acts, :].transpose(1, 0, 2))
     return out[0] if single else out

@@ -34,7 +34,8 @@ TIE_TOL = 1e-9
 def _first_max(V: FloatArray) -> IntArray:
     """Per row, the lowest column within ``TIE_TOL * (1 + |max|)`` of the row maximum."""
     best = V.max(axis=1, keepdims=True)
-    return np.argmax(V >= best - TIE_TOL * (1.0 + np.abs(best)), axis=1).astype(np.int64)
+    first: IntArray = np.argmax(V >= best - TIE_TOL * (1.0 + np.abs(best)), axis=1).astype(np.int64)
+    return first
 
 
 class BeliefRule:
