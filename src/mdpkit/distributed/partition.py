@@ -14,7 +14,7 @@ __all__ = ["block_offsets"]
 
 
 def block_offsets(n_states: int, n_ranks: int, counts: Sequence[int] | None = None) -> IntArray:
-    """Block boundaries: rank ``p`` owns states ``offsets[p] .. offsets[p+1] - 1``.
+    """Block boundaries: rank ``p`` owns states ``offsets[p]`` to ``offsets[p+1] - 1``.
 
     Parameters
     ----------
