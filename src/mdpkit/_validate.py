@@ -154,8 +154,11 @@ def choice(value: Any, name: str, options: Iterable[str]) -> str:
 def callback(value: Any, name: str = "callback") -> Callable[..., Any] | None:
     """``value`` if it is ``None`` or callable (the ``callback(info)`` form)."""
     if value is not None and not callable(value):
-        raise ValidationError(f"{name} must be callable as {name}(info) or None, got {_shown(value)}")
-    return value
+        raise ValidationError(
+            f"{name} must be callable as {name}(info) or None, got {_shown(value)}"
+        )
+    checked: Callable[..., Any] | None = value
+    return checked
 
 
 def instance(value: Any, name: str, types: type | tuple[type, ...], expected: str) -> Any:
@@ -230,7 +233,9 @@ def path(value: Any, name: str = "path") -> Path:
         out = Path(value)
         if str(value) != "":
             return out
-    raise ValidationError(f"{name} must be a file or folder path (str or os.PathLike), got {_shown(value)}")
+    raise ValidationError(
+        f"{name} must be a file or folder path (str or os.PathLike), got {_shown(value)}"
+    )
 
 
 def text(value: Any, name: str = "text") -> str:
@@ -288,9 +293,7 @@ def as_policy(mdp: MDP, policy: Any, name: str = "policy") -> FloatArray | IntAr
         bad = ~np.isfinite(out_f) | (out_f < 0)
         if bad.any():
             x, a = (int(v) for v in np.argwhere(bad)[0])
-            raise ValidationError(
-                f"{name}[{x}, {a}] is {out_f[x, a]}, expected a probability >= 0"
-            )
+            raise ValidationError(f"{name}[{x}, {a}] is {out_f[x, a]}, expected a probability >= 0")
         sums = out_f.sum(axis=1)
         off = np.abs(sums - 1) > POLICY_SUM_TOL
         if off.any():
