@@ -12,7 +12,9 @@ Two rules keep a failing rank from leaving the others blocked in a collective fo
 
 from __future__ import annotations
 
+import os
 import sys
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TypeVar
@@ -24,6 +26,10 @@ __all__ = ["abort_on_error", "collective", "describe", "is_agreed"]
 
 T = TypeVar("T")
 _AGREED = "_mdpkit_raised_on_every_rank"
+
+
+#: Seconds between writing the error line and ``Abort`` (lets mpiexec forward it).
+ABORT_GRACE_SECONDS = 0.5
 
 
 def is_agreed(exc: BaseException) -> bool:
@@ -89,6 +95,10 @@ def abort_on_error(comm: Any, prog: str = "mdpkit") -> Iterator[None]:
     except BaseException as exc:
         if comm.size == 1 or is_agreed(exc):
             raise
-        sys.stderr.write(f"{prog}: error: rank {comm.rank} of {comm.size}: {describe(exc)}\n")
         sys.stderr.flush()
+        line = f"{prog}: error: rank {comm.rank} of {comm.size}: {describe(exc)}\n"
+        os.write(2, line.encode("utf-8", "replace"))
+        # Abort kills every rank at once; give mpiexec's output forwarder a moment to pass
+        # the line on first (without it the line was lost in about one run of three).
+        time.sleep(ABORT_GRACE_SECONDS)
         mpi().COMM_WORLD.Abort(1)
