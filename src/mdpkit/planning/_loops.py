@@ -150,6 +150,29 @@ def check_finite(n_bad: int, method: str, k: int) -> None:
         )
 
 
+def certified_sweep(
+    arrays: tuple[np.ndarray, np.ndarray, np.ndarray, FloatArray],
+    gamma: float,
+    n_actions: int,
+    V: FloatArray,
+    W: FloatArray,
+    pol: IntArray,
+    method: str,
+    k: int,
+) -> tuple[float, float, float, float, float]:
+    r"""One Bellman sweep ``W = T V`` (greedy actions into ``pol``) and its MacQueen bounds.
+
+    Returns ``(dmin, dmax, lo, hi, bound)``: the extremes of ``W - V``, the bounds with
+    :math:`V^* - W \in [lo, hi]` and the certified error ``(hi - lo) / 2`` of the corrected
+    values. Raises as soon as ``W`` is non-finite (sweep number ``k``). Cost ``O(nnz(P))``.
+    """
+    ip, ix, dt, r = arrays
+    dmin, dmax, bad = bellman_sweep_stats(ip, ix, dt, r, gamma, V, n_actions, W, pol)
+    check_finite(bad, method, k)
+    lo, hi = macqueen_bounds(dmin, dmax, gamma)
+    return dmin, dmax, lo, hi, error_bound(lo, hi)
+
+
 def span_loop(
     mdp: MDP,
     V: FloatArray,
@@ -173,12 +196,9 @@ def span_loop(
     k = 0
     converged = False
     while k < max_iter:
-        dmin, dmax, bad = bellman_sweep_stats(ip, ix, dt, r, g, V, A, W, pol)
         k += 1
-        check_finite(bad, method, k)
+        dmin, dmax, lo, hi, bound = certified_sweep((ip, ix, dt, r), g, A, V, W, pol, method, k)
         V, W = W, V
-        lo, hi = macqueen_bounds(dmin, dmax, g)
-        bound = error_bound(lo, hi)
         info = Progress(
             method,
             k,

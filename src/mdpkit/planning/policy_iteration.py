@@ -14,6 +14,7 @@ from mdpkit._validate import as_policy, integer
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 from mdpkit.planning._loops import (
+    certified_sweep,
     check_finite,
     common_options,
     csr,
@@ -23,11 +24,11 @@ from mdpkit.planning._loops import (
     start_values,
     threaded,
 )
-from mdpkit.planning._numba import bellman_sweep_stats, policy_sweep
+from mdpkit.planning._numba import policy_sweep
 from mdpkit.planning.evaluation import evaluate_deterministic
 from mdpkit.planning.kernels import greedy, q_values, row_max
 from mdpkit.planning.result import Solution
-from mdpkit.planning.stopping import bound_corrected, error_bound, macqueen_bounds
+from mdpkit.planning.stopping import bound_corrected
 
 __all__ = ["modified_policy_iteration", "policy_iteration"]
 
@@ -240,13 +241,10 @@ def modified_policy_iteration(
     lo = hi = 0.0
     k = sweeps = 0
     while k < max_iter:
-        dmin, dmax, bad = bellman_sweep_stats(ip, ix, dt, r, g, V, A, W, pol)
         k += 1
         sweeps += 1
-        check_finite(bad, method, k)
+        dmin, dmax, lo, hi, bound = certified_sweep((ip, ix, dt, r), g, A, V, W, pol, method, k)
         V, W = W, V
-        lo, hi = macqueen_bounds(dmin, dmax, g)
-        bound = error_bound(lo, hi)
         info = Progress(
             method,
             k,

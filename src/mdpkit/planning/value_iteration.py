@@ -12,6 +12,7 @@ from mdpkit._result import Progress, notify
 from mdpkit._validate import choice
 from mdpkit.model import MDP
 from mdpkit.planning._loops import (
+    certified_sweep,
     check_finite,
     common_options,
     csr,
@@ -232,11 +233,8 @@ def gauss_seidel(
     converged = False
     while k < max_iter:
         if check or k + 1 == max_iter:
-            dmin, dmax, bad = bellman_sweep_stats(ip, ix, dt, r, g, V, A, W, pol)
             k += 1
-            check_finite(bad, method, k)
-            lo, hi = macqueen_bounds(dmin, dmax, g)
-            bound = error_bound(lo, hi)
+            dmin, dmax, lo, hi, bound = certified_sweep((ip, ix, dt, r), g, A, V, W, pol, method, k)
             V = bound_corrected(W, lo, hi)
             if bound <= tol:
                 converged = True
