@@ -27,6 +27,7 @@ __all__ = [
     "MDP",
     "POMDP",
     "ROW_SUM_TOL",
+    "Factor",
     "Grid",
     "canonical_block",
     "csr_from_arrays",
@@ -732,6 +733,63 @@ def _canonical_gamma(gamma: Any) -> float:
     return g
 
 
+def _factor(observed: Any, S: int) -> IntArray:
+    """Validate an observed-factor array: ``(S,)`` integers covering ``0 .. X-1``."""
+    arr = np.asarray(observed)
+    if arr.dtype.kind not in "iu":
+        raise ValidationError(f"observed must be an integer array, got dtype {arr.dtype}")
+    if arr.shape != (S,):
+        raise ValidationError(f"observed must have shape ({S},), got {arr.shape}")
+    x = arr.astype(np.int64)
+    if S and x.min() < 0:
+        k = int(np.argmax(x < 0))
+        raise ValidationError(f"observed[{k}] = {int(x[k])} is negative")
+    n_x = int(x.max()) + 1 if S else 0
+    used = np.bincount(x, minlength=n_x) > 0
+    if not used.all():
+        raise ValidationError(
+            f"observed value {int(np.argmin(used))} is used by no state "
+            f"(values must cover 0 .. {n_x - 1})"
+        )
+    return _readonly(x)
+
+
+@dataclass(frozen=True, eq=False)
+class Factor:
+    """The index arrays of a fully observed factor: state ``s`` is ``(x[s], y[s])``.
+
+    Attributes
+    ----------
+    x, y : (S,) int arrays
+        The observed value of each state and its rank among the states of that value.
+    n_x, n_y : int
+        ``X`` values of ``x``; ``Y`` the largest number of states sharing one ``x``.
+    states : (X, Y) int array
+        ``states[x, y]`` is the state ``(x, y)``, or ``-1`` where ``x`` has fewer states.
+    """
+
+    x: IntArray
+    y: IntArray
+    n_x: int
+    n_y: int
+    states: IntArray
+
+    @classmethod
+    def of(cls, observed: IntArray) -> Factor:
+        """Rank the states of each observed value in index order: cost ``O(S log S)``."""
+        x = np.asarray(observed, dtype=np.int64)
+        S = x.shape[0]
+        order = np.argsort(x, kind="stable")
+        counts = np.bincount(x)
+        starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+        y = np.empty(S, dtype=np.int64)
+        y[order] = np.arange(S, dtype=np.int64) - np.repeat(starts, counts)
+        n_x, n_y = int(counts.shape[0]), int(counts.max()) if S else 0
+        states = np.full((n_x, n_y), -1, dtype=np.int64)
+        states[x, y] = np.arange(S, dtype=np.int64)
+        return cls(_readonly(x.copy()), _readonly(y), n_x, n_y, _readonly(states))
+
+
 @dataclass(frozen=True, init=False, eq=False)
 class POMDP:
     """A finite POMDP: an :class:`MDP` plus ``O[y, a, z] = P(Z(t+1)=z | X(t+1)=y, A(t)=a)``.
@@ -745,15 +803,28 @@ class POMDP:
     start : array_like (S,), optional
         Initial belief; uniform when omitted.
     observation_labels : sequence of str, optional
+    observed : array_like (S,) of int, optional
+        A fully observed state factor (mixed observability, Ong et al. 2010): state ``s``
+        is the pair ``(x, y)`` with ``x = observed[s]``, and after every step the agent sees
+        ``x`` of the new state beside the observation ``z``. Values run over ``0 .. X-1``,
+        each used at least once; ``y`` is the rank of ``s`` among the states of its ``x``
+        (:attr:`factor`). ``None`` (default): no observed factor.
     """
 
     mdp: MDP
     O: FloatArray
     start: FloatArray
     observation_labels: tuple[str, ...]
+    observed: IntArray | None
 
     def __init__(
-        self, mdp: MDP, O: Any, *, start: Any = None, observation_labels: Any = None
+        self,
+        mdp: MDP,
+        O: Any,
+        *,
+        start: Any = None,
+        observation_labels: Any = None,
+        observed: Any = None,
     ) -> None:
         if not isinstance(mdp, MDP):
             raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
@@ -788,6 +859,7 @@ class POMDP:
         object.__setattr__(self, "mdp", mdp)
         object.__setattr__(self, "O", _readonly(arr))
         object.__setattr__(self, "start", _readonly(b0))
+        object.__setattr__(self, "observed", None if observed is None else _factor(observed, S))
         object.__setattr__(
             self,
             "observation_labels",
@@ -813,6 +885,11 @@ class POMDP:
     def gamma(self) -> float:
         """Discount factor of the underlying MDP."""
         return self.mdp.gamma
+
+    @cached_property
+    def factor(self) -> Factor | None:
+        """The observed factor as index arrays (:class:`Factor`), or ``None`` without one."""
+        return None if self.observed is None else Factor.of(self.observed)
 
     def __repr__(self) -> str:
         """Summarize the model by its sizes and discount (not its arrays)."""

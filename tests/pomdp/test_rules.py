@@ -97,3 +97,57 @@ def test_alpha_vector_rule_validation(alphas, actions, message):
 def test_a_rule_refuses_a_belief_of_the_wrong_size(tiger):
     with pytest.raises(MDPKitError, match=r"belief must have shape \(2,\) or \(N, 2\)"):
         qmdp_policy(tiger)(np.ones(3) / 3)
+
+
+def _factored_pomdp(observed):
+    S = len(observed)
+    P = np.zeros((S, 1, S))
+    P[:, 0, :] = 1.0 / S
+    m = mdpkit.MDP(P, np.zeros((S, 1)), 0.9)
+    return mdpkit.POMDP(m, np.ones((S, 1, 1)), observed=np.asarray(observed))
+
+
+def test_factor_ranks_states_within_each_observed_value():
+    p = _factored_pomdp([1, 0, 1, 1, 0])
+    f = p.factor
+    assert (f.n_x, f.n_y) == (2, 3)
+    assert f.y.tolist() == [0, 0, 1, 2, 1]
+    assert f.states.tolist() == [[1, 4, -1], [0, 2, 3]]
+    assert mdpkit.POMDP(p.mdp, p.O).factor is None
+
+
+@pytest.mark.parametrize(
+    ("observed", "match"),
+    [
+        ([0, 0, 2, 2, 0], "value 1 is used by no state"),
+        ([0, -1, 0, 0, 0], r"observed\[1\]"),
+        ([0.0, 1, 1, 1, 1], "integer"),
+        ([0, 1], r"shape \(5,\)"),
+    ],
+)
+def test_observed_factor_refuses_bad_arrays(observed, match):
+    p = _factored_pomdp([0, 0, 1, 1, 1])
+    with pytest.raises(mdpkit.MDPKitError, match=match):
+        mdpkit.POMDP(p.mdp, p.O, observed=np.asarray(observed))
+
+
+def test_factored_policy_scores_only_vectors_of_the_observed_value():
+    p = _factored_pomdp([1, 0, 1, 1, 0])
+    f = p.factor
+    alphas = np.array([[1.0, 2.0, 0.0], [5.0, 0.0, 0.0], [0.0, 0.0, 3.0]])
+    pol = AlphaVectorPolicy(alphas, np.array([0, 1, 2]), observed=np.array([1, 0, 1]), factor=f)
+    b = np.array([0.0, 0.25, 0.0, 0.0, 0.75])  # x = 0: y = 0 (state 1), y = 1 (state 4)
+    assert pol.value(b) == pytest.approx(0.25 * 5.0)
+    assert pol.action(b) == 1
+    b1 = np.array([0.5, 0.0, 0.0, 0.5, 0.0])  # x = 1: y = 0 and y = 2
+    assert pol.value(b1) == pytest.approx(max(0.5 * 1.0, 0.5 * 3.0))
+    assert pol(b1) == 2
+    assert pol.value(np.stack([b, b1])).tolist() == pytest.approx([1.25, 1.5])
+    with pytest.raises(mdpkit.MDPKitError, match="spreads over several observed values"):
+        pol.value(np.full(5, 0.2))
+    with pytest.raises(mdpkit.MDPKitError, match="together"):
+        AlphaVectorPolicy(alphas, np.array([0, 1, 2]), observed=np.array([1, 0, 1]))
+    with pytest.raises(mdpkit.MDPKitError, match=r"\(K, 3\)"):
+        AlphaVectorPolicy(
+            alphas[:, :2], np.array([0, 1, 2]), observed=np.array([1, 0, 1]), factor=f
+        )

@@ -15,7 +15,7 @@ import numpy as np
 from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import require_discounted, require_pomdp
 from mdpkit.errors import ValidationError
-from mdpkit.model import POMDP
+from mdpkit.model import POMDP, Factor
 from mdpkit.planning import as_policy, value_iteration
 
 __all__ = [
@@ -70,6 +70,10 @@ class BeliefRule:
             return int(self.batch(B[None, :])[0])
         return self.batch(B)
 
+    def action(self, b: Any) -> Any:
+        """The same as calling the rule: the action of ``b`` (one belief or a batch)."""
+        return self(b)
+
     def batch(self, B: FloatArray) -> IntArray:  # pragma: no cover - abstract
         """Return one action per row of a batch of beliefs ``B`` of shape ``(N, S)``."""
         raise NotImplementedError
@@ -112,50 +116,127 @@ class MLSPolicy(BeliefRule):
 class AlphaVectorPolicy(BeliefRule):
     r"""Greedy rule of alpha vectors: :math:`a(b) = \mathrm{act}[\arg\max_k b \cdot \alpha_k]`.
 
+    Without an observed factor each vector is over the ``S`` states. With one (a model
+    whose :attr:`~mdpkit.POMDP.observed` is set), vector ``k`` belongs to the observed value
+    ``observed[k]`` and is over that value's ``Y`` hidden coordinates
+    (:class:`~mdpkit.model.Factor`): a belief ``b`` with all its mass on one ``x`` is scored as
+    :math:`\max_{k:\,x_k = x} \sum_y b(x, y)\,\alpha_k(y)`.
+
     Attributes
     ----------
-    alphas : (K, S) float array
+    alphas : (K, S) or (K, Y) float array
     actions : (K,) int array
         The action of each vector. Ties (within :data:`TIE_TOL`) go to the lowest vector
         index, so for QMDP (one vector per action, in action order) to the lowest action.
+    observed : (K,) int array or None
+        The observed value each vector belongs to (factored policies only).
+    factor : Factor or None
+        The state factor the vectors are over; required exactly when ``observed`` is given.
     """
 
     alphas: FloatArray
     actions: IntArray
+    observed: IntArray | None = None
+    factor: Factor | None = None
 
     def __post_init__(self) -> None:
-        """Store read-only copies and check that ``actions`` has one entry per vector.
+        """Store read-only copies and check the shapes against each other.
 
         Raises
         ------
         ValidationError
-            If ``alphas`` is not ``(K, S)`` with ``K >= 1`` or ``actions`` is not ``(K,)``.
+            If ``alphas`` is not ``(K, n)`` with ``K >= 1``, ``actions`` (or ``observed``) is
+            not ``(K,)``, ``observed`` and ``factor`` are not given together, or a vector's
+            length or observed value does not fit ``factor``.
         """
         alphas = _frozen(self.alphas, np.float64)
         actions = _frozen(self.actions, np.int64)
         if alphas.ndim != 2 or alphas.shape[0] == 0:
             raise ValidationError(f"alphas must have shape (K, S) with K >= 1, got {alphas.shape}")
-        if actions.shape != (alphas.shape[0],):
+        K = alphas.shape[0]
+        if actions.shape != (K,):
             raise ValidationError(
-                f"actions must have shape ({alphas.shape[0]},) to match alphas, got {actions.shape}"
+                f"actions must have shape ({K},) to match alphas, got {actions.shape}"
             )
         object.__setattr__(self, "alphas", alphas)
         object.__setattr__(self, "actions", actions)
+        if (self.observed is None) != (self.factor is None):
+            raise ValidationError("observed and factor must be given together (or neither)")
+        if self.observed is None or self.factor is None:
+            return
+        observed = _frozen(self.observed, np.int64)
+        f = self.factor
+        if observed.shape != (K,):
+            raise ValidationError(
+                f"observed must have shape ({K},) to match alphas, got {observed.shape}"
+            )
+        if alphas.shape[1] != f.n_y:
+            raise ValidationError(
+                f"factored alphas must have shape (K, {f.n_y}) (Y of the factor), "
+                f"got {alphas.shape}"
+            )
+        bad = (observed < 0) | (observed >= f.n_x)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise ValidationError(f"observed[{k}] = {int(observed[k])} is outside 0 .. {f.n_x - 1}")
+        object.__setattr__(self, "observed", observed)
 
     @property
     def n_states(self) -> int:  # type: ignore[override]
-        """Number of states ``S`` (the columns of ``alphas``)."""
-        return int(self.alphas.shape[1])
+        """Number of states ``S`` the rule takes beliefs over."""
+        return int(self.factor.x.shape[0] if self.factor is not None else self.alphas.shape[1])
+
+    def _scores(self, B: FloatArray) -> FloatArray:
+        """``(N, K)`` scores ``b . alpha_k``; vectors of another observed value score ``-inf``."""
+        if self.factor is None or self.observed is None:
+            return B @ self.alphas.T
+        f = self.factor
+        mass = np.zeros((B.shape[0], f.n_x))
+        np.add.at(mass.T, f.x, B.T)
+        xs = np.argmax(mass, axis=1)
+        rows = np.arange(B.shape[0])
+        total = B.sum(axis=1)
+        spread = np.abs(mass[rows, xs] - total) > TIE_TOL * (1.0 + np.abs(total))
+        if spread.any():
+            i = int(np.argmax(spread))
+            raise ValidationError(
+                f"belief {i} spreads over several observed values; a factored policy needs "
+                "the observed value known (all mass on one x)"
+            )
+        idx = f.states[xs]
+        By = np.where(idx >= 0, B[rows[:, None], np.maximum(idx, 0)], 0.0)
+        scores = By @ self.alphas.T
+        own = self.observed[None, :] == xs[:, None]
+        missing = ~own.any(axis=1)
+        if missing.any():
+            i = int(np.argmax(missing))
+            raise ValidationError(f"the policy has no vector for observed value {int(xs[i])}")
+        return np.where(own, scores, -np.inf)
+
+    def value(self, b: Any) -> Any:
+        r""":math:`V(b) = \max_k b \cdot \alpha_k` for one belief (float) or a batch ``(N,)``.
+
+        Raises
+        ------
+        ValidationError
+            If ``b`` is not ``(S,)`` or ``(N, S)``, or (factored policies) a belief spreads
+            over several observed values or has no vector for its value.
+        """
+        B = np.asarray(b, dtype=np.float64)
+        if B.ndim not in (1, 2) or B.shape[-1] != self.n_states:
+            raise ValidationError(
+                f"belief must have shape ({self.n_states},) or (N, {self.n_states}), got {B.shape}"
+            )
+        v = self._scores(np.atleast_2d(B)).max(axis=1)
+        return float(v[0]) if B.ndim == 1 else v
 
     def values(self, b: Any) -> Any:
-        r""":math:`V(b) = \max_k b \cdot \alpha_k` for one belief (float) or a batch ``(N,)``."""
-        B = np.asarray(b, dtype=np.float64)
-        v = B @ self.alphas.T
-        return float(v.max()) if B.ndim == 1 else v.max(axis=-1)
+        """The same as :meth:`value` (kept for existing callers)."""
+        return self.value(b)
 
     def batch(self, B: FloatArray) -> IntArray:
-        """Actions for a batch of beliefs ``(N, S)``: cost ``O(N K S)``."""
-        return self.actions[_first_max(B @ self.alphas.T)]
+        """Actions for a batch of beliefs ``(N, S)``: cost ``O(N K n)``."""
+        return self.actions[_first_max(self._scores(B))]
 
 
 def mls_policy(pomdp: POMDP, mdp_policy: Any = None) -> MLSPolicy:
