@@ -31,6 +31,7 @@ __all__ = [
     "boolean",
     "callback",
     "choice",
+    "discount",
     "finite_array",
     "format_string",
     "instance",
@@ -134,6 +135,25 @@ def nonnegative(value: Any, name: str, *, allow_zero: bool = True) -> float:
 def probability(value: Any, name: str) -> float:
     """``value`` as a float in ``[0, 1]``."""
     return real(value, name, low=0.0, high=1.0)
+
+
+def discount(value: Any, name: str = "gamma") -> float:
+    """``value`` as a discount factor, a float in ``[0, 1]``; bools, strings, complex refused.
+
+    The one check of a model's ``gamma`` (the model constructors, the distributed blocks and
+    the shard manifests call it); solvers that need ``gamma < 1`` add
+    :func:`require_discounted`.
+    """
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValidationError(f"{name} must be a real number in [0, 1), got {value!r}")
+    g = float(value)
+    if not np.isfinite(g) or not 0.0 <= g <= 1.0:
+        raise ValidationError(
+            f"{name} is {value!r}, expected 0 <= {name} < 1 (or 1 where supported)"
+        )
+    return g
 
 
 def boolean(value: Any, name: str) -> bool:

@@ -9,7 +9,6 @@ is the distribution of the next state after action ``a`` in state ``x``;
 from __future__ import annotations
 
 import dataclasses
-import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -19,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import as_generator
+from mdpkit._validate import as_generator, discount
 from mdpkit.errors import ValidationError
 
 __all__ = [
@@ -721,15 +720,8 @@ def _canonical_r(r: Any, S: int, A: int, *, copy: bool = True) -> FloatArray:
 
 
 def _canonical_gamma(gamma: Any) -> float:
-    """``gamma`` as a float in ``[0, 1]``; booleans, strings and complex numbers are refused."""
-    if isinstance(gamma, np.ndarray) and gamma.ndim == 0:
-        gamma = gamma[()]
-    if isinstance(gamma, (bool, np.bool_)) or not isinstance(gamma, numbers.Real):
-        raise ValidationError(f"gamma must be a real number in [0, 1), got {gamma!r}")
-    g = float(gamma)
-    if not np.isfinite(g) or not 0.0 <= g <= 1.0:
-        raise ValidationError(f"gamma is {gamma!r}, expected 0 <= gamma < 1 (or 1 where supported)")
-    return g
+    """``gamma`` as a float in ``[0, 1]`` (:func:`mdpkit._validate.discount`)."""
+    return discount(gamma)
 
 
 @dataclass(frozen=True, init=False, eq=False)

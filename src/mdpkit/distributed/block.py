@@ -20,12 +20,12 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import integer, require_mdp
+from mdpkit._validate import discount, integer, require_mdp
 from mdpkit.distributed._mpi import world
 from mdpkit.distributed.guard import collective
 from mdpkit.distributed.partition import block_offsets
 from mdpkit.errors import ValidationError
-from mdpkit.model import MDP, _canonical_gamma, canonical_block
+from mdpkit.model import MDP, canonical_block
 
 __all__ = ["Block", "from_mdp", "from_rows", "from_shards"]
 
@@ -179,7 +179,7 @@ def _from_rows(
         return (
             S,
             A,
-            _canonical_gamma(gamma),
+            discount(gamma),
             _labels(action_labels, A),
             block_offsets(S, comm.size, counts),
         )
@@ -225,15 +225,18 @@ def from_shards(
 ) -> Block:
     """Each rank reads its own rows from a folder written by :func:`mdpkit.io.save_sharded`.
 
-    Rank 0 first checks that the folder is complete and that every shard belongs to the model
-    of the manifest; only then does each rank read the shards overlapping its block (the
-    number of ranks need not equal the number of shards).
+    Rank 0 first checks the manifest and that the folder is complete and that every shard
+    belongs to its model (:func:`mdpkit.io.shard.check_shards`); only then does each rank
+    read the shards overlapping its block (the number of ranks need not equal the number of
+    shards) through the loader of :func:`mdpkit.io.load_sharded`, with the same checks: each
+    shard's SHA-256, its CSR structure and shapes, then the model invariants of its rows.
 
     Raises
     ------
     ParseError
-        On every rank, before any rows are read, when the manifest is missing, a shard is
-        missing or truncated, or a shard comes from another model.
+        On every rank, before any rows are read, when the manifest is missing or breaks its
+        schema, or a shard is missing, truncated or from another model; on every rank,
+        before any sweep, when a shard read fails its SHA-256 or its arrays fail a check.
 
     Examples
     --------

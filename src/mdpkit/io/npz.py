@@ -95,6 +95,12 @@ def save(model: MDP | POMDP, path: str | os.PathLike[str]) -> Path:
 #: Largest ratio of a member's uncompressed to compressed size accepted (deflate's own
 #: ceiling is about 1032; a member claiming more is corrupt or hostile).
 MAX_INFLATION = 1100
+#: The compressed members of one archive may together expand to at most ``MAX_EXPANSION``
+#: times the archive's size plus :data:`EXPANSION_ALLOWANCE` bytes. :func:`save` stores its
+#: members uncompressed; a model compressed by ``numpy.savez_compressed`` expands about 3 to
+#: 10 times.
+MAX_EXPANSION = 16
+EXPANSION_ALLOWANCE = 64 * 2**20
 
 
 def _grid_value(arr: np.ndarray, name: str) -> Any:
@@ -105,40 +111,110 @@ def _grid_value(arr: np.ndarray, name: str) -> Any:
     return tuple(arr.tolist())
 
 
-def _member_header(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> tuple[tuple[int, ...], np.dtype]:
-    """The shape and dtype declared by an ``.npy`` member's header, read without its data."""
-    with zf.open(info) as fh:
-        version = np.lib.format.read_magic(fh)
-        if version == (1, 0):
-            shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
-        else:
-            shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
-    return tuple(int(n) for n in shape), dtype
+class Members:
+    """The ``.npy`` members of an open ``.npz`` archive, each declared size checked first.
 
-
-def _read_member(zf: zipfile.ZipFile, key: str, name: str) -> np.ndarray:
-    """Member ``key`` of the archive, its declared size checked before anything is allocated.
-
-    The header's ``prod(shape) * itemsize`` must fit in the member's stored size, and the
-    stored size in what its compressed bytes can expand to (:data:`MAX_INFLATION`), so a
-    small file cannot make the loader allocate more than a small multiple of its own size.
+    Every read checks, before anything is inflated or allocated, that the member's header
+    declares no Python objects, that ``prod(shape) * itemsize`` fits in the member's stored
+    size, that the stored size fits in what its compressed bytes can expand to
+    (:data:`MAX_INFLATION`), and, when the caller gives one, the shape it must have. On
+    opening, the stored sizes of all compressed members together must fit in
+    ``MAX_EXPANSION * archive size + EXPANSION_ALLOWANCE`` bytes. So a small file cannot make
+    the reader allocate more than a small multiple of its own size. Errors are
+    :class:`~mdpkit.errors.ParseError` naming the file (``name``) and the key.
     """
-    info = zf.getinfo(key + ".npy")
-    shape, dtype = _member_header(zf, info)
-    if dtype.hasobject:
-        raise ParseError(
-            f"{name}: cannot read key {key!r} (it holds Python objects: pickles are refused)"
-        )
-    declared = math.prod(shape) * dtype.itemsize
-    limit = info.compress_size * (MAX_INFLATION if info.compress_type else 1)
-    if declared > info.file_size or info.file_size > limit + 1024:
-        raise ParseError(
-            f"{name}: key {key!r} declares shape {shape} ({declared} bytes) but the archive "
-            f"holds {info.file_size} bytes for it (corrupt or truncated file)"
-        )
-    with zf.open(info) as fh:
-        arr = np.lib.format.read_array(fh, allow_pickle=False)
-    return np.asarray(arr)
+
+    def __init__(self, zf: zipfile.ZipFile, name: str, archive_bytes: int) -> None:
+        self.zf = zf
+        self.name = name
+        self.keys = frozenset(n[:-4] for n in zf.namelist() if n.endswith(".npy"))
+        inflated = sum(i.file_size for i in zf.infolist() if i.compress_type)
+        limit = MAX_EXPANSION * archive_bytes + EXPANSION_ALLOWANCE
+        if inflated > limit:
+            raise ParseError(
+                f"{name}: its compressed members expand to {inflated} bytes, more than "
+                f"{MAX_EXPANSION} times the file's {archive_bytes} bytes plus "
+                f"{EXPANSION_ALLOWANCE} (corrupt or hostile archive)"
+            )
+
+    def _info(self, key: str) -> zipfile.ZipInfo:
+        if key not in self.keys:
+            raise ParseError(f"{self.name}: missing key {key!r} (not an mdpkit model file?)")
+        return self.zf.getinfo(key + ".npy")
+
+    def header(self, key: str) -> tuple[tuple[int, ...], np.dtype]:
+        """The shape and dtype declared by member ``key``'s header, read without its data."""
+        info = self._info(key)
+        try:
+            with self.zf.open(info) as fh:
+                version = np.lib.format.read_magic(fh)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+                else:
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+        except _READ_ERRORS as exc:
+            raise ParseError(f"{self.name}: cannot read key {key!r} ({exc})") from None
+        if dtype.hasobject:
+            raise ParseError(
+                f"{self.name}: cannot read key {key!r} (it holds Python objects: pickles are "
+                "refused)"
+            )
+        return tuple(int(n) for n in shape), dtype
+
+    def get(self, key: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
+        """Member ``key``; with ``shape``, refused unless its header declares that shape."""
+        info = self._info(key)
+        declared_shape, dtype = self.header(key)
+        if shape is not None and declared_shape != shape:
+            raise ParseError(
+                f"{self.name}: key {key!r} declares shape {declared_shape}, expected {shape}"
+            )
+        declared = math.prod(declared_shape) * dtype.itemsize
+        limit = info.compress_size * (MAX_INFLATION if info.compress_type else 1)
+        if declared > info.file_size or info.file_size > limit + 1024:
+            raise ParseError(
+                f"{self.name}: key {key!r} declares shape {declared_shape} ({declared} bytes) "
+                f"but the archive holds {info.file_size} bytes for it (corrupt or truncated file)"
+            )
+        try:
+            with self.zf.open(info) as fh:
+                arr = np.lib.format.read_array(fh, allow_pickle=False)
+        except _READ_ERRORS as exc:
+            raise ParseError(f"{self.name}: cannot read key {key!r} ({exc})") from None
+        return np.asarray(arr)
+
+    def text(self, key: str) -> str:
+        """Member ``key`` as one string."""
+        arr = self.get(key) if self.header(key)[0] == () else None
+        if arr is None or arr.dtype.kind != "U":
+            raise ParseError(f"{self.name}: key {key!r} must be a string")
+        return str(arr)
+
+    def labels(self, key: str, n: int | None = None) -> tuple[str, ...]:
+        """Member ``key`` as a tuple of strings (``n`` of them when given)."""
+        arr = self.get(key, None if n is None else (n,))
+        if arr.dtype.kind != "U" or arr.ndim != 1:
+            raise ParseError(f"{self.name}: key {key!r} must be a 1-D array of strings")
+        return tuple(arr.tolist())
+
+    def integers(self, key: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
+        """Member ``key`` as a 1-D integer array (of ``shape`` when given); floats refused."""
+        arr = self.get(key, shape)
+        if arr.dtype.kind not in "iu" or arr.ndim != 1:
+            raise ParseError(
+                f"{self.name}: key {key!r} must be a 1-D integer array, got dtype {arr.dtype} "
+                f"and shape {arr.shape}"
+            )
+        return arr
+
+    def integer(self, key: str) -> int:
+        """Member ``key`` as one integer."""
+        if self.header(key)[0] != ():
+            raise ParseError(f"{self.name}: key {key!r} must be one integer")
+        arr = self.get(key)
+        if arr.dtype.kind not in "iu":
+            raise ParseError(f"{self.name}: key {key!r} must be one integer, got dtype {arr.dtype}")
+        return int(arr)
 
 
 def load(path: str | os.PathLike[str]) -> MDP | POMDP:
@@ -176,38 +252,9 @@ def load(path: str | os.PathLike[str]) -> MDP | POMDP:
     except _READ_ERRORS as exc:
         raise ParseError(f"{name}: not an mdpkit .npz model file ({exc})") from None
     with zf:
-        members = {n[:-4] for n in zf.namelist() if n.endswith(".npy")}
-
-        def get(key: str) -> np.ndarray:
-            if key not in members:
-                raise ParseError(f"{name}: missing key {key!r} (not an mdpkit model file?)")
-            try:
-                return _read_member(zf, key, name)
-            except ParseError:
-                raise
-            except _READ_ERRORS as exc:
-                raise ParseError(f"{name}: cannot read key {key!r} ({exc})") from None
-
-        def text(key: str) -> str:
-            arr = get(key)
-            if arr.dtype.kind != "U" or arr.ndim != 0:
-                raise ParseError(f"{name}: key {key!r} must be a string")
-            return str(arr)
-
-        def labels(key: str) -> tuple[str, ...]:
-            arr = get(key)
-            if arr.dtype.kind != "U" or arr.ndim != 1:
-                raise ParseError(f"{name}: key {key!r} must be a 1-D array of strings")
-            return tuple(arr.tolist())
-
-        def integers(key: str) -> np.ndarray:
-            arr = get(key)
-            if arr.dtype.kind not in "iu" or arr.ndim != 1:
-                raise ParseError(
-                    f"{name}: key {key!r} must be a 1-D integer array, got dtype {arr.dtype} "
-                    f"and shape {arr.shape}"
-                )
-            return arr
+        archive = Members(zf, name, Path(path).stat().st_size)
+        members, get, text, labels = archive.keys, archive.get, archive.text, archive.labels
+        integers = archive.integers
 
         if text("mdpkit_format") != _FORMAT:
             raise ParseError(f"{name}: not an mdpkit model file (mdpkit_format is wrong)")
