@@ -2,8 +2,17 @@
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
 import json
+import os
+import re
 import shutil
+import signal
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -124,3 +133,157 @@ def test_manifest_errors(world, tmp_path):  # type: ignore[no-untyped-def]
     (folder / "manifest.json").write_text("{")
     with pytest.raises(ParseError, match="unreadable manifest"):
         read_manifest(folder)
+
+
+CASES_SCRIPT = Path(__file__).with_name("shard_cases.py")
+
+
+def _cases():  # type: ignore[no-untyped-def]
+    spec = importlib.util.spec_from_file_location("shard_cases", CASES_SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+CASES = _cases().CASES
+
+
+def _child(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, PYTHONWARNINGS="ignore", NUMBA_NUM_THREADS="1")
+    return subprocess.run(
+        [sys.executable, *args], capture_output=True, text=True, timeout=timeout, env=env
+    )
+
+
+@pytest.fixture(scope="module")
+def hostile(tmp_path_factory):  # type: ignore[no-untyped-def]
+    """Every hostile folder, read by every loader in one child process (a crash fails here)."""
+    out = tmp_path_factory.mktemp("hostile")
+    built = _child(str(CASES_SCRIPT), "build", str(out))
+    assert built.returncode == 0, built.stderr[-3000:]
+    done = _child(str(CASES_SCRIPT), "read-cli", str(out))
+    # a heap corruption aborts the child (status -6) instead of raising MDPKitError
+    assert done.returncode == 0, f"status {done.returncode}: {done.stderr[-3000:]}"
+    return json.loads((out / "results-0.json").read_text())
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_every_loader_refuses_a_hostile_folder_cleanly(hostile, name):  # type: ignore[no-untyped-def]
+    """load_sharded, from_shards and ``mdpkit solve --distributed`` give the same clean error."""
+    pattern = CASES[name][1]
+    got = hostile[name]
+    kind, message = got["load_sharded"]
+    assert kind == "ParseError" and re.search(pattern, message), message
+    if "from_shards" in got:
+        assert got["from_shards"] is not None and re.search(pattern, got["from_shards"][1])
+        lines = got["cli_stderr"].splitlines()
+        assert got["cli_status"] == 2 and len(lines) == 1, got["cli_stderr"]
+        assert lines[0].startswith("mdpkit solve: error: ") and re.search(pattern, lines[0])
+
+
+@pytest.mark.parametrize("name", ["path_etc_passwd", "path_absolute", "link_etc_passwd"])
+def test_nothing_is_said_about_files_outside_the_folder(hostile, name):  # type: ignore[no-untyped-def]
+    """The error for a path or link out of the folder tells nothing about its target."""
+    size = os.stat("/etc/passwd").st_size
+    for key in ("load_sharded", "from_shards"):
+        if key in hostile[name]:
+            text = hostile[name][key][1].split(": ", 1)[1]  # after the file's own name
+            assert str(size) not in text and "bytes" not in text and "root" not in text
+
+
+def test_manifest_records_each_shards_sha256(world, tmp_path):  # type: ignore[no-untyped-def]
+    """Each shard's SHA-256 is in the manifest, and one changed byte is refused by name."""
+    folder = save_sharded(world, tmp_path / "m", 3)
+    manifest = json.loads((folder / "manifest.json").read_text())
+    for entry in manifest["shards"]:
+        assert entry["sha256"] == hashlib.sha256((folder / entry["file"]).read_bytes()).hexdigest()
+    man = read_manifest(folder)
+    assert man.sha256 == tuple(e["sha256"] for e in manifest["shards"])
+    assert sum(man.nnz) == manifest["nnz"] == world.nnz
+    data = bytearray((folder / "shard-00002.npz").read_bytes())
+    data[10] ^= 1  # one bit of the first member's time stamp: no zip CRC covers it
+    (folder / "shard-00002.npz").write_bytes(bytes(data))
+    check_shards(folder)  # the cheap check reads ids and headers only
+    with pytest.raises(ParseError, match=r"shard-00002\.npz: SHA-256 [0-9a-f]{16}\.\.\. differs"):
+        load_sharded(folder)
+    with pytest.raises(ParseError, match=r"shard-00002\.npz: SHA-256"):
+        read_rows(man, 9, 10)
+    P, r = read_rows(man, 0, 4)  # shards 0 and 1 are intact and still read
+    np.testing.assert_array_equal(r, world.r[:4])
+
+
+def test_read_rows_range(world, tmp_path):  # type: ignore[no-untyped-def]
+    """read_rows refuses a range outside the model."""
+    man = check_shards(save_sharded(world, tmp_path / "m", 2))
+    with pytest.raises(ValidationError, match="stop must be an integer in 4..10, got 11"):
+        read_rows(man, 3, 11)
+    with pytest.raises(ValidationError, match="start must be an integer in 0..9, got 2.0"):
+        read_rows(man, 2.0, 5)
+
+
+_KILLED_SAVE = """
+import os, signal, sys
+import numpy as np
+import mdpkit
+from mdpkit.io import shard
+
+def saver(arrays):
+    def write(fh):
+        if int(arrays["start"]) > 0:  # the second shard: half written, then killed
+            fh.write(b"PK\\x03\\x04 half a shard")
+            fh.flush()
+            os.kill(os.getpid(), signal.SIGKILL)
+        np.savez(fh, **arrays)
+    return write
+
+shard._saver = saver
+world = mdpkit.worlds.grid(["...#", ".~..", "#..G"], gamma=0.5)
+shard.save_sharded(world, sys.argv[1], 3, overwrite=True)
+"""
+
+
+def test_interrupted_overwrite_is_recovered(world, tmp_path):  # type: ignore[no-untyped-def]
+    """A save_sharded(overwrite=True) killed by SIGKILL leaves a folder the next one replaces."""
+    folder = save_sharded(world, tmp_path / "m", 2)
+    done = _child("-c", _KILLED_SAVE, str(folder))
+    assert done.returncode == -signal.SIGKILL, done.stderr[-2000:]
+    left = sorted(p.name for p in folder.iterdir())
+    assert "manifest.json" not in left and "shard-00000.npz" in left
+    assert any(n.startswith(".shard-00001.npz.") and n.endswith(".tmp") for n in left), left
+    with pytest.raises(ParseError, match="no manifest.json"):
+        load_sharded(folder)
+    save_sharded(world, folder, 3, overwrite=True)
+    assert same(load_sharded(folder), world)
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "manifest.json",
+        "shard-00000.npz",
+        "shard-00001.npz",
+        "shard-00002.npz",
+    ]
+
+
+def test_overwrite_replaces_only_its_own_files(world, tmp_path):  # type: ignore[no-untyped-def]
+    """A folder holding anything save_sharded does not write is never replaced."""
+    folder = save_sharded(world, tmp_path / "m", 2)
+    (folder / "manifest.json").unlink()
+    (folder / "notes.txt").write_text("mine")
+    with pytest.raises(ValidationError, match="is not a shard folder; not overwriting"):
+        save_sharded(world, folder, 2, overwrite=True)
+    assert (folder / "notes.txt").read_text() == "mine"
+    (folder / "notes.txt").unlink()
+    (folder / "shard-00000.npz").unlink()
+    (folder / "shard-00000.npz").symlink_to(tmp_path / "elsewhere.npz")
+    with pytest.raises(ValidationError, match="is not a shard folder"):
+        save_sharded(world, folder, 2, overwrite=True)
+    (folder / "shard-00000.npz").unlink()
+    (folder / "shard-00000.npz").write_text("not a zip")
+    with pytest.raises(ValidationError, match="is not a shard folder"):
+        save_sharded(world, folder, 2, overwrite=True)
+    with zipfile.ZipFile(folder / "shard-00000.npz", "w") as zf:
+        zf.writestr("other.npy", b"")
+    with pytest.raises(ValidationError, match="is not a shard folder"):
+        save_sharded(world, folder, 2, overwrite=True)
+    (folder / "shard-00000.npz").unlink()
+    save_sharded(world, folder, 2, overwrite=True)  # shard-00001.npz alone: a save of ours
+    assert same(load_sharded(folder), world)
