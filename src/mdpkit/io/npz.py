@@ -97,9 +97,9 @@ def save(model: MDP | POMDP, path: str | os.PathLike[str]) -> Path:
 MAX_INFLATION = 1100
 #: The compressed members of one archive may together expand to at most ``MAX_EXPANSION``
 #: times the archive's size plus :data:`EXPANSION_ALLOWANCE` bytes. :func:`save` stores its
-#: members uncompressed; a model compressed by ``numpy.savez_compressed`` expands about 3 to
-#: 10 times.
-MAX_EXPANSION = 16
+#: members uncompressed; a grid world compressed by ``numpy.savez_compressed`` expands about
+#: 18 times (its labels and regular indices compress well), a random model 2 to 4 times.
+MAX_EXPANSION = 64
 EXPANSION_ALLOWANCE = 64 * 2**20
 
 
