@@ -287,3 +287,25 @@ def test_overwrite_replaces_only_its_own_files(world, tmp_path):  # type: ignore
     (folder / "shard-00000.npz").unlink()
     save_sharded(world, folder, 2, overwrite=True)  # shard-00001.npz alone: a save of ours
     assert same(load_sharded(folder), world)
+
+
+def test_a_device_in_the_folder_is_refused(world, tmp_path):  # type: ignore[no-untyped-def]
+    """A character device named as a shard is refused without being read."""
+    import stat
+
+    folder = save_sharded(world, tmp_path / "m", 2)
+    (folder / "shard-00001.npz").unlink()
+    try:
+        os.mknod(folder / "shard-00001.npz", stat.S_IFCHR | 0o600, os.makedev(1, 5))  # zero
+    except (PermissionError, OSError) as exc:
+        pytest.skip(f"cannot make a device node here ({exc})")
+    with pytest.raises(ParseError, match=r"shard-00001\.npz: not a regular file"):
+        check_shards(folder)
+
+
+def test_a_link_within_the_folder_is_followed(world, tmp_path):  # type: ignore[no-untyped-def]
+    """A symbolic link to a file of the folder itself is read like the file."""
+    folder = save_sharded(world, tmp_path / "m", 2)
+    (folder / "shard-00001.npz").rename(folder / "moved.npz")
+    (folder / "shard-00001.npz").symlink_to("moved.npz")
+    assert same(load_sharded(folder), world)

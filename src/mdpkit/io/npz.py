@@ -121,12 +121,16 @@ class Members:
     opening, the stored sizes of all compressed members together must fit in
     ``MAX_EXPANSION * archive size + EXPANSION_ALLOWANCE`` bytes. So a small file cannot make
     the reader allocate more than a small multiple of its own size. Errors are
-    :class:`~mdpkit.errors.ParseError` naming the file (``name``) and the key.
+    :class:`~mdpkit.errors.ParseError` naming the file (``name``) and the key; ``what`` says
+    what the archive should be, for a missing key.
     """
 
-    def __init__(self, zf: zipfile.ZipFile, name: str, archive_bytes: int) -> None:
+    def __init__(
+        self, zf: zipfile.ZipFile, name: str, archive_bytes: int, what: str = "an mdpkit model file"
+    ) -> None:
         self.zf = zf
         self.name = name
+        self.what = what
         self.keys = frozenset(n[:-4] for n in zf.namelist() if n.endswith(".npy"))
         inflated = sum(i.file_size for i in zf.infolist() if i.compress_type)
         limit = MAX_EXPANSION * archive_bytes + EXPANSION_ALLOWANCE
@@ -139,7 +143,7 @@ class Members:
 
     def _info(self, key: str) -> zipfile.ZipInfo:
         if key not in self.keys:
-            raise ParseError(f"{self.name}: missing key {key!r} (not an mdpkit model file?)")
+            raise ParseError(f"{self.name}: missing key {key!r} (not {self.what}?)")
         return self.zf.getinfo(key + ".npy")
 
     def header(self, key: str) -> tuple[tuple[int, ...], np.dtype]:

@@ -450,7 +450,7 @@ def _members(man: ShardManifest, i: int, fh: BufferedReader) -> Members:
     lo, hi = man.bounds[i]
     n, A, nnz = hi - lo, man.n_actions, man.nnz[i]
     try:
-        members = Members(zipfile.ZipFile(fh), str(file), man.nbytes[i])
+        members = Members(zipfile.ZipFile(fh), str(file), man.nbytes[i], "an mdpkit shard")
         ident = members.text("model_id")
         bounds = (members.integer("start"), members.integer("stop"))
     except ParseError:
