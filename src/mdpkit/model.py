@@ -556,7 +556,7 @@ class MDP:
         _check_rows(csr, S, A)
         csr = _compact(csr)
         reward = _canonical_r(r, S, A, copy=copy)
-        g = _canonical_gamma(gamma)
+        g = discount(gamma)
         for arr in (csr.data, csr.indices, csr.indptr):
             _readonly(arr)
         if geometry is not None and geometry.n_cells * geometry.n_stages != S:
@@ -609,7 +609,7 @@ class MDP:
 
     def with_gamma(self, gamma: float) -> MDP:
         """A copy with discount ``gamma``."""
-        return self._replace(gamma=_canonical_gamma(gamma))
+        return self._replace(gamma=discount(gamma))
 
     def with_geometry(self, geometry: Grid | None) -> MDP:
         """A copy carrying other plot geometry."""
@@ -717,11 +717,6 @@ def _canonical_r(r: Any, S: int, A: int, *, copy: bool = True) -> FloatArray:
         i, j = (int(v) for v in np.argwhere(bad)[0])
         raise ValidationError(f"r[{i}, {j}] is {arr[i, j]}, expected a finite number")
     return arr
-
-
-def _canonical_gamma(gamma: Any) -> float:
-    """``gamma`` as a float in ``[0, 1]`` (:func:`mdpkit._validate.discount`)."""
-    return discount(gamma)
 
 
 @dataclass(frozen=True, init=False, eq=False)
