@@ -427,9 +427,63 @@ def read_all(out: Path, cli: bool) -> None:
     (out / f"results-{rank}.json").write_text(json.dumps(seen))
 
 
+def _mutate(arrays: dict[str, np.ndarray], rng: np.random.Generator) -> str:
+    """Spoil one array of a shard at random; say how."""
+    key = str(rng.choice(["P_indptr", "P_indices", "P_data", "r", "start", "stop"]))
+    arr = arrays[key]
+    how = str(rng.choice(["poke", "float", "truncate", "extend", "shuffle"]))
+    flat = arr.reshape(-1).astype(np.int64 if arr.dtype.kind in "iu" else arr.dtype)
+    if how == "poke" and flat.size:
+        flat[rng.integers(flat.size)] = rng.choice([-1, 0, 1, 15, 16, 2**31, 10**6])
+        arrays[key] = flat.reshape(arr.shape)
+    elif how == "float":
+        arrays[key] = arr.astype(np.float64) + 0.5
+    elif how == "truncate" and flat.size:
+        arrays[key] = flat[:-1]
+    elif how == "extend":
+        arrays[key] = np.append(flat, flat[-1:])
+    else:
+        arrays[key] = rng.permutation(flat).reshape(arr.shape)
+    return f"{key}:{how}"
+
+
+def fuzz(out: Path, n: int, seed: int) -> None:
+    """Spoil shard 1 ``n`` times (SHA-256 fixed); each read is a valid model or MDPKitError.
+
+    Writes ``fuzz.json``: how many reads loaded, how many were refused, and any other
+    outcome (there must be none).
+    """
+    import mdpkit
+    from mdpkit import distributed
+    from mdpkit.errors import MDPKitError
+
+    world = mdpkit.worlds.lab("stochastic")
+    rng = np.random.default_rng(seed)
+    counts, other = {"loaded": 0, "refused": 0}, []
+    for k in range(n):
+        folder = mdpkit.io.save_sharded(world, out / "fuzz", 3, overwrite=True)
+        label: list[str] = []
+
+        def spoil(arrays: dict[str, np.ndarray], label: list[str] = label) -> None:
+            label.append(_mutate(arrays, rng))
+
+        rewrite_shard(folder, spoil)
+        for read in (mdpkit.io.load_sharded, distributed.from_shards):
+            try:
+                read(folder)
+                counts["loaded"] += 1
+            except MDPKitError:
+                counts["refused"] += 1
+            except Exception as exc:
+                other.append(f"{k} {label} {read.__name__}: {type(exc).__name__}: {exc}")
+    (out / "fuzz.json").write_text(json.dumps({**counts, "other": other}))
+
+
 if __name__ == "__main__":
     mode, folder = sys.argv[1], Path(sys.argv[2])
     if mode == "build":
         build(folder)
+    elif mode == "fuzz":
+        fuzz(folder, int(sys.argv[3]), int(sys.argv[4]))
     else:
         read_all(folder, cli=mode == "read-cli")

@@ -309,3 +309,12 @@ def test_a_link_within_the_folder_is_followed(world, tmp_path):  # type: ignore[
     (folder / "shard-00001.npz").rename(folder / "moved.npz")
     (folder / "shard-00001.npz").symlink_to("moved.npz")
     assert same(load_sharded(folder), world)
+
+
+def test_random_spoiled_shards_load_validly_or_are_refused(tmp_path):  # type: ignore[no-untyped-def]
+    """60 random spoilings of a shard (SHA-256 fixed): a model or MDPKitError, no crash."""
+    pytest.importorskip("mpi4py", reason="from_shards needs mpi4py")
+    done = _child(str(CASES_SCRIPT), "fuzz", str(tmp_path), "60", "7")
+    assert done.returncode == 0, f"status {done.returncode}: {done.stderr[-3000:]}"
+    got = json.loads((tmp_path / "fuzz.json").read_text())
+    assert got["other"] == [] and got["refused"] > 60 and got["loaded"] + got["refused"] == 120
