@@ -285,6 +285,10 @@ def test_overwrite_replaces_only_its_own_files(world, tmp_path):  # type: ignore
     with pytest.raises(ValidationError, match="is not a shard folder"):
         save_sharded(world, folder, 2, overwrite=True)
     (folder / "shard-00000.npz").unlink()
+    (folder / "manifest.json").write_text('{"name": "a web app manifest"}')
+    with pytest.raises(ValidationError, match="is not a shard folder"):
+        save_sharded(world, folder, 2, overwrite=True)
+    (folder / "manifest.json").unlink()
     save_sharded(world, folder, 2, overwrite=True)  # shard-00001.npz alone: a save of ours
     assert same(load_sharded(folder), world)
 

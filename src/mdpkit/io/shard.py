@@ -146,14 +146,23 @@ def _is_own_entry(path: Path) -> bool:
 
 
 def _is_shard_archive(path: Path) -> bool:
-    """Whether ``path`` is not a ``shard-*.npz``, or is a zip holding a ``model_id`` member."""
-    if not path.name.startswith("shard-"):
-        return True
+    """Whether ``path``, if a shard or the manifest, is one of ours by its contents.
+
+    A ``shard-*.npz`` must be a zip holding a ``model_id`` member, ``manifest.json`` a JSON
+    object whose ``format`` is ``"mdpkit-shards"`` (any version).
+    """
     try:
-        with zipfile.ZipFile(path) as zf:
-            return "model_id.npy" in zf.namelist()
-    except _READ_ERRORS:
+        if path.name.startswith("shard-"):
+            with zipfile.ZipFile(path) as zf:
+                return "model_id.npy" in zf.namelist()
+        if path.name == MANIFEST:
+            if path.stat().st_size > MAX_MANIFEST_BYTES:
+                return False
+            data = json.loads(path.read_text(encoding="utf-8"))
+            return isinstance(data, dict) and data.get("format") == FORMAT
+    except (*_READ_ERRORS, RecursionError):
         return False
+    return True
 
 
 def save_sharded(
