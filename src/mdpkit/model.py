@@ -9,7 +9,6 @@ is the distribution of the next state after action ``a`` in state ``x``;
 from __future__ import annotations
 
 import dataclasses
-import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -19,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import as_generator
+from mdpkit._validate import as_generator, discount
 from mdpkit.errors import ValidationError
 
 __all__ = [
@@ -558,7 +557,7 @@ class MDP:
         _check_rows(csr, S, A)
         csr = _compact(csr)
         reward = _canonical_r(r, S, A, copy=copy)
-        g = _canonical_gamma(gamma)
+        g = discount(gamma)
         for arr in (csr.data, csr.indices, csr.indptr):
             _readonly(arr)
         if geometry is not None and geometry.n_cells * geometry.n_stages != S:
@@ -611,7 +610,7 @@ class MDP:
 
     def with_gamma(self, gamma: float) -> MDP:
         """A copy with discount ``gamma``."""
-        return self._replace(gamma=_canonical_gamma(gamma))
+        return self._replace(gamma=discount(gamma))
 
     def with_geometry(self, geometry: Grid | None) -> MDP:
         """A copy carrying other plot geometry."""
@@ -719,18 +718,6 @@ def _canonical_r(r: Any, S: int, A: int, *, copy: bool = True) -> FloatArray:
         i, j = (int(v) for v in np.argwhere(bad)[0])
         raise ValidationError(f"r[{i}, {j}] is {arr[i, j]}, expected a finite number")
     return arr
-
-
-def _canonical_gamma(gamma: Any) -> float:
-    """``gamma`` as a float in ``[0, 1]``; booleans, strings and complex numbers are refused."""
-    if isinstance(gamma, np.ndarray) and gamma.ndim == 0:
-        gamma = gamma[()]
-    if isinstance(gamma, (bool, np.bool_)) or not isinstance(gamma, numbers.Real):
-        raise ValidationError(f"gamma must be a real number in [0, 1), got {gamma!r}")
-    g = float(gamma)
-    if not np.isfinite(g) or not 0.0 <= g <= 1.0:
-        raise ValidationError(f"gamma is {gamma!r}, expected 0 <= gamma < 1 (or 1 where supported)")
-    return g
 
 
 def _factor(observed: Any, S: int) -> IntArray:
