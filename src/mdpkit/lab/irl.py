@@ -298,6 +298,40 @@ def samples_to_separate(star: Solution, eta: float, x: int) -> tuple[float, floa
     return p1, p2, (p1 + p2) / max(p1 - p2, 1e-300) ** 2
 
 
+#: Pairs demonstrated at least this often count as "well sampled" in the shaping check.
+WELL_SAMPLED = 10
+
+
+def shaping_fit(mdp: MDP, r_ml: np.ndarray, counts: np.ndarray) -> dict[str, Any]:
+    r"""Fit the shaping term that turns the true reward into r_ML, by weighted least squares.
+
+    Finds ``c`` minimising ``Σ N(x, a) (r_ML(x, a) − s(x, a))²`` with the shaped reward
+
+    .. math:: s(x, a) = r^*(x, a) + c(x) - \gamma \sum_y P(x, a, y) c(y).
+
+    With the softmax demonstrator, ``Q_ML(x, a) ≈ Q*(x, a) + c(x)`` in expectation
+    (``c(x) = (log N(x) − log Σ_b exp(η Q*(x, b))) / η``), and the closed form then gives
+    ``r_ML ≈ s``. The weights ``N(x, a)`` are the inverse variances of the log counts;
+    unseen pairs (weight 0) keep the pseudo-count floor and are not fitted.
+    """
+    S, A, g = mdp.n_states, mdp.n_actions, mdp.gamma
+    D = (np.eye(S)[:, None, :] - g * mdp.dense_P()).reshape(S * A, S)
+    w = np.sqrt(counts.reshape(-1))
+    target = (r_ml - mdp.r).reshape(-1)
+    c, *_ = np.linalg.lstsq(D * w[:, None], target * w, rcond=None)
+    shaped = mdp.r + (D @ c).reshape(S, A)
+    res = r_ml - shaped
+    well = counts >= WELL_SAMPLED
+    return {
+        "c": c,
+        "shaped": shaped,
+        "well_sampled_pairs": int(well.sum()),
+        "max_residual_well_sampled": float(np.abs(res[well]).max()),
+        "max_raw_difference_well_sampled": float(np.abs((r_ml - mdp.r)[well]).max()),
+        "weighted_rms_residual": float(np.sqrt((counts * res**2).sum() / counts.sum())),
+    }
+
+
 def build_4_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     st = ctx.settings
     out, rows, fig_rows, goal_rows = {}, [], [], []
@@ -311,6 +345,7 @@ def build_4_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         goal = goal_state(m)
         cmp = compare_policies(m, star, rec, goal)
         counts = demo_counts(m, demos)
+        shaping = shaping_fit(m, r, counts)
         most = bool(np.all(counts[np.arange(m.n_states), rec.policy] == counts.max(axis=1)))
         off = [x - 1 for x in cmp["no_states_off_goal"]]
         eta_gaps = [float(st.eta * cmp["gaps"][x]) for x in off]
@@ -329,7 +364,17 @@ def build_4_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             "goal_scaled_q_ml_noop": float((1 - m.gamma) * q_ml[goal, NOOP]),
             "max_abs_r_difference": float(np.max(np.abs(r - m.r))),
             "r_range": [float(r.min()), float(r.max())],
+            "shaping": shaping,
+            "goal_counts": counts[goal],
         }
+        if name == "soft_obstacle":
+            puddle = cell_state(m, "~")
+            out[name].update(
+                puddle_state=puddle + 1,
+                puddle_r_ml=r[puddle],
+                puddle_counts=counts[puddle],
+                puddle_true_r=m.r[puddle],
+            )
         rows.append(
             (
                 f"`{name}`",
@@ -348,11 +393,22 @@ def build_4_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         goal_rows.append(
             (
                 f"`{name}`",
+                f"{goal + 1} (goal)",
                 *(fmt(v, 3) for v in r[goal]),
+                _true_reward_cell(m.r[goal]),
                 fmt(out[name]["goal_scaled_q_ml_noop"], 3),
-                fmt(m.r[goal, NOOP], 3),
             )
         )
+        if name == "soft_obstacle":
+            goal_rows.append(
+                (
+                    f"`{name}`",
+                    f"{puddle + 1} (puddle)",
+                    *(fmt(v, 3) for v in r[puddle]),
+                    _true_reward_cell(m.r[puddle]),
+                    "n/a",
+                )
+            )
         fig_rows.append((name, m, r))
         ctx.advance(1)
     img = ctx.save(
@@ -361,7 +417,10 @@ def build_4_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         "True and ML-recovered rewards and the induced policies",
         "ML IRL, one row per world: the true reward, the recovered reward (largest "
         "over actions; the per-action panels follow), and the optimal policy under "
-        "it.",
+        f"it. On the puddle (red, state {out['soft_obstacle']['puddle_state']}) the "
+        f"largest r_ML is {fmt(max(out['soft_obstacle']['puddle_r_ml']), 2)} although the "
+        "true reward is −1 for every action there: r_ML agrees with the true reward only "
+        "up to shaping (the shaped comparison below).",
     )
     det = ctx.world("deterministic")
     img_a = ctx.save(
@@ -430,20 +489,23 @@ def build_4_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         ),
         Text(
             "**The recovered reward against the true one (4.2 g).** The maximum over actions "
-            "in the figure hides what matters: r_ML depends on the action. At the goal:"
+            "in the figure hides what matters: r_ML depends on the action. At the goal of "
+            "every world, and at the puddle:"
         ),
         Table(
             (
                 "world",
-                *(f"r_ML(goal, {a})" for a in ACTIONS),
-                "(1 − γ)·Q_ML(goal, NoOp)",
-                "true r(goal, NoOp)",
+                "state",
+                *(f"r_ML(x, {a})" for a in ACTIONS),
+                "true r(x, a)",
+                "(1 − γ)·Q_ML(x, NoOp)",
             ),
             tuple(goal_rows),
-            align=("l",) + ("r",) * 7,
+            align=("l", "l") + ("r",) * 5 + ("l", "r"),
         ),
         img_a,
         Text(_reward_text(out)),
+        *_shaping_blocks(out, ctx),
         Text(
             f"**More demonstrations fix the remaining errors.** The policy under r_ML is the "
             f"argmax of the demonstration counts, and the counts converge to the "
@@ -502,6 +564,115 @@ def _reward_text(out: dict[str, Any]) -> str:
         + ", while each move pays γ·max Q_ML of where it leads out of its own small "
         "log count."
     )
+
+
+def _or(words: Any) -> str:
+    """``"N, W or NoOp"``; ``"no action"`` for none."""
+    w = list(words)
+    return "no action" if not w else w[0] if len(w) == 1 else ", ".join(w[:-1]) + " or " + w[-1]
+
+
+def _true_reward_cell(r: np.ndarray) -> str:
+    """The true reward of one state in words: one value for every action, or per action."""
+    if np.all(r == r[0]):
+        return f"{fmt(r[0], 3)} for every action"
+    return ", ".join(f"{a} {fmt(v, 3)}" for a, v in zip(ACTIONS, r, strict=True) if v != 0) + (
+        ", 0 otherwise"
+    )
+
+
+def _shaping_blocks(out: dict[str, Any], ctx: Context) -> list[Block]:
+    e = out["soft_obstacle"]
+    m = ctx.world("soft_obstacle")
+    x = e["puddle_state"] - 1
+    fit = e["shaping"]
+    shaped = fit["shaped"][x]
+    term = shaped - m.r[x]
+    counts = e["puddle_counts"]
+    r = e["puddle_r_ml"]
+    fits = {n: out[n]["shaping"] for n in WORLDS}
+    worst = max(f["max_residual_well_sampled"] for f in fits.values())
+    raw = min(f["max_raw_difference_well_sampled"] for f in fits.values())
+    raw_hi = max(f["max_raw_difference_well_sampled"] for f in fits.values())
+    seen = [a for a in range(m.n_actions) if counts[a] > 0]
+    unseen = [a for a in range(m.n_actions) if counts[a] == 0]
+    best = max(seen, key=lambda a: counts[a])
+    rows = tuple(
+        (
+            f"`{n}`",
+            str(f["well_sampled_pairs"]),
+            fmt(f["max_raw_difference_well_sampled"], 3),
+            fmt(f["max_residual_well_sampled"], 2),
+            fmt(f["weighted_rms_residual"], 2),
+        )
+        for n, f in fits.items()
+    )
+    puddle_rows = (
+        ("N(10, a), demonstrations", *(f"{int(v)}" for v in counts)),
+        ("r_ML(10, a)", *(fmt(v, 3) for v in r)),
+        ("true r(10, a)", *(fmt(v, 3) for v in m.r[x])),
+        ("shaping c(10) − γ E[c(y) | 10, a]", *(fmt(v, 3) for v in term)),
+        ("shaped r*(10, a) + shaping", *(fmt(v, 3) for v in shaped)),
+    )
+    flip = (
+        f"At the puddle the demonstrator leaves by {ACTIONS[best]} ({int(counts[best])} of "
+        f"{int(counts.sum())} demonstrations) and never took "
+        f"{_or(ACTIONS[a] for a in unseen)}. For {ACTIONS[best]} the "
+        f"shaping term is {fmt(term[best], 3)}, which outweighs r* = {fmt(m.r[x, best], 3)} "
+        f"and leaves the shaped value {fmt(shaped[best], 3)}, next to r_ML(10, "
+        f"{ACTIONS[best]}) = {fmt(r[best], 3)}: that is the "
+        f"{'+' if r[best] > 0 else ''}{fmt(r[best], 2)} the figure shows on the red cell. "
+        "A penalty paid by every action of one state does not change which action is best "
+        "there, so the demonstrations at state 10 cannot show it; r_ML is one of the many "
+        "rewards with the demonstrated policy, and the policy under it avoids the puddle as "
+        "the true one does (the table above)."
+    )
+    if unseen:
+        flip += (
+            f" The never-demonstrated actions ({', '.join(ACTIONS[a] for a in unseen)}) keep "
+            "the pseudo-count floor log(1)/η = 0 for Q_ML, not the log of a probability, so "
+            f"there r_ML ({', '.join(fmt(r[a], 3) for a in unseen)}) and the shaped value "
+            f"({', '.join(fmt(shaped[a], 3) for a in unseen)}) do not agree; both are far "
+            f"below r_ML(10, {ACTIONS[best]})."
+        )
+    return [
+        Text(
+            "**Why a state's sign can flip: shaping (the puddle).** At the puddle the true "
+            "reward is −1 for every action, yet r_ML is positive for one of them. The ML "
+            "reward matches r* only up to a per-state shaping term. The demonstrator takes a with probability "
+            "∝ exp(η Q*(x, a)), so the counts give Q_ML(x, a) = log N(x, a) / η ≈ Q*(x, a) + "
+            "c(x), where c(x) = (log N(x) − log Σ_b exp(η Q*(x, b))) / η holds the log of the "
+            "number of demonstrations of x (the log-count scaling) and the level of its "
+            "values; the closed form then gives r_ML(x, a) ≈ r*(x, a) + c(x) − γ Σ_y P(x, a, y) "
+            "c(y). At the goal, where NoOp stays, that is r* + (1 − γ) c(goal): the (1 − γ) "
+            "scaling of the table above. A term of this form changes no optimal action "
+            "(potential-based shaping) but can change the sign of a state's reward. The "
+            "report fits c by least squares weighted by the counts N(x, a) (the inverse "
+            "variance of a log count; unseen pairs have weight 0): on the pairs demonstrated "
+            f"at least {WELL_SAMPLED} times the shaped true reward matches r_ML to within "
+            f"{fmt(worst, 2)} in every world, where r_ML and r* themselves differ by up to "
+            f"{fmt(raw, 3)} to {fmt(raw_hi, 3)}."
+        ),
+        Table(
+            (
+                "world",
+                f"pairs with N ≥ {WELL_SAMPLED}",
+                "max |r_ML − r*| there",
+                "max |r_ML − shaped r*| there",
+                "count-weighted RMS residual",
+            ),
+            rows,
+            align=("l", "r", "r", "r", "r"),
+            caption="The shaped comparison: r_ML against r*(x, a) + c(x) − γ Σ_y P(x, a, y) "
+            "c(y), with c fitted by count-weighted least squares.",
+        ),
+        Table(
+            ("soft_obstacle, state 10 (puddle)", *ACTIONS),
+            puddle_rows,
+            align=("l",) + ("r",) * len(ACTIONS),
+        ),
+        Text(flip),
+    ]
 
 
 def _near_tie_text(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -430,10 +431,38 @@ def _obstacle_labels(open_world: MDP, hard: MDP) -> dict[str, Any]:
     }
 
 
+#: Timed solves behind the 1.3 printout (after one untimed warm-up solve).
+PRINTOUT_SOLVES = 101
+
+
+def printout_solution(task: MDP) -> tuple[Solution, list[float]]:
+    """The handout's printout of value iteration on ``task``, timed after compilation.
+
+    One untimed solve compiles the numba kernels; then :data:`PRINTOUT_SOLVES` solves are
+    timed (:attr:`Solution.seconds`, as the scaling study records them). The returned
+    solution carries the median of those times, so that its ``summary()`` shows it.
+    """
+    value_iteration(task)
+    runs = [value_iteration(task) for _ in range(PRINTOUT_SOLVES)]
+    times = [float(s.seconds) for s in runs]
+    return replace(runs[-1], seconds=float(np.median(times))), times
+
+
+def moves_to_finish(V: np.ndarray, gamma: float) -> int:
+    """Most moves any state needs to finish a deterministic task: ``max_x n(x)``.
+
+    On a task whose only reward is 1 per step at the last goal, ``V*(x) = γⁿ⁽ˣ⁾ / (1 − γ)``,
+    so ``n(x) = log((1 − γ) V*(x)) / log γ``.
+    """
+    n = np.log((1.0 - gamma) * np.asarray(V, dtype=np.float64)) / np.log(gamma)
+    return int(np.round(n.max()))
+
+
 def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     base = ctx.world("deterministic")
     task = worlds.sequential(base, [9, 15])
-    sol = value_iteration(task)
+    sol, times = printout_solution(task)
+    sup = value_iteration(task, stopping="supnorm")
     ctx.advance(1)
     img = ctx.save(
         plot.policy(task, sol.policy),
@@ -442,13 +471,21 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         "Task [10, 16]: left, the stage before state 10 is visited; right, after.",
     )
     st = ctx.settings
+    far: list[int] = []
+
+    def on_solve(info: Any) -> None:
+        far.append(moves_to_finish(info.value, base.gamma))
+        ctx.advance(1)
+
     result = scaling_study(
         base,
         max_goals=st.scaling_goals,
         repeats=st.scaling_repeats,
         rng=ctx.rng("1.3", "scaling"),
-        callback=lambda info: ctx.advance(1),
+        callback=on_solve,
     )
+    longest = worlds.sequential(base, result.rows[-1].goals[0])
+    sup_longest = value_iteration(longest, stopping="supnorm").iterations
     fig = plot.scaling_curve(result)
     fig.axes[0].xaxis.set_major_locator(MaxNLocator(integer=True))
     img2 = ctx.save(
@@ -459,6 +496,7 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         "axis) against the number of goals.",
     )
     shown = sorted({1, 2, 3, st.scaling_goals // 2, st.scaling_goals} - {0})
+    per_sweep = [sweep_seconds(row) for row in result.rows]
     table_rows = tuple(
         (
             str(row.length),
@@ -466,11 +504,32 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             str(row.nnz),
             f"{row.median_iterations:g}",
             f"{row.median_seconds * 1e3:.2f}",
+            f"{per * 1e6:.1f}",
         )
-        for row in result.rows
+        for row, per in zip(result.rows, per_sweep, strict=True)
         if row.length in shown
     )
-    S = base.n_states
+    iterations = [k for row in result.rows for k in row.iterations]
+    scaling = {
+        "method": result.method,
+        "stopping": "span",
+        "repeats": result.repeats,
+        "base_states": base.n_states,
+        "lengths": result.lengths,
+        "n_states": result.n_states,
+        "nnz": [row.nnz for row in result.rows],
+        "median_iterations": result.median_iterations,
+        "goals": [[[g + 1 for g in seq] for seq in row.goals] for row in result.rows],
+        "median_seconds": result.median_seconds,
+        "median_sweep_seconds": per_sweep,
+        "moves_to_finish": far,
+        "sweeps_are_moves_plus_one": int(
+            sum(k == n + 1 for k, n in zip(iterations, far, strict=True))
+        ),
+        "tasks": len(iterations),
+        "supnorm_iterations_longest": sup_longest,
+    }
+    scaling["factors"] = scaling_factors(scaling)
     blocks: list[Block] = [
         Text(
             '"Visit state 10, then go to 16 and stop" cannot be written as a reward on the '
@@ -480,20 +539,32 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             "0-based goals)."
         ),
         Table(MODEL_HEADER, (model_row("[10, 16]", task),), align=("l",) + ("r",) * 6),
-        Pre(sol.summary(), title="value iteration"),
+        Pre(
+            sol.summary(),
+            title="value iteration, span stopping rule (the default of `mdpkit.value_iteration`)",
+        ),
+        Text(_printout_text(sol, sup, len(times))),
         img,
         Pre(policy_text(task, sol.policy), title=f"Both stages {ARROWS}"),
         Text(_task_text(sol.V[0], ctx.optimal("deterministic").V[0])),
         Text(
             f"Scaling (assignment 1.3 f): tasks of 1 to {st.scaling_goals} random goals, "
-            f"{st.scaling_repeats} goal sequences per length, solved by value iteration. A "
-            f"task of L goals has 16·L states and 16·L·5 state-action pairs, so each sweep "
-            f"costs O(L). {_scaling_text(result)}"
+            f"{st.scaling_repeats} goal sequences per length, solved by value iteration with "
+            "the span rule of the printout, timed as there (after the kernels are compiled). "
+            "A task of L goals has 16·L states and 16·L·5 state-action pairs, so a sweep "
+            f"does O(L) arithmetic. {_scaling_text(scaling)}"
         ),
         Table(
-            ("goals", "states", "nnz(P)", "iterations (median)", "solve ms (median)"),
+            (
+                "goals",
+                "states",
+                "nnz(P)",
+                "iterations (median)",
+                "solve ms (median)",
+                "µs per sweep (median)",
+            ),
             table_rows,
-            align=("r",) * 5,
+            align=("r",) * 6,
         ),
         img2,
     ]
@@ -503,27 +574,87 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             **size_numbers(task),
             **solution_numbers(sol),
             "V_start": float(sol.V[0]),
+            "stopping": "span",
+            "supnorm_iterations": sup.iterations,
+            "printout_solves": len(times),
+            "printout_sweep_seconds": sol.seconds_per_iteration,
         },
-        "scaling": {
-            "method": result.method,
-            "repeats": result.repeats,
-            "base_states": S,
-            "lengths": result.lengths,
-            "n_states": result.n_states,
-            "nnz": [row.nnz for row in result.rows],
-            "median_iterations": result.median_iterations,
-            "goals": [[[g + 1 for g in seq] for seq in row.goals] for row in result.rows],
-            "median_seconds": result.median_seconds,
-        },
+        "scaling": scaling,
     }
     return blocks, numbers
+
+
+def sweep_seconds(row: Any) -> float:
+    """Median over the repeats of one task length of the solve time per sweep."""
+    return float(np.median(np.asarray(row.seconds) / np.maximum(row.iterations, 1)))
+
+
+def _printout_text(sol: Solution, sup: Solution, solves: int) -> str:
+    return (
+        f"The printout is `Solution.summary()`; its time is the median of {solves} solves run "
+        "after one untimed warm-up solve, so it leaves out the compilation of the numba "
+        "kernels, and it is measured like the scaling table below. Its stopping rule is "
+        "the span rule, the default of `mdpkit.value_iteration`: stop when the "
+        "MacQueen–Porteus bounds on V* − V are narrower than 2·1e-8, which takes "
+        f"{sol.iterations} sweeps here. The sup-norm rule of 2.2 (stop when "
+        "(γ / (1 − γ)) · max |V(k) − V(k−1)| < 1e-8) takes "
+        f"{sup.iterations} sweeps on the same task. The handout's printout shows 325 "
+        f"iterations from its own loop, whose rule it does not give; γ³²⁵ = "
+        f"{0.95**325:.1e}, so its loop stopped once the change per sweep was about that "
+        "small."
+    )
+
+
+def scaling_factors(s: dict[str, Any]) -> dict[str, float]:
+    """Growth from the shortest to the longest task: nnz, sweeps, time per sweep, total."""
+    return {
+        "length": float(s["lengths"][-1] / s["lengths"][0]),
+        "nnz": float(s["nnz"][-1] / s["nnz"][0]),
+        "sweeps": float(s["median_iterations"][-1] / s["median_iterations"][0]),
+        "sweep_seconds": float(s["median_sweep_seconds"][-1] / s["median_sweep_seconds"][0]),
+        "total_seconds": float(s["median_seconds"][-1] / s["median_seconds"][0]),
+    }
+
+
+def _scaling_text(s: dict[str, Any]) -> str:
+    f = s["factors"]
+    its, t, per = s["median_iterations"], s["median_seconds"], s["median_sweep_seconds"]
+    K = int(s["lengths"][-1])
+    text = (
+        f"From 1 to {K} goals the states and nnz(P) grow ×{f['nnz']:.3g} ({s['nnz'][0]} → "
+        f"{s['nnz'][-1]} stored transitions); the median number of sweeps grows "
+        f"×{f['sweeps']:.3g} ({its[0]:g} → {its[-1]:g}), the time per sweep "
+        f"×{f['sweep_seconds']:.3g} ({per[0] * 1e6:.1f} → {per[-1] * 1e6:.1f} µs) and the "
+        f"total solve time ×{f['total_seconds']:.3g} ({t[0] * 1e3:.2f} → {t[-1] * 1e3:.2f} ms). "
+    )
+    if f["sweeps"] >= f["sweep_seconds"]:
+        text += "Most of the growth comes from the number of sweeps. "
+    else:
+        text += "Most of the growth comes from the time per sweep. "
+    if f["sweep_seconds"] < 0.5 * f["nnz"]:
+        text += (
+            "The time per sweep grows far less than nnz(P): at these sizes most of a "
+            "sweep's time does not scale with the number of transitions. "
+        )
+    matched, tasks = s["sweeps_are_moves_plus_one"], s["tasks"]
+    text += (
+        "Why the sweeps grow: on these deterministic tasks V*(x) = γⁿ⁽ˣ⁾ / (1 − γ), where "
+        "n(x) is the number of moves state x needs to finish the task. The change "
+        "V(k) − V(k−1) is γᵏ⁻¹ in every state already within k − 1 moves of the end, so the "
+        "span rule stops once the reward has reached the farthest state: "
+        f"the sweeps equal max n(x) + 1 in {matched} of the {tasks} tasks solved. "
+        "A longer goal sequence makes the farthest state's path longer. "
+        f"The sup-norm rule does not see this: it takes {s['supnorm_iterations_longest']} "
+        f"sweeps on the first task of {K} goals too, a count set by γ and the tolerance."
+    )
+    return text
 
 
 def _task_text(v_task: float, v_direct: float) -> str:
     text = (
         "Before state 10 is visited (left) every arrow leads to 10, and at 10 itself the "
         "robot stays (staying there counts as the visit); afterwards (right) every arrow "
-        f"leads to 16, where the robot stops. V*(1, stage 1) = {fmt(v_task)}"
+        f"leads to 16, where the robot stops. V*(1, stage 0) = {fmt(v_task)}"
     )
     if abs(v_task - v_direct) <= 1e-6:
         return text + (
@@ -531,23 +662,6 @@ def _task_text(v_task: float, v_direct: float) -> str:
             "path from state 1, so the detour costs nothing from there."
         )
     return text + f", against {fmt(v_direct)} for going straight to 16: the detour costs."
-
-
-def _scaling_text(result: Any) -> str:
-    t = result.median_seconds
-    its = set(result.median_iterations.tolist())
-    same = (
-        f"Every task needs the same {int(its.pop())} sweeps (the stopping rule depends on "
-        "γ, not on the size), so "
-        if len(its) == 1
-        else ""
-    )
-    return (
-        f"{same}the time follows the cost of a sweep: the median solve time goes from "
-        f"{t[0] * 1e3:.2f} ms for one goal to {t[-1] * 1e3:.2f} ms for "
-        f"{int(result.lengths[-1])} goals ({int(result.n_states[-1])} states); for the "
-        "smallest tasks the fixed cost of each sweep dominates."
-    )
 
 
 def _stats_numbers(stats: Any) -> dict[str, Any]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -311,7 +312,7 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             )
         )
         if name == "stochastic":
-            summary = sol.summary()
+            summary = replace(sol, seconds=seconds).summary()
         ctx.advance(1)
     spread = curve_spread(curves)
     gamma = ctx.world("deterministic").gamma
@@ -346,7 +347,10 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             "stopped when (γ / (1 − γ)) · max |V(k) − V(k−1)| < 1e-8, which bounds the error of "
             "the returned values by 1e-8."
         ),
-        Pre(summary, title="stochastic"),
+        Pre(
+            summary,
+            title="stochastic, sup-norm stopping rule (time: the median of the table below)",
+        ),
         Table(
             (
                 "world",
@@ -363,7 +367,7 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             + load_text(ctx.cache["planner_load"]),
             align=("l",) + ("r",) * 6,
         ),
-        Text(_cost_text(out, "per sweep")),
+        Text(_cost_text(out, "per sweep", {n: ctx.world(n).nnz for n in WORLDS})),
         img,
         Text(
             _sweeps_text(out) + f" The four curves of the figure coincide: at every sweep the "
@@ -391,20 +395,33 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     }
 
 
-def _cost_text(out: dict[str, Any], unit: str) -> str:
+#: What one step of each planner is, for the cost sentences of 2.2 and 2.3.
+STEP_CALLS = {
+    "per sweep": "one call into the numba sweep kernel and the stopping test around it",
+    "per PI step": "a scipy sparse LU solve and the numpy calls around it",
+}
+
+
+def _cost_text(out: dict[str, Any], unit: str, nnz: dict[str, int]) -> str:
     per = {n: out[n]["iteration_seconds"] for n in WORLDS}
     lo, hi = min(per.values()), max(per.values())
+    work = max(nnz.values()) / min(nnz.values())
     head = (
         f"Cost {unit}: between {lo * 1e6:.1f} and {hi * 1e6:.1f} µs over the four worlds "
-        f"(ratio {hi / lo:.2f}). The worlds have 15 or 16 states and 80 to 272 stored "
-        "transitions; at this size the fixed cost of each numpy/scipy call, not the "
-        "O(nnz(P)) arithmetic, sets the time"
+        f"(ratio {hi / lo:.2f}). The worlds have 15 or 16 states and {min(nnz.values())} to "
+        f"{max(nnz.values())} stored transitions (ratio {work:.2f}); a step is "
+        f"{STEP_CALLS[unit]}"
     )
     if hi < 2 * lo:
-        return head + ", so the four figures are close."
+        return head + (
+            ", and the times differ far less than nnz(P) does: at this size the fixed cost "
+            "of that call, not the O(nnz(P)) arithmetic, sets the time."
+            if hi / lo < work / 2
+            else "."
+        )
     return head + (
-        ", so the four figures should be close; they differ by more than 2× here "
-        "(see the load average in the caption; rerun on a quiet machine)."
+        ". The four figures differ by more than 2× here (see the load average in the "
+        "caption; rerun on a quiet machine)."
     )
 
 
@@ -541,7 +558,7 @@ def build_2_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             + load_text(ctx.cache["planner_load"]),
             align=("l", "r", "r", "r", "r", "r", "r", "l", "r", "l"),
         ),
-        Text(_cost_text(pi_out, "per PI step")),
+        Text(_cost_text(pi_out, "per PI step", {n: ctx.world(n).nnz for n in WORLDS})),
         img,
         Text(_pi_text(out)),
         img2,
