@@ -639,9 +639,10 @@ def _shaping_blocks(out: dict[str, Any], ctx: Context) -> list[Block]:
         Text(
             "**Why a state's sign can flip: shaping (the puddle).** At the puddle the true "
             "reward is −1 for every action, yet r_ML is positive for one of them. The ML "
-            "reward matches r* only up to a per-state shaping term. The demonstrator takes a with probability "
-            "∝ exp(η Q*(x, a)), so the counts give Q_ML(x, a) = log N(x, a) / η ≈ Q*(x, a) + "
-            "c(x), where c(x) = (log N(x) − log Σ_b exp(η Q*(x, b))) / η holds the log of the "
+            "reward matches r* only up to a per-state shaping term. The demonstrator takes a "
+            "with probability ∝ exp(η Q*(x, a)), so the counts give "
+            "Q_ML(x, a) = log N(x, a) / η ≈ Q*(x, a) + c(x), where "
+            "c(x) = (log N(x) − log Σ_b exp(η Q*(x, b))) / η holds the log of the "
             "number of demonstrations of x (the log-count scaling) and the level of its "
             "values; the closed form then gives r_ML(x, a) ≈ r*(x, a) + c(x) − γ Σ_y P(x, a, y) "
             "c(y). At the goal, where NoOp stays, that is r* + (1 − γ) c(goal): the (1 − γ) "
