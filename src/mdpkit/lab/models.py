@@ -757,6 +757,7 @@ def _variant(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         )
 
     puddle, goal = cell_state(mdp, "~"), cell_state(mdp, "G")
+    divergence, div_numbers = _divergence(mdp, rules, traces, goal, puddle)
     stuck = bool(trace.states[-1] == puddle and trace.actions[-1] == NOOP)
     mls_rate = evals["mls"].rule.success_rate or 0.0
     qmdp_rate = evals["qmdp"].rule.success_rate or 0.0
@@ -772,8 +773,8 @@ def _variant(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             "row, so it drives east as if it were there, straight into the puddle "
             f"(state {puddle + 1}); the sensor then reports the goal's column, MLS takes "
             f"itself to be at the goal (state {goal + 1}) and takes NoOp in the puddle "
-            "for ever. QMDP weighs both rows" + _divergence(mdp, traces) + ", and from "
-            "the same start it reaches the goal (the second trace, which ends in state "
+            "for ever. QMDP weighs both rows instead. " + divergence + " From "
+            "the same start QMDP reaches the goal (the second trace, which ends in state "
             f"{mdp.state_labels[int(traces['qmdp'].states[-1])]}). MLS works on the "
             "lab's POMDP only because there every likely state wants about the same "
             "action."
@@ -806,23 +807,84 @@ def _variant(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         "trace_states": trace.states + 1,
         "trace_actions": trace.actions,
         "qmdp_trace_states": traces["qmdp"].states + 1,
+        "qmdp_trace_actions": traces["qmdp"].actions,
+        "qmdp_against_mls": div_numbers,
         "mls_stuck_in_puddle": stuck,
     }
     return blocks, numbers
 
 
-def _divergence(mdp: MDP, traces: dict[str, Any]) -> str:
-    """Where the QMDP trace first acts differently from the MLS trace, in words."""
-    a, b = traces["mls"], traces["qmdp"]
-    differ = np.flatnonzero(a.actions != b.actions)
-    if differ.size == 0:
-        return " (yet acts as MLS along this start)"
-    t = int(differ[0])
-    return (
-        f": at t = {t}, in state {mdp.state_labels[int(b.states[t])]}, it takes "
-        f"{mdp.action_labels[int(b.actions[t])]} where MLS takes "
-        f"{mdp.action_labels[int(a.actions[t])]}, a move that is safe in either row"
+def _qmdp_steps(trace: Any, rules: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per step of ``trace``: QMDP's ``Q(b, a) = b · Q*(·, a)``, its tied best set, both actions.
+
+    The tie set is the shared tie rule (:func:`optimal_actions`); MLS's action is taken at
+    the same belief.
+    """
+    mls, qmdp = rules["mls"][1], rules["qmdp"][1]
+    out = []
+    for t in range(len(trace.actions)):
+        b = trace.beliefs[t]
+        q = b @ qmdp.alphas.T
+        out.append(
+            {
+                "t": t,
+                "belief": b,
+                "q": q,
+                "best": optimal_actions(q[None, :])[0],
+                "qmdp": int(qmdp(b)),
+                "mls": int(mls(b)),
+                "state": int(trace.states[t]),
+            }
+        )
+    return out
+
+
+def _divergence(
+    mdp: MDP, rules: dict[str, Any], traces: dict[str, Any], goal: int, puddle: int
+) -> tuple[str, dict[str, Any]]:
+    """Where QMDP and MLS part, in words: ties named as ties, preferences only where strict.
+
+    The first step of the QMDP trace whose action differs from MLS's at the same belief is
+    quoted as a tie when MLS's action is among QMDP's tied best; the illustrating
+    preference is the first step of the MLS trace where it is not.
+    """
+    names, P = mdp.action_labels, mdp.dense_P()
+    label = mdp.state_labels
+    numbers: dict[str, Any] = {"tie_step": None, "strict_step": None}
+    parts = []
+    differ = [s for s in _qmdp_steps(traces["qmdp"], rules) if s["qmdp"] != s["mls"]]
+    if differ and differ[0]["best"][differ[0]["mls"]]:
+        d = differ[0]
+        tied = [names[a] for a in np.flatnonzero(d["best"])]
+        numbers["tie_step"] = {k: d[k] for k in ("t", "belief", "q", "qmdp", "mls")}
+        parts.append(
+            f"At t = {d['t']} of its episode, in state {label[d['state']]}, QMDP takes "
+            f"{names[d['qmdp']]} where MLS takes {names[d['mls']]}, but that is a tie, not a "
+            f"preference: {' = '.join(f'Q({a})' for a in tied)} = {fmt(d['q'][d['qmdp']], 6)} "
+            f"under the shared tie rule, and the lowest action index picks {names[d['qmdp']]}."
+        )
+    strict = [s for s in _qmdp_steps(traces["mls"], rules) if not s["best"][s["mls"]]]
+    if not strict:
+        parts.append("Along the MLS episode QMDP never strictly prefers another action.")
+        return " ".join(parts), numbers
+    d = strict[0]
+    a, m = d["qmdp"], d["mls"]
+    support = np.flatnonzero(d["belief"] > 0)
+    reaches = bool(np.all(P[support, a, goal] == 1.0))
+    numbers["strict_step"] = {
+        **{k: d[k] for k in ("t", "belief", "q", "qmdp", "mls")},
+        "belief_support": support + 1,
+        "reaches_goal_from_every_possible_cell": reaches,
+    }
+    where = " and ".join(f"{label[x]} ({fmt(d['belief'][x], 3)})" for x in support)
+    parts.append(
+        "The first step where QMDP strictly prefers another action than MLS is "
+        f"t = {d['t']} of the MLS episode: the belief is on states {where}, MLS takes "
+        f"{names[m]} and QMDP would take {names[a]}, with "
+        f"Q({names[a]}) = {fmt(d['q'][a], 6)} against Q({names[m]}) = {fmt(d['q'][m], 6)}"
+        + (f": {names[a]} reaches the goal from every cell the belief allows." if reaches else ".")
     )
+    return " ".join(parts), numbers
 
 
 def build_1_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
