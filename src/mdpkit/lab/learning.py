@@ -408,6 +408,30 @@ def _mean_se(a: np.ndarray) -> tuple[float, float]:
     return float(a.mean()), float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else 0.0
 
 
+def return_variance(mdp: MDP, policy: np.ndarray, V: np.ndarray, steps: int) -> np.ndarray:
+    r"""Variance of the ``h``-step return bootstrapped on ``V = V^π``, per state, ``h = 0..steps``.
+
+    With :math:`G_h(x) = r(x, a) + γ G_{h-1}(y)`, :math:`G_0 = V`, every :math:`G_h(x)` has
+    mean :math:`V^π(x)`, so by the law of total variance
+
+    .. math:: \operatorname{Var} G_h = v_1 + γ^2 P_π \operatorname{Var} G_{h-1},
+              \qquad v_1(x) = \mathbb E[(r + γ V(y))^2] - V(x)^2,
+
+    exactly, from the model. ``policy`` is ``(S,)`` actions or ``(S, A)`` probabilities.
+    Returns ``(steps + 1, S)``.
+    """
+    S, A, g = mdp.n_states, mdp.n_actions, mdp.gamma
+    pi = np.eye(A)[policy] if np.ndim(policy) == 1 else np.asarray(policy, dtype=np.float64)
+    P = mdp.dense_P()
+    target = mdp.r[:, :, None] + g * V[None, None, :]
+    v1 = np.einsum("xa,xay,xay->x", pi, P, target**2) - V**2
+    P_pi = np.einsum("xa,xay->xy", pi, P)
+    out = np.zeros((steps + 1, S))
+    for h in range(1, steps + 1):
+        out[h] = v1 + g**2 * (P_pi @ out[h - 1])
+    return np.maximum(out, 0.0)
+
+
 def build_3_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     n = ctx.settings.lambda_steps
     lambdas = ctx.settings.lambdas
@@ -502,6 +526,18 @@ def build_3_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     )
     head = ("world", *(f"λ = {lam:g}" for lam in lambdas))
     verdict = {name: _lambda_verdict(errs["optimal"][name], lambdas) for name in WORLDS}
+    verdict_r = {name: _lambda_verdict(errs["random"][name], lambdas) for name in WORLDS}
+    variance: dict[str, dict[str, list[float]]] = {}
+    for name in WORLDS:
+        m, star = ctx.world(name), ctx.optimal(name)
+        unif = uniform_policy(m)
+        variance[name] = {
+            key: [
+                float(v.mean())
+                for v in return_variance(m, pol, evaluate_policy(m, pol), EPISODE)[[1, EPISODE]]
+            ]
+            for key, pol in (("random", unif), ("optimal", star.policy))
+        }
     blocks: list[Block] = [
         Text(
             f"TD(λ) with accumulating eligibility traces (eq. 10), {n:,} samples per run, "
@@ -531,10 +567,26 @@ def build_3_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             "of Q = r + γPV is optimal.",
             align=("l",) + ("r",) * len(lambdas),
         ),
-        Text(
-            "**Which λ.** "
-            + " ".join(verdict[name]["text"].format(world=f"`{name}`") for name in WORLDS)
+        Text(_which_lambda_text(verdict, verdict_r)),
+        Table(
+            ("world", "policy", "Var of r + γV(y)", f"Var of the {EPISODE}-step return", "ratio"),
+            tuple(
+                (
+                    f"`{name}`",
+                    key,
+                    fmt(v[0], 3),
+                    fmt(v[1], 3),
+                    fmt(v[1] / v[0], 3) if v[0] > 1e-12 else "n/a",
+                )
+                for name in WORLDS
+                for key, v in variance[name].items()
+            ),
+            align=("l", "l", "r", "r", "r"),
+            caption="Variance of the one-step TD target and of the return over a whole "
+            f"{EPISODE}-step piece (bootstrapped on V^π at the cut), exactly from the model, "
+            "averaged over the states.",
         ),
+        Text(_variance_text(variance, verdict, verdict_r)),
         Text(_greedy_text(out, ctx)),
     ]
     return blocks, {
@@ -543,8 +595,53 @@ def build_3_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         "seeds": seeds,
         "best_lambda": {n_: v["best"] for n_, v in verdict.items()},
         "verdict": {n_: {k: v for k, v in d.items() if k != "text"} for n_, d in verdict.items()},
+        "best_lambda_random": {n_: v["best"] for n_, v in verdict_r.items()},
+        "verdict_random": {
+            n_: {k: v for k, v in d.items() if k != "text"} for n_, d in verdict_r.items()
+        },
+        "return_variance": variance,
         "worlds": out,
     }
+
+
+def _which_lambda_text(verdict: dict[str, Any], verdict_r: dict[str, Any]) -> str:
+    zero = {
+        key: [n for n in WORLDS if v[n]["best"] == 0.0]
+        for key, v in (("random", verdict_r), ("optimal", verdict))
+    }
+    head = (
+        "**Which λ, per policy.** The answer depends on the policy evaluated: λ = 0 has the "
+        f"smallest mean error on {len(zero['random'])} of the {len(WORLDS)} worlds for the "
+        f"random policy and on {len(zero['optimal'])} for the optimal policy."
+    )
+    opt = " ".join(verdict[n]["text"].format(world=f"`{n}`") for n in WORLDS)
+    rand = " ".join(verdict_r[n]["text"].format(world=f"`{n}`") for n in WORLDS)
+    return f"{head} For the optimal policy: {opt} For the random policy: {rand}"
+
+
+def _variance_text(
+    variance: dict[str, Any], verdict: dict[str, Any], verdict_r: dict[str, Any]
+) -> str:
+    noisy = [(n, k, v[1] / v[0]) for n in WORLDS for k, v in variance[n].items() if v[0] > 1e-12]
+    quiet = [(n, k) for n in WORLDS for k, v in variance[n].items() if v[1] <= 1e-12]
+    lo, hi = min(r for *_, r in noisy), max(r for *_, r in noisy)
+    text = (
+        "Why larger λ tends to cost more where the returns are noisy: TD(λ) moves V toward "
+        "a mix of "
+        "n-step returns with weights ∝ λⁿ⁻¹, and a longer return adds up more random "
+        "transitions (and, under the random policy, random actions), so it has more "
+        f"variance. Wherever the returns vary, the {EPISODE}-step return's variance is "
+        f"{fmt(lo, 3)} to {fmt(hi, 3)} times that of the one-step target (the table)."
+    )
+    if quiet:
+        names = ", ".join(f"`{n}` under the {k} policy" for n, k in quiet)
+        wins = [f"λ = {(verdict if k == 'optimal' else verdict_r)[n]['best']:g}" for n, k in quiet]
+        text += (
+            f" On {names} every return is certain (variance 0): there is no noise to "
+            "average, a longer return only removes the bias of bootstrapping on a V that is "
+            f"still wrong, and the best mean error is at {', '.join(wins)}."
+        )
+    return text
 
 
 def _cell(a: np.ndarray) -> str:
