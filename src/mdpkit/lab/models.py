@@ -245,6 +245,12 @@ def smallest_gap(sol: Solution) -> float:
     return float(gap.min()) if gap.size else 0.0
 
 
+def _on_diagonal(mdp: MDP, states: np.ndarray) -> bool:
+    """Whether every one of ``states`` is a grid cell ``(i, i)``."""
+    geo = mdp.geometry
+    return geo is not None and all(int(geo.cells[x][0]) == int(geo.cells[x][1]) for x in states)
+
+
 def _noise_text(noise_out: dict[str, Any]) -> str:
     entries = sorted(noise_out.values(), key=lambda e: -e["success"])
     v1 = [e["V"][0] for e in entries]
@@ -260,15 +266,33 @@ def _noise_text(noise_out: dict[str, Any]) -> str:
         else f"V*(1) over these settings, from the least noisy: {steps}; it does not fall "
         "steadily with the noise. "
     )
-    if not changed:
+    if changed:
         return lead + (
-            "The arrows do not change: on this open grid the best direction "
-            "toward the goal is the same whatever the noise, and only the margins "
-            "between the actions (and which states are tied) depend on it."
+            f"The action changes in some states for {', '.join(changed)}; there the "
+            "noise changes which move is best."
         )
-    return lead + (
-        f"The action changes in some states for {', '.join(changed)}; there the "
-        "noise changes which move is best."
+    text = lead + "The arrows do not change in any state. "
+    tied = {tuple(e["tied_states"]) for e in entries}
+    if len(tied) == 1:
+        states = ", ".join(str(x) for x in next(iter(tied)))
+        acts = {" and ".join(a) for e in entries for a in e["tied_actions"].values()}
+        text += (
+            f"Neither do the tied states: {states or 'none'} in every setting"
+            + (f", each with {acts.pop()} tied" if len(acts) == 1 else "")
+            + (
+                ". They are the cells on the diagonal from state 1 to the goal, and "
+                "reflecting the open grid across that diagonal swaps S with E and keeps the "
+                "goal in place, whatever the noise. "
+                if all(e["tied_on_diagonal"] for e in entries) and states
+                else ". "
+            )
+        )
+    else:
+        text += "The tied states differ between the settings (the table). "
+    gaps = ", ".join(f"{fmt(e['smallest_gap'], 3)} at success {e['success']:g}" for e in entries)
+    return text + (
+        "What the noise does change is the values and the margins between the actions: "
+        f"the smallest gap between the best and the second-best action is {gaps}."
     )
 
 
@@ -327,6 +351,16 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             **solution_numbers(sol),
             "changed_states": changed + 1,
             "tied_states": tied + 1,
+            "tied_actions": {
+                m.state_labels[int(x)]: [
+                    m.action_labels[int(a)] for a in np.flatnonzero(optimal_actions(sol.Q)[x])
+                ]
+                for x in tied
+            },
+            "tied_on_diagonal": bool(
+                m.geometry is not None
+                and all(i == j for i, j in (m.geometry.cells[x] for x in tied))
+            ),
             "smallest_gap": smallest_gap(sol),
             "max_row_sum_error": row_sum_error(m),
         }
