@@ -13,7 +13,7 @@ from mdpkit.irl.demonstrations import boltzmann_policy
 from mdpkit.irl.ml import ml_q
 from mdpkit.lab._core import Block, Context, SectionSpec, Table, Text, cell_state, fmt, labels
 from mdpkit.model import MDP
-from mdpkit.planning import Solution, policy_iteration
+from mdpkit.planning import Solution, evaluate_policy, policy_iteration, q_from_v
 from mdpkit.planning.kernels import TIE_TOL, optimal_actions, policy_optimal
 
 __all__ = ["SPECS", "compare_policies", "goal_state"]
@@ -193,6 +193,106 @@ def _margin_blocks(out: dict[str, Any], ctx: Context) -> list[Block]:
     ]
 
 
+def lp_margins(mdp: MDP, policy: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The margins of problem (13) for a state reward ``r``: ``(P_π − P_a) V_r``, ``(S, A)``.
+
+    ``V_r = (I − γ P_π)⁻¹ r`` is the value of ``policy`` under ``r``, so the margin of ``a`` at
+    ``x`` is ``(Q_r(x, π(x)) − Q_r(x, a)) / γ``.
+    """
+    m = mdp.with_reward(r)
+    Q = q_from_v(m, evaluate_policy(m, policy))
+    return np.asarray((Q[np.arange(mdp.n_states), policy][:, None] - Q) / mdp.gamma)
+
+
+def _likely_path(mdp: MDP, policy: np.ndarray, x: int) -> list[int]:
+    """States met from ``x`` following ``policy`` and each step's most likely next state."""
+    P = mdp.dense_P()
+    path = [x]
+    for _ in range(mdp.n_states):
+        y = int(np.argmax(P[path[-1], policy[path[-1]]]))
+        if y in path:
+            break
+        path.append(y)
+    return path
+
+
+def _toward(mdp: MDP, x: int, a: int, puddle: int) -> str:
+    """``"state 10, the puddle"`` or ``"state 9, beside the puddle"``: where ``a`` mostly leads."""
+    y = int(np.argmax(mdp.dense_P()[x, a]))
+    geo = mdp.geometry
+    if y == puddle:
+        return f"state {y + 1}, the puddle"
+    if geo is not None:
+        (i, j), (k, m) = geo.cells[y], geo.cells[puddle]
+        if abs(int(i) - int(k)) + abs(int(j) - int(m)) == 1:
+            return f"state {y + 1}, beside the puddle"
+    return f"state {y + 1}"
+
+
+def _extra_reward_blocks(out: dict[str, Any], ctx: Context) -> list[Block]:
+    """Why LP IRL puts reward on states other than the goal: forced by the constraints."""
+    blocks: list[Block] = []
+    for name in WORLDS:
+        e = out[name]
+        m, star = ctx.world(name), ctx.optimal(name)
+        goal = e["goal_state"] - 1
+        r = np.asarray(e["r"])
+        extra = [int(x) for x in np.flatnonzero(r > 1e-9) if x != goal]
+        if not extra:
+            continue
+        coef = {
+            x: float(lp_margins(m, star.policy, np.eye(m.n_states)[x]).sum() - e["l1"])
+            for x in extra
+        }
+        r0 = r.copy()
+        r0[extra] = 0.0
+        marg = lp_margins(m, star.policy, r0)
+        broken = [(int(x), int(a)) for x, a in zip(*np.nonzero(marg < -TIE_TOL), strict=True)]
+        e["extra_reward_states"] = [x + 1 for x in extra]
+        e["extra_reward_objective_coefficients"] = [coef[x] for x in extra]
+        e["margins_broken_without_extra"] = [[x + 1, a, float(marg[x, a])] for x, a in broken]
+        states = labels(m, extra)
+        text = (
+            f"**Why `{name}`'s recovered reward is non-zero at states {states}.** Not for the "
+            "objective: each unit of r there changes F(r) − λ‖r‖₁ by "
+            + ", ".join(f"{fmt(coef[x], 3)} (state {x + 1})" for x in extra)
+            + ", so the LP would rather leave them at 0. The constraints force them: with "
+            f"r({'), r('.join(str(x + 1) for x in extra)}) set to 0 the margins "
+            + " and ".join(
+                f"of {ACTIONS[a]} at state {x + 1} ({fmt(marg[x, a], 3)})" for x, a in broken
+            )
+            + " turn negative, i.e. those moves would beat the policy's own."
+        )
+        margins = np.asarray(e["margins"])
+        tight = all(abs(margins[x, a]) <= TIE_TOL for x, a in broken)
+        if "puddle_state" in e:
+            puddle = e["puddle_state"] - 1
+            text += (
+                " Those moves lead "
+                + "; ".join(f"from {x + 1} to {_toward(m, x, a, puddle)}" for x, a in broken)
+                + ": the true reward keeps the robot off them by the puddle's −1, which the LP "
+                "cannot express since r ≥ 0."
+            )
+            paths = {x: _likely_path(m, star.policy, x) for x, _ in broken}
+            on = {y: [x for x, path in paths.items() if y in path] for y in extra}
+            if all(on.values()):
+                text += " So it pays instead for cells on the policy's own way around it: " + (
+                    ", ".join(
+                        f"state {y + 1} lies on the policy's most likely path from state "
+                        f"{' and '.join(str(x + 1) for x in xs)}"
+                        for y, xs in on.items()
+                    )
+                    + "."
+                )
+        if tight:
+            text += (
+                " Under the recovered reward those margins are exactly 0 (the ties below): "
+                "the LP raises the extra rewards just enough to keep the policy optimal."
+            )
+        blocks.append(Text(text))
+    return blocks
+
+
 def build_4_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     out, rows, goal_rows, fig_rows = {}, [], [], []
     for name in WORLDS:
@@ -238,6 +338,7 @@ def build_4_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         "the optimal policy under it (light: tied actions; orange frame: not optimal "
         "for the true reward).",
     )
+    extra = _extra_reward_blocks(out, ctx)
     det = out["deterministic"]
     blocks: list[Block] = [
         Text(
@@ -260,6 +361,7 @@ def build_4_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             align=("l", "l", "r", "r", "l", "l"),
         ),
         img,
+        *extra,
         Table(
             ("world", "action at goal", "tied at goal", "recovered Q at goal (N, S, E, W, NoOp)"),
             tuple(goal_rows),
