@@ -142,7 +142,7 @@ def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     rows = []
     for ax, (key, (title, mdp)) in zip(axes, choices.items(), strict=True):
         s = policy_iteration(mdp)
-        plot.policy(mdp, s.policy, ax=ax, title=title)
+        plot.policy(mdp, s.policy, ax=ax, title=title, Q=s.Q)
         changed = np.flatnonzero(s.policy != sol.policy)
         alt[key] = {**solution_numbers(s), "changed_states": changed + 1}
         rows.append((title, labels(m, changed), fmt(s.V[0])))
@@ -151,14 +151,17 @@ def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         fig,
         "fig-1-1-rewards.png",
         "Optimal policies for two other rewards",
-        "Two other reward functions and their optimal policies (assignment 1.1 f).",
+        "Two other reward functions and their optimal policies (assignment 1.1 f); "
+        "dashed frames and light arrows mark tied best actions, as in the figure above.",
     )
     img = ctx.save(
-        plot.policy(m, sol.policy, title="deterministic: optimal policy"),
+        plot.policy(m, sol.policy, title="deterministic: optimal policy", Q=sol.Q),
         "fig-1-1-policy.png",
         "Optimal policy of the deterministic grid world",
         "The optimal policy of the deterministic world: NoOp (ring) at the goal, "
-        "moves S and E everywhere else.",
+        "moves S and E everywhere else. Dashed frame: a state where more than one action "
+        "is optimal (the tie rule `optimal_actions`); the policy's action (lowest index) is "
+        "drawn dark, the other tied actions light.",
     )
     ctx.advance(1)
     goal_noop = bool(sol.policy[S - 1] == NOOP)
@@ -184,6 +187,7 @@ def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         rows_table,
         img,
         Pre(policy_text(m, sol.policy), title=f"Optimal policy {ARROWS}"),
+        Text(_ties_text(m, sol)),
         Text(
             (
                 "As expected, the robot heads for state 16 by a shortest path, takes NoOp there "
@@ -205,10 +209,29 @@ def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         **size_numbers(m),
         **solution_numbers(sol),
         "goal_noop": goal_noop,
+        "tied_states": tied_states(sol) + 1,
         "other_rewards": alt,
         "p_rows": p_rows,
     }
     return blocks, numbers
+
+
+def _ties_text(m: MDP, sol: Solution) -> str:
+    """Which states of 1.1 have tied best actions, which actions tie, and what the figure shows."""
+    tied = tied_states(sol)
+    if tied.size == 0:
+        return "No state has tied best actions."
+    best = optimal_actions(sol.Q)
+    sets = sorted(
+        {" and ".join(m.action_labels[int(a)] for a in np.flatnonzero(best[x])) for x in tied}
+    )
+    which = f"{sets[0]} are tied" if len(sets) == 1 else "more than one action is optimal"
+    return (
+        f"In {tied.size} states ({labels(m, tied)}) {which}: their Q* values are equal, "
+        f"{fmt(sol.Q[tied[0], best[tied[0]]][0], 6)} at state {tied[0] + 1}, since either "
+        "move starts a shortest path to the goal. The policy takes the lowest action index "
+        "there; the figure frames those states (dashed) and draws the other tied action light."
+    )
 
 
 def _alternatives_text(m: MDP, alt: dict[str, Any]) -> str:
@@ -311,7 +334,7 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     for ax, name in zip(axes, names, strict=True):
         m = ctx.world(name)
         sol = ctx.optimal(name)
-        plot.policy(m, sol.policy, ax=ax, title=name)
+        plot.policy(m, sol.policy, ax=ax, title=name, Q=sol.Q)
         rows.append(model_row(name, m))
         out[name] = {**size_numbers(m), **solution_numbers(sol)}
         texts.append(Pre(policy_text(m, sol.policy), title=f"{name} {ARROWS}"))
@@ -321,7 +344,8 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         "fig-1-2-worlds.png",
         "Optimal policies of the three noisy worlds",
         "Optimal policies of the noisy worlds: no obstacle, a solid obstacle (black) "
-        "and a puddle (red).",
+        "and a puddle (red). Dashed frame: tied best actions, the other tied ones drawn "
+        "light (the tie rule `optimal_actions`).",
     )
     soft = ctx.world("soft_obstacle")
     puddle = cell_state(soft, "~")
@@ -341,6 +365,7 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             sol.policy,
             ax=ax,
             title=f"success {noise[0]:g}, fail {noise[1]:g}, slip {noise[2]:g}",
+            Q=sol.Q,
         )
         changed = np.flatnonzero(sol.policy != base.policy)
         tied = tied_states(sol)
@@ -379,7 +404,8 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         fig2,
         "fig-1-2-noise.png",
         "Optimal policies for three noise settings",
-        "The stochastic world under three noise settings (assignment 1.2 f).",
+        "The stochastic world under three noise settings (assignment 1.2 f); dashed "
+        "frames mark the tied states of the table.",
     )
     hard = ctx.world("hard_obstacle")
     labels_ = _obstacle_labels(ctx.world("stochastic"), hard)
@@ -499,10 +525,11 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     sup = value_iteration(task, stopping="supnorm")
     ctx.advance(1)
     img = ctx.save(
-        plot.policy(task, sol.policy),
+        plot.policy(task, sol.policy, Q=sol.Q),
         "fig-1-3-task.png",
         "Policy of the task visit 10 then 16, two stages side by side",
-        "Task [10, 16]: left, the stage before state 10 is visited; right, after.",
+        "Task [10, 16]: left, the stage before state 10 is visited; right, after. Dashed "
+        "frame: tied best actions, the other tied ones drawn light.",
     )
     st = ctx.settings
     far: list[int] = []

@@ -48,6 +48,8 @@ ARROW = "#1f3b73"
 WRONG = "#f08c00"
 #: Frame of a state whose action differs from the reference but is tied optimal.
 TIED_FRAME = "#3a7dd8"
+#: Colour of the tied alternatives drawn beside the chosen action.
+TIED = "#7f9fd4"
 _DIRS = {0: (0.0, -1.0), 1: (0.0, 1.0), 2: (1.0, 0.0), 3: (-1.0, 0.0)}  # (dx, dy), y down
 
 
@@ -200,11 +202,43 @@ def _stage_title(geo: Grid, stage: int, title: str | None) -> str | None:
     return title
 
 
-def policy(mdp: MDP, policy: Any, ax: Any = None, *, title: str | None = None) -> Figure:
+def _tied_glyph(ax: Any, a: int, cx: float, cy: float) -> None:
+    """A light arrow from the cell centre (a move) or a dashed ring (NoOp, or any other action)."""
+    if a in _DIRS:
+        dx, dy = _DIRS[a]
+        ax.add_patch(
+            FancyArrow(
+                cx + 0.12 * dx,
+                cy + 0.12 * dy,
+                0.26 * dx,
+                0.26 * dy,
+                width=0.04,
+                head_width=0.14,
+                head_length=0.1,
+                length_includes_head=True,
+                color=TIED,
+            )
+        )
+    else:
+        ax.add_patch(Circle((cx, cy), 0.25, fill=False, lw=1.8, ls="--", edgecolor=TIED))
+
+
+def policy(
+    mdp: MDP,
+    policy: Any,
+    ax: Any = None,
+    *,
+    title: str | None = None,
+    Q: Any = None,
+    tol: float = TIE_TOL,
+) -> Figure:
     """Draw a policy on the grid: arrows for N/S/E/W, a ring for NoOp.
 
     A stochastic policy draws every action it takes, the arrow length and the ring size
-    scaled by the probability. A task-augmented world gets one panel per stage. Cost
+    scaled by the probability. A task-augmented world gets one panel per stage. With ``Q``,
+    every state whose best actions are tied (:func:`~mdpkit.planning.kernels.optimal_actions`
+    of ``Q``, within ``tol``) gets a dashed blue frame, as in :func:`policy_differences`, and
+    its other tied actions are drawn light; the x-label counts those states. Cost
     ``O(S*A)`` patches.
 
     Parameters
@@ -217,6 +251,10 @@ def policy(mdp: MDP, policy: Any, ax: Any = None, *, title: str | None = None) -
         One per stage; default a new figure.
     title : str, optional
         Panel title (prefixed to the stage's goal on multi-stage worlds).
+    Q : (S, A) array, optional
+        Action values whose ties are marked (see above).
+    tol : float
+        Tie tolerance on ``Q``, ``>= 0``.
 
     Returns
     -------
@@ -226,7 +264,8 @@ def policy(mdp: MDP, policy: Any, ax: Any = None, *, title: str | None = None) -
     ------
     ValidationError
         If ``mdp`` is not an MDP with grid geometry, ``policy`` is not a valid policy of it,
-        or ``ax`` does not hold one axes per stage.
+        ``ax`` does not hold one axes per stage, ``Q`` is not a finite ``(S, A)`` array or
+        ``tol`` is not a number ``>= 0``.
 
     Examples
     --------
@@ -235,10 +274,18 @@ def policy(mdp: MDP, policy: Any, ax: Any = None, *, title: str | None = None) -
     >>> fig = policy(m, policy_iteration(m).policy, title="optimal")
     >>> fig.axes[0].get_title()
     'optimal'
+    >>> policy(m, policy_iteration(m).policy, Q=policy_iteration(m).Q).axes[0].get_xlabel()
+    'dashed frame: tied best actions (others light), 9 states'
     """
     mdp = require_mdp(mdp)
     geo = _geometry(mdp)
     pol = as_policy(mdp, policy)
+    tol = nonnegative(tol, "tol")
+    best = (
+        None
+        if Q is None
+        else optimal_actions(finite_array(Q, "Q", (mdp.n_states, mdp.n_actions)), tol)
+    )
     probs = np.eye(mdp.n_actions)[pol] if pol.ndim == 1 else pol
     fig, axes = grid_axes(geo.n_stages, ax)
     S = geo.n_cells
@@ -273,6 +320,31 @@ def policy(mdp: MDP, policy: Any, ax: Any = None, *, title: str | None = None) -
         t = _stage_title(geo, stage, title)
         if t:
             a_x.set_title(t, fontsize=10)
+    if best is not None:
+        tied = np.flatnonzero(best.sum(axis=1) > 1)
+        for x in tied:
+            stage, cell = divmod(int(x), S)
+            i, j = (int(v) for v in geo.cells[cell])
+            a_x = axes[stage]
+            a_x.add_patch(
+                Rectangle(
+                    (j + 0.05, i + 0.05),
+                    0.9,
+                    0.9,
+                    fill=False,
+                    lw=2.0,
+                    ls="--",
+                    edgecolor=TIED_FRAME,
+                )
+            )
+            chosen = int(np.argmax(probs[x]))
+            for a in np.flatnonzero(best[x]):
+                if int(a) != chosen:
+                    _tied_glyph(a_x, int(a), j + 0.5, i + 0.5)
+        for a_x in axes:
+            a_x.set_xlabel(
+                f"dashed frame: tied best actions (others light), {tied.size} states", fontsize=8
+            )
     return fig
 
 

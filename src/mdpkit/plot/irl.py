@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle, FancyArrow, Rectangle
+from matplotlib.patches import Rectangle
 
 from mdpkit._typing import FloatArray
 from mdpkit._validate import finite_array, nonnegative, positive, require_mdp
@@ -14,14 +14,11 @@ from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 from mdpkit.planning.kernels import TIE_TOL, optimal_actions, policy_optimal
 from mdpkit.planning.solve import solve
-from mdpkit.plot.grid import grid_axes, policy, values
+from mdpkit.plot.grid import TIED as TIED
+from mdpkit.plot.grid import _tied_glyph, grid_axes, policy, values
 
 __all__ = ["irl_comparison", "optimal_action_sets", "reward_per_action"]
 
-#: Colour of the tied alternatives drawn beside the chosen action.
-TIED = "#7f9fd4"
-#: Arrow direction ``(dx, dy)`` of N, S, E, W on the grid (y grows downward).
-_DIRECTIONS = ((0.0, -1.0), (0.0, 1.0), (1.0, 0.0), (-1.0, 0.0))
 
 #: Frame colour of the states whose induced action is not optimal for the true reward.
 MISMATCH = "#f08c00"
@@ -121,27 +118,6 @@ def reward_per_action(
     if title:
         fig.suptitle(title, fontsize=11)
     return fig
-
-
-def _tied_glyph(ax: Any, a: int, cx: float, cy: float) -> None:
-    """A light arrow from the cell centre (a move) or a dashed ring (NoOp, or any other action)."""
-    if a < len(_DIRECTIONS):
-        dx, dy = _DIRECTIONS[a]
-        ax.add_patch(
-            FancyArrow(
-                cx + 0.12 * dx,
-                cy + 0.12 * dy,
-                0.26 * dx,
-                0.26 * dy,
-                width=0.04,
-                head_width=0.14,
-                head_length=0.1,
-                length_includes_head=True,
-                color=TIED,
-            )
-        )
-    else:
-        ax.add_patch(Circle((cx, cy), 0.25, fill=False, lw=1.8, ls="--", edgecolor=TIED))
 
 
 def _state_map(mdp: MDP, r: Any, name: str) -> tuple[FloatArray, bool]:
