@@ -1052,13 +1052,24 @@ def build_1_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         rng=ctx.rng("1.4", "episode"),
         start_state=0,
     )
+    certain = np.flatnonzero(trace.beliefs.max(axis=1) >= 1.0 - 1e-9)
+    last = int(certain[0]) if certain.size else len(trace.beliefs) - 1
+    stays = bool(certain.size and np.all(trace.beliefs[last:].max(axis=1) >= 1.0 - 1e-9))
+    numbers["belief_figure"] = {"steps_shown": last + 1, "certain_from": last, "stays": stays}
     img2 = ctx.save(
-        plot.belief_episode(pomdp, trace, max_panels=6, columns=3),
+        plot.belief_episode(pomdp, trace, steps=list(range(last + 1)), columns=4),
         "fig-1-4-belief.png",
         "Belief over one MLS episode from state 1",
         "Belief tracking (eq. 1) in one MLS episode started in state 1: the belief "
         "b(x) printed in each cell, the orange ring on the robot's true (hidden) "
-        "cell, and in each title the action taken and the observation seen.",
+        "cell, and in each title the action taken and the observation seen. Every step "
+        f"is shown, from t = 0 to t = {last}"
+        + (
+            f", when the sensor reports the goal and the belief becomes certain; it stays "
+            f"certain for the remaining {len(trace.beliefs) - 1 - last} steps of the episode."
+            if stays
+            else "."
+        ),
     )
     ctx.advance(1)
     mls = numbers["rules"]["mls"]
