@@ -322,8 +322,8 @@ def policy(
             a_x.set_title(t, fontsize=10)
     if best is not None:
         tied = np.flatnonzero(best.sum(axis=1) > 1)
-        for x in tied:
-            stage, cell = divmod(int(x), S)
+        for state in tied:
+            stage, cell = divmod(int(state), S)
             i, j = (int(v) for v in geo.cells[cell])
             a_x = axes[stage]
             a_x.add_patch(
@@ -337,10 +337,10 @@ def policy(
                     edgecolor=TIED_FRAME,
                 )
             )
-            chosen = int(np.argmax(probs[x]))
-            for a in np.flatnonzero(best[x]):
-                if int(a) != chosen:
-                    _tied_glyph(a_x, int(a), j + 0.5, i + 0.5)
+            chosen = int(np.argmax(probs[state]))
+            for act in np.flatnonzero(best[state]):
+                if int(act) != chosen:
+                    _tied_glyph(a_x, int(act), j + 0.5, i + 0.5)
         for a_x in axes:
             a_x.set_xlabel(
                 f"dashed frame: tied best actions (others light), {tied.size} states", fontsize=8
