@@ -20,6 +20,8 @@ from mdpkit.lab._core import (
     cell_state,
     fmt,
     labels,
+    load_text,
+    machine_load,
 )
 from mdpkit.model import MDP, POMDP
 from mdpkit.planning import Solution, policy_iteration, value_iteration
@@ -533,6 +535,7 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     )
     st = ctx.settings
     far: list[int] = []
+    load = machine_load()
 
     def on_solve(info: Any) -> None:
         far.append(moves_to_finish(info.value, base.gamma))
@@ -626,6 +629,9 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             ),
             table_rows,
             align=("r",) * 6,
+            caption=f"Medians over the {st.scaling_repeats} goal sequences of each length; "
+            "each task is solved once, so a pause of the machine shows in its row."
+            + load_text(load),
         ),
         img2,
     ]
@@ -641,6 +647,7 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             "printout_sweep_seconds": sol.seconds_per_iteration,
         },
         "scaling": scaling,
+        "load": load,
     }
     return blocks, numbers
 
