@@ -307,8 +307,11 @@ def machine_load() -> dict[str, float]:
     return {"load_average": float(load), "cpus": float(os.cpu_count() or 1)}
 
 
-def load_text(load: Mapping[str, float]) -> str:
-    """``"Load average 3.1 on 2 CPUs during the measurement."`` and what it implies."""
+def load_text(load: Mapping[str, float], between: str = "worlds") -> str:
+    """``"Load average 3.1 on 2 CPUs during the measurement."`` and what it implies.
+
+    ``between`` names what the timed rows are (``"worlds"``, ``"tasks"``).
+    """
     per_cpu = load["load_average"] / load["cpus"]
     text = (
         f" Load average {load['load_average']:.1f} on {load['cpus']:g} CPUs when the "
@@ -317,7 +320,7 @@ def load_text(load: Mapping[str, float]) -> str:
     if per_cpu > 1.0:
         return text + (
             ": the machine was busy with other work, so these times are noisy and "
-            "may differ between worlds by more than the work does."
+            f"may differ between {between} by more than the work does."
         )
     return text + "."
 

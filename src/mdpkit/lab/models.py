@@ -631,7 +631,7 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             align=("r",) * 6,
             caption=f"Medians over the {st.scaling_repeats} goal sequences of each length; "
             "each task is solved once, so a pause of the machine shows in its row."
-            + load_text(load),
+            + load_text(load, "tasks"),
         ),
         img2,
     ]
