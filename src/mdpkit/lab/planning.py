@@ -397,8 +397,8 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
 
 #: What one step of each planner is, for the cost sentences of 2.2 and 2.3.
 STEP_CALLS = {
-    "per sweep": "one call into the numba sweep kernel and the stopping test around it",
-    "per PI step": "a scipy sparse LU solve and the numpy calls around it",
+    "per sweep": "a sweep is one call into the numba sweep kernel and the stopping test around it",
+    "per PI step": "a PI step is a scipy sparse LU solve and the numpy calls around it",
 }
 
 
@@ -409,8 +409,7 @@ def _cost_text(out: dict[str, Any], unit: str, nnz: dict[str, int]) -> str:
     head = (
         f"Cost {unit}: between {lo * 1e6:.1f} and {hi * 1e6:.1f} µs over the four worlds "
         f"(ratio {hi / lo:.2f}). The worlds have 15 or 16 states and {min(nnz.values())} to "
-        f"{max(nnz.values())} stored transitions (ratio {work:.2f}); a step is "
-        f"{STEP_CALLS[unit]}"
+        f"{max(nnz.values())} stored transitions (ratio {work:.2f}); {STEP_CALLS[unit]}"
     )
     if hi < 2 * lo:
         return head + (
