@@ -341,10 +341,10 @@ def policy(
             for act in np.flatnonzero(best[state]):
                 if int(act) != chosen:
                     _tied_glyph(a_x, int(act), j + 0.5, i + 0.5)
-        for a_x in axes:
-            a_x.set_xlabel(
-                f"dashed frame: tied best actions (others light), {tied.size} states", fontsize=8
-            )
+        for stage, a_x in enumerate(axes):
+            n = int(np.count_nonzero(tied // S == stage))
+            label = f"dashed frame: tied best actions (others light), {n} states"
+            a_x.set_xlabel(label, fontsize=8)
     return fig
 
 
