@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -19,6 +20,8 @@ from mdpkit.lab._core import (
     cell_state,
     fmt,
     labels,
+    load_text,
+    machine_load,
 )
 from mdpkit.model import MDP, POMDP
 from mdpkit.planning import Solution, policy_iteration, value_iteration
@@ -141,7 +144,7 @@ def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     rows = []
     for ax, (key, (title, mdp)) in zip(axes, choices.items(), strict=True):
         s = policy_iteration(mdp)
-        plot.policy(mdp, s.policy, ax=ax, title=title)
+        plot.policy(mdp, s.policy, ax=ax, title=title, Q=s.Q)
         changed = np.flatnonzero(s.policy != sol.policy)
         alt[key] = {**solution_numbers(s), "changed_states": changed + 1}
         rows.append((title, labels(m, changed), fmt(s.V[0])))
@@ -150,14 +153,17 @@ def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         fig,
         "fig-1-1-rewards.png",
         "Optimal policies for two other rewards",
-        "Two other reward functions and their optimal policies (assignment 1.1 f).",
+        "Two other reward functions and their optimal policies (assignment 1.1 f); "
+        "dashed frames and light arrows mark tied best actions, as in the figure above.",
     )
     img = ctx.save(
-        plot.policy(m, sol.policy, title="deterministic: optimal policy"),
+        plot.policy(m, sol.policy, title="deterministic: optimal policy", Q=sol.Q),
         "fig-1-1-policy.png",
         "Optimal policy of the deterministic grid world",
         "The optimal policy of the deterministic world: NoOp (ring) at the goal, "
-        "moves S and E everywhere else.",
+        "moves S and E everywhere else. Dashed frame: a state where more than one action "
+        "is optimal (the tie rule `optimal_actions`); the policy's action (lowest index) is "
+        "drawn dark, the other tied actions light.",
     )
     ctx.advance(1)
     goal_noop = bool(sol.policy[S - 1] == NOOP)
@@ -183,6 +189,7 @@ def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         rows_table,
         img,
         Pre(policy_text(m, sol.policy), title=f"Optimal policy {ARROWS}"),
+        Text(_ties_text(m, sol)),
         Text(
             (
                 "As expected, the robot heads for state 16 by a shortest path, takes NoOp there "
@@ -204,10 +211,29 @@ def build_1_1(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         **size_numbers(m),
         **solution_numbers(sol),
         "goal_noop": goal_noop,
+        "tied_states": tied_states(sol) + 1,
         "other_rewards": alt,
         "p_rows": p_rows,
     }
     return blocks, numbers
+
+
+def _ties_text(m: MDP, sol: Solution) -> str:
+    """Which states of 1.1 have tied best actions, which actions tie, and what the figure shows."""
+    tied = tied_states(sol)
+    if tied.size == 0:
+        return "No state has tied best actions."
+    best = optimal_actions(sol.Q)
+    sets = sorted(
+        {" and ".join(m.action_labels[int(a)] for a in np.flatnonzero(best[x])) for x in tied}
+    )
+    which = f"{sets[0]} are tied" if len(sets) == 1 else "more than one action is optimal"
+    return (
+        f"In {tied.size} states ({labels(m, tied)}) {which}: their Q* values are equal, "
+        f"{fmt(sol.Q[tied[0], best[tied[0]]][0], 6)} at state {tied[0] + 1}, since either "
+        "move starts a shortest path to the goal. The policy takes the lowest action index "
+        "there; the figure frames those states (dashed) and draws the other tied action light."
+    )
 
 
 def _alternatives_text(m: MDP, alt: dict[str, Any]) -> str:
@@ -244,6 +270,12 @@ def smallest_gap(sol: Solution) -> float:
     return float(gap.min()) if gap.size else 0.0
 
 
+def _on_diagonal(mdp: MDP, states: np.ndarray) -> bool:
+    """Whether every one of ``states`` is a grid cell ``(i, i)``."""
+    geo = mdp.geometry
+    return geo is not None and all(int(geo.cells[x][0]) == int(geo.cells[x][1]) for x in states)
+
+
 def _noise_text(noise_out: dict[str, Any]) -> str:
     entries = sorted(noise_out.values(), key=lambda e: -e["success"])
     v1 = [e["V"][0] for e in entries]
@@ -259,15 +291,33 @@ def _noise_text(noise_out: dict[str, Any]) -> str:
         else f"V*(1) over these settings, from the least noisy: {steps}; it does not fall "
         "steadily with the noise. "
     )
-    if not changed:
+    if changed:
         return lead + (
-            "The arrows do not change: on this open grid the best direction "
-            "toward the goal is the same whatever the noise, and only the margins "
-            "between the actions (and which states are tied) depend on it."
+            f"The action changes in some states for {', '.join(changed)}; there the "
+            "noise changes which move is best."
         )
-    return lead + (
-        f"The action changes in some states for {', '.join(changed)}; there the "
-        "noise changes which move is best."
+    text = lead + "The arrows do not change in any state. "
+    tied = {tuple(e["tied_states"]) for e in entries}
+    if len(tied) == 1:
+        states = ", ".join(str(x) for x in next(iter(tied)))
+        acts = {" and ".join(a) for e in entries for a in e["tied_actions"].values()}
+        text += (
+            f"Neither do the tied states: {states or 'none'} in every setting"
+            + (f", each with {acts.pop()} tied" if len(acts) == 1 else "")
+            + (
+                ". They are the cells on the diagonal from state 1 to the goal, and "
+                "reflecting the open grid across that diagonal swaps S with E and keeps the "
+                "goal in place, whatever the noise. "
+                if all(e["tied_on_diagonal"] for e in entries) and states
+                else ". "
+            )
+        )
+    else:
+        text += "The tied states differ between the settings (the table). "
+    gaps = ", ".join(f"{fmt(e['smallest_gap'], 3)} at success {e['success']:g}" for e in entries)
+    return text + (
+        "What the noise does change is the values and the margins between the actions: "
+        f"the smallest gap between the best and the second-best action is {gaps}."
     )
 
 
@@ -286,7 +336,7 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     for ax, name in zip(axes, names, strict=True):
         m = ctx.world(name)
         sol = ctx.optimal(name)
-        plot.policy(m, sol.policy, ax=ax, title=name)
+        plot.policy(m, sol.policy, ax=ax, title=name, Q=sol.Q)
         rows.append(model_row(name, m))
         out[name] = {**size_numbers(m), **solution_numbers(sol)}
         texts.append(Pre(policy_text(m, sol.policy), title=f"{name} {ARROWS}"))
@@ -296,7 +346,8 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         "fig-1-2-worlds.png",
         "Optimal policies of the three noisy worlds",
         "Optimal policies of the noisy worlds: no obstacle, a solid obstacle (black) "
-        "and a puddle (red).",
+        "and a puddle (red). Dashed frame: tied best actions, the other tied ones drawn "
+        "light (the tie rule `optimal_actions`).",
     )
     soft = ctx.world("soft_obstacle")
     puddle = cell_state(soft, "~")
@@ -316,6 +367,7 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             sol.policy,
             ax=ax,
             title=f"success {noise[0]:g}, fail {noise[1]:g}, slip {noise[2]:g}",
+            Q=sol.Q,
         )
         changed = np.flatnonzero(sol.policy != base.policy)
         tied = tied_states(sol)
@@ -326,6 +378,16 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             **solution_numbers(sol),
             "changed_states": changed + 1,
             "tied_states": tied + 1,
+            "tied_actions": {
+                m.state_labels[int(x)]: [
+                    m.action_labels[int(a)] for a in np.flatnonzero(optimal_actions(sol.Q)[x])
+                ]
+                for x in tied
+            },
+            "tied_on_diagonal": bool(
+                m.geometry is not None
+                and all(i == j for i, j in (m.geometry.cells[x] for x in tied))
+            ),
             "smallest_gap": smallest_gap(sol),
             "max_row_sum_error": row_sum_error(m),
         }
@@ -344,7 +406,8 @@ def build_1_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         fig2,
         "fig-1-2-noise.png",
         "Optimal policies for three noise settings",
-        "The stochastic world under three noise settings (assignment 1.2 f).",
+        "The stochastic world under three noise settings (assignment 1.2 f); dashed "
+        "frames mark the tied states of the table.",
     )
     hard = ctx.world("hard_obstacle")
     labels_ = _obstacle_labels(ctx.world("stochastic"), hard)
@@ -430,25 +493,63 @@ def _obstacle_labels(open_world: MDP, hard: MDP) -> dict[str, Any]:
     }
 
 
+#: Timed solves behind the 1.3 printout (after one untimed warm-up solve).
+PRINTOUT_SOLVES = 101
+
+
+def printout_solution(task: MDP) -> tuple[Solution, list[float]]:
+    """The handout's printout of value iteration on ``task``, timed after compilation.
+
+    One untimed solve compiles the numba kernels; then :data:`PRINTOUT_SOLVES` solves are
+    timed (:attr:`Solution.seconds`, as the scaling study records them). The returned
+    solution carries the median of those times, so that its ``summary()`` shows it.
+    """
+    value_iteration(task)
+    runs = [value_iteration(task) for _ in range(PRINTOUT_SOLVES)]
+    times = [float(s.seconds) for s in runs]
+    return replace(runs[-1], seconds=float(np.median(times))), times
+
+
+def moves_to_finish(V: np.ndarray, gamma: float) -> int:
+    """Most moves any state needs to finish a deterministic task: ``max_x n(x)``.
+
+    On a task whose only reward is 1 per step at the last goal, ``V*(x) = γⁿ⁽ˣ⁾ / (1 − γ)``,
+    so ``n(x) = log((1 − γ) V*(x)) / log γ``.
+    """
+    n = np.log((1.0 - gamma) * np.asarray(V, dtype=np.float64)) / np.log(gamma)
+    return int(np.round(n.max()))
+
+
 def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     base = ctx.world("deterministic")
     task = worlds.sequential(base, [9, 15])
-    sol = value_iteration(task)
+    sol, times = printout_solution(task)
+    sup = value_iteration(task, stopping="supnorm")
     ctx.advance(1)
     img = ctx.save(
-        plot.policy(task, sol.policy),
+        plot.policy(task, sol.policy, Q=sol.Q),
         "fig-1-3-task.png",
         "Policy of the task visit 10 then 16, two stages side by side",
-        "Task [10, 16]: left, the stage before state 10 is visited; right, after.",
+        "Task [10, 16]: left, the stage before state 10 is visited; right, after. Dashed "
+        "frame: tied best actions, the other tied ones drawn light.",
     )
     st = ctx.settings
+    far: list[int] = []
+    load = machine_load()
+
+    def on_solve(info: Any) -> None:
+        far.append(moves_to_finish(info.value, base.gamma))
+        ctx.advance(1)
+
     result = scaling_study(
         base,
         max_goals=st.scaling_goals,
         repeats=st.scaling_repeats,
         rng=ctx.rng("1.3", "scaling"),
-        callback=lambda info: ctx.advance(1),
+        callback=on_solve,
     )
+    longest = worlds.sequential(base, result.rows[-1].goals[0])
+    sup_longest = value_iteration(longest, stopping="supnorm").iterations
     fig = plot.scaling_curve(result)
     fig.axes[0].xaxis.set_major_locator(MaxNLocator(integer=True))
     img2 = ctx.save(
@@ -459,6 +560,7 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         "axis) against the number of goals.",
     )
     shown = sorted({1, 2, 3, st.scaling_goals // 2, st.scaling_goals} - {0})
+    per_sweep = [sweep_seconds(row) for row in result.rows]
     table_rows = tuple(
         (
             str(row.length),
@@ -466,11 +568,32 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             str(row.nnz),
             f"{row.median_iterations:g}",
             f"{row.median_seconds * 1e3:.2f}",
+            f"{per * 1e6:.1f}",
         )
-        for row in result.rows
+        for row, per in zip(result.rows, per_sweep, strict=True)
         if row.length in shown
     )
-    S = base.n_states
+    iterations = [k for row in result.rows for k in row.iterations]
+    scaling = {
+        "method": result.method,
+        "stopping": "span",
+        "repeats": result.repeats,
+        "base_states": base.n_states,
+        "lengths": result.lengths,
+        "n_states": result.n_states,
+        "nnz": [row.nnz for row in result.rows],
+        "median_iterations": result.median_iterations,
+        "goals": [[[g + 1 for g in seq] for seq in row.goals] for row in result.rows],
+        "median_seconds": result.median_seconds,
+        "median_sweep_seconds": per_sweep,
+        "moves_to_finish": far,
+        "sweeps_are_moves_plus_one": int(
+            sum(k == n + 1 for k, n in zip(iterations, far, strict=True))
+        ),
+        "tasks": len(iterations),
+        "supnorm_iterations_longest": sup_longest,
+    }
+    scaling["factors"] = scaling_factors(scaling)
     blocks: list[Block] = [
         Text(
             '"Visit state 10, then go to 16 and stop" cannot be written as a reward on the '
@@ -480,20 +603,35 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             "0-based goals)."
         ),
         Table(MODEL_HEADER, (model_row("[10, 16]", task),), align=("l",) + ("r",) * 6),
-        Pre(sol.summary(), title="value iteration"),
+        Pre(
+            sol.summary(),
+            title="value iteration, span stopping rule (the default of `mdpkit.value_iteration`)",
+        ),
+        Text(_printout_text(sol, sup, len(times))),
         img,
         Pre(policy_text(task, sol.policy), title=f"Both stages {ARROWS}"),
         Text(_task_text(sol.V[0], ctx.optimal("deterministic").V[0])),
         Text(
             f"Scaling (assignment 1.3 f): tasks of 1 to {st.scaling_goals} random goals, "
-            f"{st.scaling_repeats} goal sequences per length, solved by value iteration. A "
-            f"task of L goals has 16·L states and 16·L·5 state-action pairs, so each sweep "
-            f"costs O(L). {_scaling_text(result)}"
+            f"{st.scaling_repeats} goal sequences per length, solved by value iteration with "
+            "the span rule of the printout, timed as there (after the kernels are compiled). "
+            "A task of L goals has 16·L states and 16·L·5 state-action pairs, so a sweep "
+            f"does O(L) arithmetic. {_scaling_text(scaling)}"
         ),
         Table(
-            ("goals", "states", "nnz(P)", "iterations (median)", "solve ms (median)"),
+            (
+                "goals",
+                "states",
+                "nnz(P)",
+                "iterations (median)",
+                "solve ms (median)",
+                "µs per sweep (median)",
+            ),
             table_rows,
-            align=("r",) * 5,
+            align=("r",) * 6,
+            caption=f"Medians over the {st.scaling_repeats} goal sequences of each length; "
+            "each task is solved once, so a pause of the machine shows in its row."
+            + load_text(load, "tasks"),
         ),
         img2,
     ]
@@ -503,27 +641,88 @@ def build_1_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             **size_numbers(task),
             **solution_numbers(sol),
             "V_start": float(sol.V[0]),
+            "stopping": "span",
+            "supnorm_iterations": sup.iterations,
+            "printout_solves": len(times),
+            "printout_sweep_seconds": sol.seconds_per_iteration,
         },
-        "scaling": {
-            "method": result.method,
-            "repeats": result.repeats,
-            "base_states": S,
-            "lengths": result.lengths,
-            "n_states": result.n_states,
-            "nnz": [row.nnz for row in result.rows],
-            "median_iterations": result.median_iterations,
-            "goals": [[[g + 1 for g in seq] for seq in row.goals] for row in result.rows],
-            "median_seconds": result.median_seconds,
-        },
+        "scaling": scaling,
+        "load": load,
     }
     return blocks, numbers
+
+
+def sweep_seconds(row: Any) -> float:
+    """Median over the repeats of one task length of the solve time per sweep."""
+    return float(np.median(np.asarray(row.seconds) / np.maximum(row.iterations, 1)))
+
+
+def _printout_text(sol: Solution, sup: Solution, solves: int) -> str:
+    return (
+        f"The printout is `Solution.summary()`; its time is the median of {solves} solves run "
+        "after one untimed warm-up solve, so it leaves out the compilation of the numba "
+        "kernels, and it is measured like the scaling table below. Its stopping rule is "
+        "the span rule, the default of `mdpkit.value_iteration`: stop when the "
+        "MacQueen–Porteus bounds on V* − V are narrower than 2·1e-8, which takes "
+        f"{sol.iterations} sweeps here. The sup-norm rule of 2.2 (stop when "
+        "(γ / (1 − γ)) · max |V(k) − V(k−1)| < 1e-8) takes "
+        f"{sup.iterations} sweeps on the same task. The handout's printout shows 325 "
+        f"iterations from its own loop, whose rule it does not give; γ³²⁵ = "
+        f"{0.95**325:.1e}, so its loop stopped once the change per sweep was about that "
+        "small."
+    )
+
+
+def scaling_factors(s: dict[str, Any]) -> dict[str, float]:
+    """Growth from the shortest to the longest task: nnz, sweeps, time per sweep, total."""
+    return {
+        "length": float(s["lengths"][-1] / s["lengths"][0]),
+        "nnz": float(s["nnz"][-1] / s["nnz"][0]),
+        "sweeps": float(s["median_iterations"][-1] / s["median_iterations"][0]),
+        "sweep_seconds": float(s["median_sweep_seconds"][-1] / s["median_sweep_seconds"][0]),
+        "total_seconds": float(s["median_seconds"][-1] / s["median_seconds"][0]),
+    }
+
+
+def _scaling_text(s: dict[str, Any]) -> str:
+    f = s["factors"]
+    its, t, per = s["median_iterations"], s["median_seconds"], s["median_sweep_seconds"]
+    K = int(s["lengths"][-1])
+    text = (
+        f"From 1 to {K} goals the states and nnz(P) grow ×{f['nnz']:.3g} ({s['nnz'][0]} → "
+        f"{s['nnz'][-1]} stored transitions); the median number of sweeps grows "
+        f"×{f['sweeps']:.3g} ({its[0]:g} → {its[-1]:g}), the time per sweep "
+        f"×{f['sweep_seconds']:.3g} ({per[0] * 1e6:.1f} → {per[-1] * 1e6:.1f} µs) and the "
+        f"total solve time ×{f['total_seconds']:.3g} ({t[0] * 1e3:.2f} → {t[-1] * 1e3:.2f} ms). "
+    )
+    if f["sweeps"] >= f["sweep_seconds"]:
+        text += "Most of the growth comes from the number of sweeps. "
+    else:
+        text += "Most of the growth comes from the time per sweep. "
+    if f["sweep_seconds"] < 0.5 * f["nnz"]:
+        text += (
+            "The time per sweep grows far less than nnz(P): at these sizes most of a "
+            "sweep's time does not scale with the number of transitions. "
+        )
+    matched, tasks = s["sweeps_are_moves_plus_one"], s["tasks"]
+    text += (
+        "Why the sweeps grow: on these deterministic tasks V*(x) = γⁿ⁽ˣ⁾ / (1 − γ), where "
+        "n(x) is the number of moves state x needs to finish the task. The change "
+        "V(k) − V(k−1) is γᵏ⁻¹ in every state already within k − 1 moves of the end, so the "
+        "span rule stops once the reward has reached the farthest state: "
+        f"the sweeps equal max n(x) + 1 in {matched} of the {tasks} tasks solved. "
+        "A longer goal sequence makes the farthest state's path longer. "
+        f"The sup-norm rule does not see this: it takes {s['supnorm_iterations_longest']} "
+        f"sweeps on the first task of {K} goals too, a count set by γ and the tolerance."
+    )
+    return text
 
 
 def _task_text(v_task: float, v_direct: float) -> str:
     text = (
         "Before state 10 is visited (left) every arrow leads to 10, and at 10 itself the "
         "robot stays (staying there counts as the visit); afterwards (right) every arrow "
-        f"leads to 16, where the robot stops. V*(1, stage 1) = {fmt(v_task)}"
+        f"leads to 16, where the robot stops. V*(1, stage 0) = {fmt(v_task)}"
     )
     if abs(v_task - v_direct) <= 1e-6:
         return text + (
@@ -531,23 +730,6 @@ def _task_text(v_task: float, v_direct: float) -> str:
             "path from state 1, so the detour costs nothing from there."
         )
     return text + f", against {fmt(v_direct)} for going straight to 16: the detour costs."
-
-
-def _scaling_text(result: Any) -> str:
-    t = result.median_seconds
-    its = set(result.median_iterations.tolist())
-    same = (
-        f"Every task needs the same {int(its.pop())} sweeps (the stopping rule depends on "
-        "γ, not on the size), so "
-        if len(its) == 1
-        else ""
-    )
-    return (
-        f"{same}the time follows the cost of a sweep: the median solve time goes from "
-        f"{t[0] * 1e3:.2f} ms for one goal to {t[-1] * 1e3:.2f} ms for "
-        f"{int(result.lengths[-1])} goals ({int(result.n_states[-1])} states); for the "
-        "smallest tasks the fixed cost of each sweep dominates."
-    )
 
 
 def _stats_numbers(stats: Any) -> dict[str, Any]:
@@ -643,6 +825,7 @@ def _variant(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         )
 
     puddle, goal = cell_state(mdp, "~"), cell_state(mdp, "G")
+    divergence, div_numbers = _divergence(mdp, rules, traces, goal, puddle)
     stuck = bool(trace.states[-1] == puddle and trace.actions[-1] == NOOP)
     mls_rate = evals["mls"].rule.success_rate or 0.0
     qmdp_rate = evals["qmdp"].rule.success_rate or 0.0
@@ -658,8 +841,8 @@ def _variant(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             "row, so it drives east as if it were there, straight into the puddle "
             f"(state {puddle + 1}); the sensor then reports the goal's column, MLS takes "
             f"itself to be at the goal (state {goal + 1}) and takes NoOp in the puddle "
-            "for ever. QMDP weighs both rows" + _divergence(mdp, traces) + ", and from "
-            "the same start it reaches the goal (the second trace, which ends in state "
+            "for ever. QMDP weighs both rows instead. " + divergence + " From "
+            "the same start QMDP reaches the goal (the second trace, which ends in state "
             f"{mdp.state_labels[int(traces['qmdp'].states[-1])]}). MLS works on the "
             "lab's POMDP only because there every likely state wants about the same "
             "action."
@@ -692,23 +875,84 @@ def _variant(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         "trace_states": trace.states + 1,
         "trace_actions": trace.actions,
         "qmdp_trace_states": traces["qmdp"].states + 1,
+        "qmdp_trace_actions": traces["qmdp"].actions,
+        "qmdp_against_mls": div_numbers,
         "mls_stuck_in_puddle": stuck,
     }
     return blocks, numbers
 
 
-def _divergence(mdp: MDP, traces: dict[str, Any]) -> str:
-    """Where the QMDP trace first acts differently from the MLS trace, in words."""
-    a, b = traces["mls"], traces["qmdp"]
-    differ = np.flatnonzero(a.actions != b.actions)
-    if differ.size == 0:
-        return " (yet acts as MLS along this start)"
-    t = int(differ[0])
-    return (
-        f": at t = {t}, in state {mdp.state_labels[int(b.states[t])]}, it takes "
-        f"{mdp.action_labels[int(b.actions[t])]} where MLS takes "
-        f"{mdp.action_labels[int(a.actions[t])]}, a move that is safe in either row"
+def _qmdp_steps(trace: Any, rules: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per step of ``trace``: QMDP's ``Q(b, a) = b · Q*(·, a)``, its tied best set, both actions.
+
+    The tie set is the shared tie rule (:func:`optimal_actions`); MLS's action is taken at
+    the same belief.
+    """
+    mls, qmdp = rules["mls"][1], rules["qmdp"][1]
+    out = []
+    for t in range(len(trace.actions)):
+        b = trace.beliefs[t]
+        q = b @ qmdp.alphas.T
+        out.append(
+            {
+                "t": t,
+                "belief": b,
+                "q": q,
+                "best": optimal_actions(q[None, :])[0],
+                "qmdp": int(qmdp(b)),
+                "mls": int(mls(b)),
+                "state": int(trace.states[t]),
+            }
+        )
+    return out
+
+
+def _divergence(
+    mdp: MDP, rules: dict[str, Any], traces: dict[str, Any], goal: int, puddle: int
+) -> tuple[str, dict[str, Any]]:
+    """Where QMDP and MLS part, in words: ties named as ties, preferences only where strict.
+
+    The first step of the QMDP trace whose action differs from MLS's at the same belief is
+    quoted as a tie when MLS's action is among QMDP's tied best; the illustrating
+    preference is the first step of the MLS trace where it is not.
+    """
+    names, P = mdp.action_labels, mdp.dense_P()
+    label = mdp.state_labels
+    numbers: dict[str, Any] = {"tie_step": None, "strict_step": None}
+    parts = []
+    differ = [s for s in _qmdp_steps(traces["qmdp"], rules) if s["qmdp"] != s["mls"]]
+    if differ and differ[0]["best"][differ[0]["mls"]]:
+        d = differ[0]
+        tied = [names[a] for a in np.flatnonzero(d["best"])]
+        numbers["tie_step"] = {k: d[k] for k in ("t", "belief", "q", "qmdp", "mls")}
+        parts.append(
+            f"At t = {d['t']} of its episode, in state {label[d['state']]}, QMDP takes "
+            f"{names[d['qmdp']]} where MLS takes {names[d['mls']]}, but that is a tie, not a "
+            f"preference: {' = '.join(f'Q({a})' for a in tied)} = {fmt(d['q'][d['qmdp']], 6)} "
+            f"under the shared tie rule, and the lowest action index picks {names[d['qmdp']]}."
+        )
+    strict = [s for s in _qmdp_steps(traces["mls"], rules) if not s["best"][s["mls"]]]
+    if not strict:
+        parts.append("Along the MLS episode QMDP never strictly prefers another action.")
+        return " ".join(parts), numbers
+    d = strict[0]
+    a, m = d["qmdp"], d["mls"]
+    support = np.flatnonzero(d["belief"] > 0)
+    reaches = bool(np.all(P[support, a, goal] == 1.0))
+    numbers["strict_step"] = {
+        **{k: d[k] for k in ("t", "belief", "q", "qmdp", "mls")},
+        "belief_support": support + 1,
+        "reaches_goal_from_every_possible_cell": reaches,
+    }
+    where = " and ".join(f"{label[x]} ({fmt(d['belief'][x], 3)})" for x in support)
+    parts.append(
+        "The first step where QMDP strictly prefers another action than MLS is "
+        f"t = {d['t']} of the MLS episode: the belief is on states {where}, MLS takes "
+        f"{names[m]} and QMDP would take {names[a]}, with "
+        f"Q({names[a]}) = {fmt(d['q'][a], 6)} against Q({names[m]}) = {fmt(d['q'][m], 6)}"
+        + (f": {names[a]} reaches the goal from every cell the belief allows." if reaches else ".")
     )
+    return " ".join(parts), numbers
 
 
 def build_1_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
@@ -815,13 +1059,24 @@ def build_1_4(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
         rng=ctx.rng("1.4", "episode"),
         start_state=0,
     )
+    certain = np.flatnonzero(trace.beliefs.max(axis=1) >= 1.0 - 1e-9)
+    last = int(certain[0]) if certain.size else len(trace.beliefs) - 1
+    stays = bool(certain.size and np.all(trace.beliefs[last:].max(axis=1) >= 1.0 - 1e-9))
+    numbers["belief_figure"] = {"steps_shown": last + 1, "certain_from": last, "stays": stays}
     img2 = ctx.save(
-        plot.belief_episode(pomdp, trace, max_panels=6, columns=3),
+        plot.belief_episode(pomdp, trace, steps=list(range(last + 1)), columns=4),
         "fig-1-4-belief.png",
         "Belief over one MLS episode from state 1",
         "Belief tracking (eq. 1) in one MLS episode started in state 1: the belief "
         "b(x) printed in each cell, the orange ring on the robot's true (hidden) "
-        "cell, and in each title the action taken and the observation seen.",
+        "cell, and in each title the action taken and the observation seen. Every step "
+        f"is shown, from t = 0 to t = {last}"
+        + (
+            f", when the sensor reports the goal and the belief becomes certain; it stays "
+            f"certain for the remaining {len(trace.beliefs) - 1 - last} steps of the episode."
+            if stays
+            else "."
+        ),
     )
     ctx.advance(1)
     mls = numbers["rules"]["mls"]
