@@ -157,6 +157,13 @@ RECIPES: dict[str, Recipe] = {
     ),
     "write_mdp": Recipe(lambda: ((_world(), "out.MDP"), {})),
     "write_pomdp": Recipe(lambda: ((_pomdp(), "out.POMDP"), {})),
+    "format_pomdpx": Recipe(lambda: ((_pomdp(),), {})),
+    "parse_pomdpx": Recipe(lambda: ((io.format_pomdpx(_pomdp()),), {}), model="text"),
+    "read_pomdpx": Recipe(lambda: (("missing.pomdpx",), {}), model="path"),
+    "write_pomdpx": Recipe(lambda: ((_pomdp(), "out.pomdpx"), {})),
+    "terminal_states": Recipe(lambda: ((_pomdp(),), {})),
+    "read_policy": Recipe(lambda: (("missing.policy",), {}), model="path"),
+    "write_policy": Recipe(lambda: ((mdpkit.qmdp_policy(_pomdp()), "out.policy"), {})),
     # plot
     "policy": Recipe(lambda: ((_world(), _policy()), {})),
     "values": Recipe(lambda: ((_world(), np.zeros(16)), {})),
@@ -318,7 +325,15 @@ def test_garbage_raises_an_mdpkit_error(ns, name, arg, value, tmp_path, monkeypa
 )
 def test_recipes_are_valid_calls(ns, name, tmp_path, monkeypatch):
     """Each recipe itself runs, so the errors above come from the garbage alone."""
-    if name in ("load", "load_sharded", "read_mdp", "read_pomdp", "read_model"):
+    if name in (
+        "load",
+        "load_sharded",
+        "read_mdp",
+        "read_pomdp",
+        "read_model",
+        "read_pomdpx",
+        "read_policy",
+    ):
         pytest.skip("the recipe names a missing file; the garbage is the path itself")
     monkeypatch.chdir(tmp_path)
     obj = _obj(ns, name)
