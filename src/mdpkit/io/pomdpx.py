@@ -380,8 +380,8 @@ class _Table:
             i = int(np.argmax(bad))
             raise self.fail(
                 self.line,
-                f"{self.given(int(parents[i]))} sums to {sums[i]:.10g}, expected 1 "
-                f"(tolerance {ROW_TOL:g})",
+                f"<{self.element}>: {self.given(int(parents[i]))} sums to {sums[i]:.10g}, "
+                f"expected 1 (tolerance {ROW_TOL:g})",
             )
 
     def given(self, parent_key: int) -> str:
@@ -474,6 +474,7 @@ class _Reader:
         self.entry: dict[str, tuple[str, int]] = {}
         self.section = ""
         self.cache: dict[int, np.ndarray] = {}
+        self.section_line: dict[str, int] = {}
 
     # ---------------------------------------------------------------- streaming
     def read(self, source: IO[bytes]) -> POMDP:
@@ -501,6 +502,7 @@ class _Reader:
                     raise self.fail(line, f"a second <{tag}>")
                 self.seen.add(tag)
                 self.section = tag
+                self.section_line[tag] = line
             elif tag in ("Discount", "Variable"):
                 if tag in self.seen:
                     raise self.fail(line, f"a second <{tag}>")
@@ -615,7 +617,9 @@ class _Reader:
 
     def register(self, name: str, slot: _Slot | None, line: int) -> None:
         if name in self.names or name in self.rewards or name == "null":
-            raise self.fail(line, f"variable name {name!r} is declared twice (or is reserved)")
+            raise self.fail(
+                line, f"<Variable>: the name {name!r} is declared twice (or is reserved)"
+            )
         if slot is not None:
             self.names[name] = slot
 
@@ -637,14 +641,14 @@ class _Reader:
         if self.S * self.A > MAX_ROWS:
             raise self.fail(
                 line,
-                f"the variables make {self.S} states and {self.A} actions: "
+                f"<Variable>: the variables make {self.S} states and {self.A} actions: "
                 f"{self.S * self.A} rows (s, a), more than MAX_ROWS = {MAX_ROWS}",
             )
         if self.S * self.A * self.Z > MAX_ENTRIES:
             raise self.fail(
                 line,
-                f"the variables make a dense O of {self.S}*{self.A}*{self.Z} cells, more than "
-                f"MAX_ENTRIES = {MAX_ENTRIES}",
+                f"<Variable>: the variables make a dense O of {self.S}*{self.A}*{self.Z} "
+                f"cells, more than MAX_ENTRIES = {MAX_ENTRIES}",
             )
         self.stride = _strides(self.states) | _strides(self.actions) | _strides(self.observations)
 
@@ -803,7 +807,9 @@ class _Reader:
         for v in new_vars:
             if id(v) not in by_var:
                 name = v.curr if section == "StateTransitionFunction" else v.name
-                raise self.fail(None, f"<{section}> has no <CondProb> for {name}")
+                raise self.fail(
+                    self.section_line.get(section), f"<{section}> has no <CondProb> for {name}"
+                )
         time = {"StateTransitionFunction": "curr", "InitialStateBelief": "prev"}.get(section, "")
         new_ids = {id(v) for v in new_vars}
         order: list[_Table] = []
@@ -849,12 +855,16 @@ class _Reader:
             if rows.size and counts.min() == 0:
                 i = int(np.argmin(counts))
                 raise self.fail(
-                    t.line, f"{t.given(int(pk[i]))} sums to 0, expected 1 (no entry gives it)"
+                    t.line,
+                    f"<{t.element}>: {t.given(int(pk[i]))} sums to 0, expected 1 "
+                    "(no entry gives it)",
                 )
             total = int(counts.sum())
             if total > MAX_ENTRIES:
                 raise self.fail(
-                    t.line, f"the model has more than MAX_ENTRIES = {MAX_ENTRIES} probabilities"
+                    t.line,
+                    f"{t.what()}: the model has more than MAX_ENTRIES = {MAX_ENTRIES} "
+                    "probabilities",
                 )
             del pk
             if total == rows.size:  # one value per tuple: no tuple is copied
