@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import re
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,7 @@ from mdpkit.io import (
     write_pomdpx,
 )
 from mdpkit.io import pomdpx as pomdpx_module
+from mdpkit.worlds.rocksample import ROCK_LAYOUTS
 
 REPO = Path(__file__).resolve().parents[2]
 #: ``shared/`` beside the repository (CI), or beside the folder of work trees.
@@ -599,3 +601,78 @@ def test_writer_refuses_other_objects(tmp_path):
     with pytest.raises(ValidationError, match="model must be an mdpkit.POMDP or MDP"):
         write_pomdpx("model", tmp_path / "x.pomdpx")
     assert not (tmp_path / "x.pomdpx").exists()
+
+
+# ------------------------------------------------------- RockSample[7, 8]: file and world
+def test_rocksample_7_8_file_against_worlds_rocksample():
+    """The file's model and ``worlds.rocksample(7, 8)`` differ exactly where stated below.
+
+    States match by ``(x, y, rocks)``: the file's robot value ``s{x}{y}`` is its fully
+    observed ``x`` (index ``7 x + y``), its rocks the hidden ``y`` with rock 0 most significant
+    and ``good = 1``; mdpkit's state is ``(x + 7 y) 2^8 + m`` with bit ``i`` of ``m`` for
+    rock ``i``. Actions: ``amn ame ams amw ac0..ac7 as`` against ``North South East West
+    Sample Check0..7``. Then:
+
+    - the file's exit is the robot value ``st``: 256 terminal states (one per rock state)
+      where mdpkit has one exit state; ``East`` from the last column reaches it with +10 in both;
+    - the file's wall moves (``North`` at ``y = 6``, ``South`` at ``y = 0``, ``West`` at
+      ``x = 0``) and ``Sample`` on a cell without a rock go to ``st`` with -100, where mdpkit
+      stays in place with 0 (walls) or -10 (sampling nothing);
+    - the file has two observations, and every action but a check observes ``ogood`` with
+      probability 1, where mdpkit observes ``none``: both uninformative;
+    - checks agree to the file's 6 digits; every other transition and reward is identical.
+
+    The differing actions are dominated in both models (a check stays in place for 0), so
+    the optimal values agree: with the same ``max_backups`` the brackets overlap.
+    """
+    F = read_pomdpx(data_file(DATA, "RockSample_7_8.pomdpx"))
+    W = mdpkit.worlds.rocksample(7, 8)
+    n, k, M = 7, 8, 256
+    cells = np.arange(n * n)
+    bits = (np.arange(M)[:, None] >> np.arange(k)) & 1
+    y_file = (bits << (k - 1 - np.arange(k))).sum(axis=1)
+    phi = ((cells % n * n + cells // n)[:, None] * M + y_file[None, :]).ravel()
+    act = np.array([0, 2, 1, 3, 12, *range(4, 4 + k)])
+    assert F.n_states == 50 * M and W.n_states == n * n * M + 1
+    assert [F.mdp.action_labels[a] for a in act[:5]] == ["amn", "ams", "ame", "amw", "as"]
+    assert F.mdp.state_labels[phi[3 * M + 0b101]] == "s30,good,bad,good,bad,bad,bad,bad,bad"
+    np.testing.assert_array_equal(F.observed, np.arange(F.n_states) // M)
+
+    exit_w, A = W.n_states - 1, W.n_actions
+    rows_w = np.arange(exit_w * A)
+    rows_f = (phi[:, None] * F.n_actions + act[None, :]).ravel()
+    assert (np.diff(W.mdp.P.indptr)[rows_w] == 1).all()  # both deterministic
+    assert (np.diff(F.mdp.P.indptr)[rows_f] == 1).all()
+    next_w = W.mdp.P.indices[W.mdp.P.indptr[rows_w]]
+    next_f = F.mdp.P.indices[F.mdp.P.indptr[rows_f]]
+    r_w, r_f = W.mdp.r[:exit_w].ravel(), F.mdp.r[phi][:, act].ravel()
+    terminal_f = terminal_states(F)
+    np.testing.assert_array_equal(terminal_f, np.arange(49 * M, 50 * M))  # robot value st
+    np.testing.assert_array_equal(terminal_states(W), [exit_w])
+    to_st = np.isin(next_f, terminal_f)
+    exits = next_w == exit_w
+    same = ~to_st & ~exits
+    np.testing.assert_array_equal(phi[next_w[same]], next_f[same])
+    np.testing.assert_array_equal(r_w[same], r_f[same])
+    assert to_st[exits].all() and (r_w[exits] == 10).all() and (r_f[exits] == 10).all()
+    differ = to_st & ~exits
+    s_w, a_w = np.divmod(rows_w[differ], A)
+    cell = s_w // M
+    wall = ((a_w == 0) & (cell // n == n - 1)) | ((a_w == 1) & (cell // n == 0))
+    wall |= (a_w == 3) & (cell % n == 0)
+    rocks = {x + n * y for x, y in ROCK_LAYOUTS[(7, 8)]}
+    nothing = (a_w == 4) & ~np.isin(cell, list(rocks))
+    assert (wall ^ nothing).all() and differ.sum() == (21 + 41) * M
+    assert (r_f[differ] == -100).all() and (next_w[differ] == s_w).all()
+    np.testing.assert_array_equal(r_w[differ], np.where(nothing, -10.0, 0.0))
+
+    O_w, O_f = W.O[:exit_w], F.O[phi]
+    np.testing.assert_allclose(O_f[:, act[5:], :], O_w[:, 5:, :2], atol=1e-6)
+    assert (O_w[:, :5, 2] == 1).all() and (O_f[:, act[:5], 0] == 1).all()
+    np.testing.assert_array_equal(F.start[phi], W.start[:exit_w])
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mdpkit.ConvergenceWarning)
+        sf = mdpkit.solve_pomdp(F, max_backups=100, max_seconds=60)
+        sw = mdpkit.solve_pomdp(W, max_backups=100, max_seconds=60)
+    assert sf.value <= sw.upper + 1e-9 and sw.value <= sf.upper + 1e-9
