@@ -3,7 +3,8 @@
 Issue 23 asks for APPL's ``RockSample_11_11.pomdpx`` (393 KB; 249,856 flat states, 16
 actions, a 2^11 rock belief per robot cell) in at most 10 s and 1 GB. Each file is read in
 a fresh interpreter, so ``peak_MB`` (``ru_maxrss``) is that read's whole process, imports
-included (about 140 MB); ``read_peak_MB`` is the resident set's high-water mark during the
+included (about 140 MB); ``cpu_seconds`` is the read's processor time (what a quiet
+machine's wall time would be); ``read_peak_MB`` is the resident set's high-water mark during the
 read less the resident set before it (Linux). The load average is printed beside the
 figures: on a shared machine they scale with it.
 
@@ -39,13 +40,13 @@ try:
         f.write('5')
 except OSError:
     before = None
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 m = mdpkit.io.read_pomdpx(PATH)
-seconds = time.perf_counter() - t
+seconds, cpu = time.perf_counter() - t, time.process_time() - c
 hwm = vm('VmHWM')
 P = m.mdp.P
 nbytes = P.data.nbytes + P.indices.nbytes + P.indptr.nbytes + m.mdp.r.nbytes + m.O.nbytes
-result = {'seconds': seconds, 'states': m.n_states, 'actions': m.n_actions,
+result = {'seconds': seconds, 'cpu_seconds': cpu, 'states': m.n_states, 'actions': m.n_actions,
           'observations': m.n_observations, 'nnz': int(P.nnz),
           'observed_values': 0 if m.factor is None else m.factor.n_x,
           'model_MB': nbytes / 2**20,

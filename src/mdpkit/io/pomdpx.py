@@ -217,7 +217,10 @@ class _Table:
         free: list[tuple[int, int, bool]] = []  # (size, stride, is_dash) of '*' and '-' slots
         for tok, (var, time), stride in zip(tokens, scope, self.strides, strict=True):
             if tok in ("*", "-"):
-                free.append((var.size, stride, tok == "-"))
+                if tok == "*" and free and not free[-1][2] and free[-1][1] == stride * var.size:
+                    free[-1] = (free[-1][0] * var.size, stride, False)  # '*' runs: one range
+                else:
+                    free.append((var.size, stride, tok == "-"))
                 continue
             k = var.index.get(tok)
             if k is None and tok.isdigit() and int(tok) < var.size:
@@ -835,7 +838,7 @@ class _Reader:
         grid = n_rows == self.S * self.A  # rows are still every (s, a) in order
         new = np.zeros(n_rows, dtype=np.int32)
         p = np.ones(n_rows)
-        for t in order:
+        for i_table, t in enumerate(order):
             var = t.scope[-1][0]
             n = var.size
             on_s, on_a = np.zeros(self.S, dtype=np.int64), np.zeros(self.A, dtype=np.int64)
@@ -873,7 +876,8 @@ class _Reader:
                 rep = np.repeat(np.arange(rows.size), counts)
                 pos = np.arange(total) + np.repeat(lo - (np.cumsum(counts) - counts), counts)
                 rows, p, new = rows[rep], p[rep], new[rep]
-                s_idx, a_idx = s_idx[rep], a_idx[rep]
+                if i_table + 1 < len(order):
+                    s_idx, a_idx = s_idx[rep], a_idx[rep]
                 grid = False
                 del rep
             del lo, counts
