@@ -12,7 +12,10 @@ figures: on a shared machine they scale with it.
 
 Without arguments it reads the files of ``shared/data/pomdpx/`` (beside the repository or
 its work-tree folder). ``RockSample_11_11.pomdpx`` is in the SARSOP repository's
-``examples/POMDPX/``; pass its path.
+``examples/POMDPX/``; pass its path. Read as written, that file differs from RockSample[11, 11]
+on its own stated layout in one more way than its 7 x 8 sibling (exit state, walls, sampling
+nothing): its ``ac10`` observation entries put the ``-`` on ``rock1_1`` with rock 1's
+distances, so ``Check10`` senses rock 1 and rock 10 can never be checked.
 """
 
 from __future__ import annotations

@@ -139,6 +139,9 @@ def test_model_gives_the_factor(tmp_path):
     back = read_policy(write_policy(pol, tmp_path / "m.policy"), model=m)
     assert back.factor is m.factor
     assert back.value(np.array([0, 0, 1.0, 0])) == 4.0  # state 2 is (x=1, y=1)
+    flat = AlphaVectorPolicy(np.arange(8.0).reshape(2, 4), np.array([0, 0]))
+    back = read_policy(write_policy(flat, tmp_path / "flat.policy"), model=m)
+    assert back.factor is None and back.value(np.array([0, 0, 1.0, 0])) == 6.0
     with pytest.raises(ParseError, match=r"do not fit the model"):
         read_policy(tmp_path / "m.policy", model=read_pomdp(data_file(CASSANDRA, "tiger.95.POMDP")))
 

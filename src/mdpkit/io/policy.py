@@ -128,7 +128,8 @@ def read_policy(path: str | os.PathLike[str], *, model: POMDP | None = None) -> 
 
     - with ``model`` given: that model's states; a model with an observed factor
       (:attr:`~mdpkit.POMDP.observed`) takes vectors over its ``Y`` with ``obsValue`` its
-      ``x``, one without takes vectors over its ``S`` states;
+      ``x`` (or, from a file with one observed value, flat vectors over its ``S`` states),
+      one without takes vectors over its ``S`` states;
     - without ``model``: a file with ``numObsValue="1"`` gives a flat policy over
       ``vectorLength`` states; one with ``X > 1`` observed values a factored policy over
       ``X * vectorLength`` states ordered ``s = x * vectorLength + y``, the order in which
@@ -256,7 +257,7 @@ def _policy(
         if actions.max() >= A:
             raise fail(None, f"action {int(actions.max())} is out of range for the model's {A}")
         f = model.factor
-        if f is None:
+        if f is None or (n_obs == 1 and L == model.n_states and L != f.n_y):
             if L != model.n_states or n_obs != 1:
                 raise fail(
                     None,
