@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,13 +28,17 @@ from mdpkit._validate import path as check_path
 from mdpkit.errors import ParseError, ValidationError
 from mdpkit.io.pomdpx import _Fail, xml_events
 from mdpkit.model import POMDP, Factor
-from mdpkit.pomdp.rules import AlphaVectorPolicy
+
+if TYPE_CHECKING:
+    from mdpkit.pomdp.rules import AlphaVectorPolicy
 
 __all__ = ["read_policy", "write_policy"]
 
 
 def _as_policy(obj: Any) -> AlphaVectorPolicy:
     """The alpha-vector policy of a solution (its ``rule``) or the policy itself."""
+    from mdpkit.pomdp.rules import AlphaVectorPolicy
+
     rule = obj if isinstance(obj, AlphaVectorPolicy) else getattr(obj, "rule", None)
     if not isinstance(rule, AlphaVectorPolicy):
         raise ValidationError(
@@ -251,6 +255,8 @@ def _policy(
     n_obs: int,
     model: POMDP | None,
 ) -> AlphaVectorPolicy:
+    from mdpkit.pomdp.rules import AlphaVectorPolicy
+
     L = alphas.shape[1]
     if model is not None:
         A = model.n_actions

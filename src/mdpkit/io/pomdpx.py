@@ -70,9 +70,6 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 import scipy.sparse as sp
-from defusedxml import DefusedXmlException
-from defusedxml.ElementTree import DefusedXMLParser
-from defusedxml.ElementTree import iterparse as _iterparse
 
 from mdpkit._util import atomic_write_text
 from mdpkit._validate import path as check_path
@@ -426,6 +423,10 @@ def xml_events(source: IO[bytes], fail: _Fail) -> Iterator[tuple[str, ET.Element
     document type declarations forbidden, so no entity is ever expanded and nothing outside
     the file is fetched. Malformed XML and refused declarations become :class:`ParseError`.
     """
+    from defusedxml import DefusedXmlException
+    from defusedxml.ElementTree import DefusedXMLParser
+    from defusedxml.ElementTree import iterparse as _iterparse
+
     builder = _LineBuilder()
     parser = DefusedXMLParser(target=builder, forbid_dtd=True)
     builder.expat = parser.parser
