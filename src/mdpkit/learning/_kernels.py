@@ -15,7 +15,8 @@ as row-wise cumulative probabilities ``pol_cdf`` of shape ``(S, A)``.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from mdpkit._jit import njit
 
 __all__ = [
     "q_block",

@@ -12,7 +12,9 @@ states over threads.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange, uint64
+from numba import prange, uint64
+
+from mdpkit._jit import njit
 
 __all__ = [
     "GS_BLOCKS",

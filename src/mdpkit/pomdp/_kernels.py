@@ -8,7 +8,8 @@ state outside the query's support, so its cost is well below ``nnz`` of the poin
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from mdpkit._jit import njit
 
 __all__ = [
     "backup_kernel",
