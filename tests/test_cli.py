@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
+import time
+
 import pytest
 
 from mdpkit import io
@@ -55,3 +61,88 @@ def test_interrupt_while_building_the_parser_is_status_130(monkeypatch, capsys):
     monkeypatch.setattr(cli, "build_parser", interrupted)
     assert main(["solve", "deterministic"]) == 130
     assert capsys.readouterr().err == "mdpkit: interrupted\n"
+
+
+def _interrupting(then):  # type: ignore[no-untyped-def]
+    """A subcommand body that receives SIGINT, then does ``then()``."""
+
+    def run(args):  # type: ignore[no-untyped-def]
+        os.kill(os.getpid(), signal.SIGINT)
+        return then()
+
+    return run
+
+
+def _sleep():  # type: ignore[no-untyped-def]
+    time.sleep(30)
+
+
+def _import_error():  # type: ignore[no-untyped-def]
+    time.sleep(30)  # interrupted here; re-raised below as an extension module's import would
+    raise AssertionError("not reached")
+
+
+@pytest.mark.parametrize("then", [_sleep, _import_error], ids=["interrupt", "as-import-error"])
+def test_sigint_during_a_command_is_status_130_and_restores_the_handler(monkeypatch, capsys, then):
+    import mdpkit.commands.solve as solve
+
+    if then is _import_error:
+
+        def then():  # type: ignore[no-redef]
+            try:
+                time.sleep(30)
+            except KeyboardInterrupt:
+                raise ImportError("DLL load failed while importing _highs_wrapper") from None
+
+    before = signal.getsignal(signal.SIGINT)
+    monkeypatch.setattr(solve, "_run", _interrupting(then))
+    assert main(["solve", "deterministic"]) == 130
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("\n") == 1 and "interrupted" in err
+    assert signal.getsignal(signal.SIGINT) is before
+
+
+def _command(*args: str) -> list[str]:
+    return [sys.executable, "-m", "mdpkit", *args]
+
+
+def test_closed_stdout_is_one_line_and_status_2():
+    shell = " ".join(_command("solve", "deterministic", "--json")) + " >&-"
+    run = subprocess.run(["sh", "-c", shell], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2
+    assert run.stderr == "mdpkit solve: error: standard output is closed: <stdout>\n"
+
+
+def test_a_pipe_closed_early_ends_quietly_with_status_141():
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        run = subprocess.run(
+            _command("solve", "deterministic", "--json"),
+            stdout=write,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        os.close(write)
+    assert (run.returncode, run.stderr) == (141, "")
+
+
+@pytest.mark.parametrize("delay", [0.05, 0.4])
+def test_sigint_to_the_command_process_is_130_without_a_traceback(delay):
+    code = (
+        "import sys, mdpkit.cli; print('ready', flush=True); "
+        "sys.exit(mdpkit.cli.main(['learn', 'stochastic', '--algo', 'q-learning', "
+        "'--steps', '1e9']))"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    assert proc.stdout is not None
+    assert proc.stdout.readline() == "ready\n"
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and err.strip().endswith("interrupted")

@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
+import io
+import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 
 from mdpkit import __version__
@@ -60,8 +65,68 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Library errors (:class:`~mdpkit.errors.MDPKitError`), unreadable files, running out of
     memory and bad option values (``--steps 1e30``) become one line on stderr and exit
-    status 2; Ctrl-C gives exit status 130; nothing prints a traceback.
+    status 2; Ctrl-C gives exit status 130 (a second Ctrl-C ends the process at once); a
+    closed standard output gives one line and status 2 when the command writes to it; a
+    pipe closed early (``mdpkit ... | head``) ends quietly with status 141; nothing prints
+    a traceback.
     """
+    interrupted = False
+
+    def on_sigint(signum: int, frame: object) -> None:
+        nonlocal interrupted
+        if interrupted:  # a second Ctrl-C while the first is being handled
+            os._exit(130)
+        interrupted = True
+        raise KeyboardInterrupt
+
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, on_sigint) if in_main_thread else None
+    if previous is None:  # a handler set outside Python, or not the main thread
+        previous = signal.default_int_handler
+    stdout = sys.stdout
+    if stdout is None:  # started with stdout closed (``>&-``): writing fails, with a message
+        sys.stdout = _ClosedStream()
+    try:
+        status = _main(argv)
+        sys.stdout.flush()  # a reader that went away is seen here, not at the exit
+        return 130 if interrupted else status
+    except BrokenPipeError:
+        return _pipe_closed()
+    except BaseException as exc:
+        # An interrupt can surface as another error (an extension module's ImportError).
+        if isinstance(exc, SystemExit) or not (interrupted or isinstance(exc, KeyboardInterrupt)):
+            raise
+        print("mdpkit: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        sys.stdout = stdout
+        if in_main_thread:
+            # Run as the command and interrupted: a Ctrl-C during the exit ends it with 130 too.
+            keep = interrupted and argv is None
+            signal.signal(signal.SIGINT, on_sigint if keep else previous)
+
+
+class _ClosedStream(io.TextIOBase):
+    """``sys.stdout`` when file descriptor 1 was closed: every write fails with ``EBADF``."""
+
+    name = "<stdout>"
+
+    def write(self, text: str) -> int:
+        raise OSError(errno.EBADF, "standard output is closed", "<stdout>")
+
+
+def _pipe_closed() -> int:
+    """The reader of stdout went away: end quietly with 128 + SIGPIPE, as Unix tools do."""
+    try:  # point stdout at /dev/null so that flushing it at exit fails no more
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
+    return 141
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    """:func:`main` without the signal and stream handling."""
     try:
         parser = build_parser()
     except KeyboardInterrupt:
@@ -84,8 +149,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 2
     except BrokenPipeError:
-        sys.stderr.close()
-        return 141
+        return _pipe_closed()
     except OSError as exc:
         print(
             f"mdpkit {args.command}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(
