@@ -146,3 +146,30 @@ def test_sigint_to_the_command_process_is_130_without_a_traceback(delay):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and err.strip().endswith("interrupted")
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        ([], "mdpkit: error: no command given; expected one of solve, scaling, irl, learn, lab"),
+        (["bogus"], "mdpkit: error: unknown command 'bogus'; expected one of solve, scaling"),
+        (["bogus", "solve"], "mdpkit: error: unknown command 'bogus'; expected one of solve"),
+    ],
+)
+def test_a_missing_or_unknown_command_is_one_line(capsys, argv, message):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(message)
+
+
+def test_a_model_file_with_a_2d_grid_layout_is_one_line(tmp_path, capsys):
+    import numpy as np
+
+    arrays = dict(np.load(_saved(tmp_path), allow_pickle=False))
+    arrays["grid_layout"] = np.array([list(row) for row in arrays["grid_layout"]])
+    path = tmp_path / "bad.npz"
+    np.savez(path, **arrays)
+    assert main(["solve", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert err.endswith("got an array of shape (4, 4) and dtype <U1\n")

@@ -57,7 +57,9 @@ def _shown(value: Any) -> str:
     """``repr`` of a user value, numpy scalars shown as plain Python values, long ones cut."""
     if isinstance(value, np.generic):
         value = value.item()
-    text = repr(value)
+    if isinstance(value, np.ndarray):
+        return f"an array of shape {value.shape} and dtype {value.dtype}"
+    text = " ".join(repr(value).split())
     return text if len(text) <= 60 else text[:57] + "..."
 
 

@@ -50,13 +50,27 @@ def _usage_error(
         for action in parser._subparsers._group_actions if parser._subparsers else ():
             target = getattr(action, "choices", {}).get(command, target)
     name = exc.argument_name or ""
-    is_count = any(
-        getattr(action.type, "__name__", "") == "count" and name in action.option_strings
+    if name == "COMMAND":  # an unknown subcommand
+        return _no_command(words)
+    is_checked = any(
+        getattr(action.type, "__name__", "") in ("count", "number")
+        and name in action.option_strings
         for action in target._actions
     )
-    if not is_count:
+    if not is_checked:
         target.error(str(exc))
     print(f"mdpkit {command}: error: {name} {exc.message}", file=sys.stderr)
+    return 2
+
+
+def _no_command(words: Sequence[str]) -> int:
+    """One line for a missing or unknown subcommand; returns exit status 2."""
+    given = next((w for w in words if not w.startswith("-")), None)
+    what = "no command given" if given is None else f"unknown command {given!r}"
+    print(
+        f"mdpkit: error: {what}; expected one of {', '.join(COMMANDS)} (mdpkit --help)",
+        file=sys.stderr,
+    )
     return 2
 
 
@@ -132,6 +146,9 @@ def _main(argv: Sequence[str] | None) -> int:
     except KeyboardInterrupt:
         print("mdpkit: interrupted", file=sys.stderr)
         return 130
+    words = list(sys.argv[1:] if argv is None else argv)
+    if not any(w in COMMANDS or w in ("-h", "--help", "--version") for w in words):
+        return _no_command(words)
     try:
         args = parser.parse_args(argv)
     except argparse.ArgumentError as exc:
@@ -139,7 +156,8 @@ def _main(argv: Sequence[str] | None) -> int:
     try:
         return int(args.run(args) or 0)
     except MDPKitError as exc:
-        print(f"mdpkit {args.command}: error: {exc}", file=sys.stderr)
+        one_line = " ".join(str(exc).split())
+        print(f"mdpkit {args.command}: error: {one_line}", file=sys.stderr)
         return 2
     except MemoryError:
         print(

@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import as_generator
+from mdpkit._validate import _shown, as_generator
 from mdpkit.errors import ValidationError
 
 __all__ = [
@@ -379,7 +379,9 @@ class Grid:
         """Check the geometry once, when it is made (or loaded), not when a plot needs it."""
         layout = self.layout
         if not isinstance(layout, (tuple, list)) or not layout:
-            raise ValidationError(f"grid layout must be a non-empty list of rows, got {layout!r}")
+            raise ValidationError(
+                f"grid layout must be a non-empty list of rows, got {_shown(layout)}"
+            )
         if not all(isinstance(row, str) for row in layout):
             raise ValidationError("grid layout rows must be strings")
         width = len(layout[0])

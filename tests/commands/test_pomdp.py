@@ -92,7 +92,8 @@ def test_budgets_on_the_command_line(capsys):
     gap = solver["upper"] - solver["value"]
     assert gap <= max(1e-8 * solver["upper"], 1e-6) and solver["converged"]  # atol 1e-6
     assert main(["pomdp", tiger, "--rule", "pbvi", "--gap", "-1"]) == 2
-    assert "rtol must be a finite number >= 0, got -1.0" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err == "mdpkit pomdp: error: --gap must be a finite number >= 0, got -1.0\n"
 
 
 def test_plot_draws_the_beliefs_of_one_episode(tmp_path, capsys):
@@ -153,3 +154,25 @@ def test_as_a_real_subprocess():
     assert done.returncode == 0, done.stderr
     data = json.loads(done.stdout)
     assert data["model"] == "lab" and data["mean"] < data["mdp"]["mean"]
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("--gap", "nan", "--gap must be a finite number >= 0, got nan"),
+        ("--gap", "x", "--gap 'x': expected a number"),
+        ("--max-seconds", "0", "--max-seconds must be a finite number > 0, got 0.0"),
+        ("--max-backups", "²", "--max-backups '²': expected a whole number"),
+    ],
+)
+def test_solver_budgets_are_refused_naming_the_option(capsys, option, value, message):
+    assert main(["pomdp", "--rule", "pbvi", option, value]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"mdpkit pomdp: error: {message}")
+
+
+def test_max_backups_is_a_count(capsys):
+    argv = ["pomdp", "--rule", "pbvi", "--episodes", "10", "--json"]
+    with pytest.warns(ConvergenceWarning, match="stopped at max_backups=100"):
+        assert main([*argv, "--max-backups", "1e2"]) == 0
+    assert json.loads(capsys.readouterr().out)["solver"]["backups"] <= 100

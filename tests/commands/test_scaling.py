@@ -122,3 +122,30 @@ def test_as_a_subprocess_is_quiet_when_piped():
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
     assert [r["n_states"] for r in json.loads(proc.stdout)["rows"]] == [16, 32]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["--max-goals", "1000000"],
+            "--max-goals 1_000_000 is out of reach: its longest task has 16_000_000 states",
+        ),
+        (["--max-goals", "1000", "--repeats", "1e9"], "--max-goals 1_000 is out of reach"),
+    ],
+)
+def test_out_of_reach_studies_are_refused_up_front(capsys, argv, message):
+    assert main(["scaling", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"mdpkit scaling: error: {message}")
+
+
+def test_the_suggested_length_is_the_longest_that_fits():
+    from mdpkit.commands.scaling import MAX_WORK, _work, check_reach
+
+    with pytest.raises(Exception, match="--max-goals 720 or less fits") as exc:
+        check_reach(16, 10**6, 5)
+    assert "lower --repeats" not in str(exc.value)
+    assert _work(16, 720, 5) <= MAX_WORK < _work(16, 721, 5)
+    check_reach(16, 720, 5)
+    assert _work(16, 3, 2) == 2 * 16 * (1 + 4 + 9)

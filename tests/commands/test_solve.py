@@ -64,10 +64,19 @@ def test_missing_model_file(capsys, tmp_path):
     assert "does not exist" in capsys.readouterr().err
 
 
-def test_bad_goals_argument(capsys):
-    assert main(["solve", "deterministic", "--goals", "ten"]) == 2
-    assert "--goals" in capsys.readouterr().err
-    assert main(["solve", "deterministic", "--goals", "0"]) == 2
+@pytest.mark.parametrize("goals", ["ten", "0", "²", "1,²", "1.5", "-3", "1,,2", ""])
+def test_bad_goals_argument(capsys, goals):
+    assert main(["solve", "deterministic", "--goals", goals]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("mdpkit solve: error: --goals")
+
+
+def test_goals_and_max_iter_are_read_as_counts(capsys):
+    argv = ["solve", "deterministic", "--json", "--goals", "1_0,16", "--max-iter", "2e6"]
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["goals"] == [9, 15]
+    assert main(["solve", "deterministic", "--max-iter", "2.5"]) == 2
+    assert capsys.readouterr().err.startswith("mdpkit solve: error: --max-iter '2.5'")
 
 
 def test_real_subprocess_json_and_error():
@@ -151,10 +160,10 @@ def test_every_method_is_accepted(capsys, method, name):
     ("args", "message"),
     [
         (["--method", "simplex"], "unknown method 'simplex'; valid: auto, vi, gs, pi, mpi, lp"),
-        (["--tol", "0"], "tol must be a finite number > 0, got 0.0"),
-        (["--tol=-1e-3"], "tol must be a finite number > 0, got -0.001"),
-        (["--max-iter", "0"], "max_iter must be an integer >= 1, got 0"),
-        (["--method", "lp", "--max-iter", "-2"], "max_iter must be an integer >= 1, got -2"),
+        (["--tol", "0"], "error: --tol must be a finite number > 0, got 0.0"),
+        (["--tol=-1e-3"], "error: --tol must be a finite number > 0, got -0.001"),
+        (["--max-iter", "0"], "error: --max-iter is 0, expected at least 1"),
+        (["--method", "lp", "--max-iter", "-2"], "error: --max-iter is -2, expected at least 1"),
     ],
 )
 def test_bad_options_are_one_clear_line(capsys, args, message):

@@ -101,7 +101,7 @@ def test_incomplete_and_foreign_folders_are_refused(mpirun, tmp_path):  # type: 
     "argv, message",
     [
         (["--method", "pi"], "--method pi is not available with --distributed; use vi or mpi"),
-        (["--tol", "0"], "tol must be a finite number > 0, got 0.0"),
+        (["--tol", "0"], "--tol must be a finite number > 0, got 0.0"),
         (["--goals", "1,2"], "--goals and --plot are not available with --distributed"),
     ],
 )

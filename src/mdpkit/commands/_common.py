@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from mdpkit._util import to_jsonable
+from mdpkit._validate import real
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, POMDP
 from mdpkit.worlds import LAB_WORLDS, lab
@@ -23,7 +24,9 @@ __all__ = [
     "check_plot_path",
     "count",
     "emit_json",
+    "labels",
     "load_world",
+    "number",
     "to_jsonable",
 ]
 
@@ -90,6 +93,63 @@ def count(minimum: int = 1, maximum: int = MAX_COUNT) -> Callable[[str], int]:
 
     parse.__name__ = "count"
     return parse
+
+
+def number(
+    *, low: float | None = None, low_open: bool = False, high: float | None = None
+) -> Callable[[str], float]:
+    """The argparse ``type`` of every real-valued option (``--gap``, ``--max-seconds``, ...).
+
+    A finite float within the bounds (checked by :func:`mdpkit._validate.real`);
+    :func:`mdpkit.cli.main` prints a refusal as one line naming the option, e.g.
+    ``mdpkit pomdp: error: --gap must be a finite number >= 0, got -1.0``.
+
+    Examples
+    --------
+    >>> number(low=0)("0.5")
+    0.5
+    >>> number(low=0)("-1")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be a finite number >= 0, got -1.0
+    """
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            shown = text if len(text) <= 40 else text[:37] + "..."
+            raise argparse.ArgumentTypeError(f"{shown!r}: expected a number") from None
+        try:
+            return real(value, "", low=low, low_open=low_open, high=high)
+        except ValidationError as exc:
+            raise argparse.ArgumentTypeError(str(exc).strip()) from None
+
+    parse.__name__ = "number"
+    return parse
+
+
+def labels(text: str, option: str) -> list[int]:
+    """Comma-separated 1-based labels (``"10,16"``) as 0-based indices (``[9, 15]``).
+
+    Each label is read by the shared :func:`count` parser, so ``²`` or ``1.5`` are refused
+    with the option named.
+    """
+    items = [t.strip() for t in text.split(",")]
+    if not text.strip() or any(not t for t in items):
+        raise ValidationError(
+            f"{option} {text!r}: expected comma-separated state labels like 10,16"
+        )
+    parse = count(minimum=1)
+    out = []
+    for t in items:
+        try:
+            out.append(parse(t) - 1)
+        except argparse.ArgumentTypeError:
+            raise ValidationError(
+                f"{option}: {t!r} is not a state label (whole numbers from 1)"
+            ) from None
+    return out
 
 
 def add_world_argument(parser: argparse.ArgumentParser, *, default: str | None = None) -> None:

@@ -22,7 +22,7 @@ ALGOS = ("td0", "td-lambda", "q-learning", "rtdp")
 TITLES = {"td0": "TD(0)", "td-lambda": "TD(λ)", "q-learning": "Q-learning", "rtdp": "RTDP"}
 DEFAULT_STEPS = 2_000_000
 DEFAULT_LAMBDA = 0.9
-#: Runs at least this long draw a progress bar (on a terminal only).
+#: Runs at least this long report their progress (a bar on a terminal, else lines when long).
 PROGRESS_MIN_STEPS = 1_000_000
 
 

@@ -12,7 +12,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from mdpkit.commands._common import check_plot_path, count, emit_json
+from mdpkit.commands._common import check_plot_path, count, emit_json, number
 from mdpkit.errors import ValidationError
 from mdpkit.model import POMDP
 from mdpkit.pomdp import (
@@ -83,21 +83,21 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument(
         "--max-seconds",
-        type=float,
+        type=number(low=0, low_open=True),
         default=DEFAULT_MAX_SECONDS,
         metavar="S",
         help=f"pbvi: wall-clock budget of the solver (default {DEFAULT_MAX_SECONDS:g})",
     )
     p.add_argument(
         "--gap",
-        type=float,
+        type=number(low=0),
         default=DEFAULT_GAP,
         metavar="G",
         help=f"pbvi: stop at this relative gap at the start belief (default {DEFAULT_GAP:g})",
     )
     p.add_argument(
         "--max-backups",
-        type=int,
+        type=count(),
         default=None,
         metavar="N",
         help="pbvi: stop after N belief backups (deterministic budget)",

@@ -7,6 +7,7 @@ from typing import Any
 
 from mdpkit._progress import progress
 from mdpkit.commands._common import check_plot_path, count, emit_json, load_world
+from mdpkit.errors import ValidationError
 from mdpkit.scaling import ScalingResult, planners, scaling_study
 from mdpkit.worlds import LAB_WORLDS
 
@@ -60,9 +61,39 @@ def register(subparsers: Any) -> None:
     p.set_defaults(run=_run)
 
 
+#: Largest estimated work of one study, in state updates: a task of length ``L`` has
+#: ``L * S`` states and takes about ``L`` sweeps, so a study costs about
+#: ``R * S * sum(L**2)`` updates (10**10 is under an hour on one core).
+MAX_WORK = 10**10
+
+
+def _work(n_states: int, max_goals: int, repeats: int) -> int:
+    """``repeats * n_states * sum_{L=1..K} L**2``, the estimate :data:`MAX_WORK` bounds."""
+    K = max_goals
+    return repeats * n_states * K * (K + 1) * (2 * K + 1) // 6
+
+
+def check_reach(n_states: int, max_goals: int, repeats: int) -> None:
+    """Refuse, up front, a study whose estimated work exceeds :data:`MAX_WORK`."""
+    work = _work(n_states, max_goals, repeats)
+    if work <= MAX_WORK:
+        return
+    lo, hi = 1, max_goals  # the longest length that fits: _work(lo) <= MAX_WORK < _work(hi)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if _work(n_states, mid, repeats) <= MAX_WORK else (lo, mid)
+    fits = f"--max-goals {lo:_} or less fits" if _work(n_states, 1, repeats) <= MAX_WORK else ""
+    raise ValidationError(
+        f"--max-goals {max_goals:_} is out of reach: its longest task has "
+        f"{max_goals * n_states:_} states and the study needs about {work:.1e} state updates "
+        f"(at most {MAX_WORK:.0e}); {fits or 'lower --repeats'}"
+    )
+
+
 def _run(args: argparse.Namespace) -> int:
     plot_path = check_plot_path(args.plot)
     world = load_world(args.world)
+    check_reach(world.n_states, args.max_goals, args.repeats)
     with progress(args.max_goals * args.repeats, "scaling study") as advance:
         result = scaling_study(
             world,

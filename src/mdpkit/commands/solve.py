@@ -9,7 +9,15 @@ from __future__ import annotations
 import argparse
 
 from mdpkit.commands import distributed
-from mdpkit.commands._common import add_world_argument, check_plot_path, emit_json, load_world
+from mdpkit.commands._common import (
+    add_world_argument,
+    check_plot_path,
+    count,
+    emit_json,
+    labels,
+    load_world,
+    number,
+)
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 from mdpkit.planning import ALIASES, METHODS, solve
@@ -38,9 +46,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         metavar="G1,G2,...",
         help="visit these cells (lab labels, 1-based) in order, then stop (assignment 1.3)",
     )
-    p.add_argument("--tol", type=float, default=1e-8, help="bound on max |V - V*| (default 1e-8)")
     p.add_argument(
-        "--max-iter", type=int, default=None, metavar="N", help="iteration budget of the solver"
+        "--tol",
+        type=number(low=0, low_open=True),
+        default=1e-8,
+        help="bound on max |V - V*| (default 1e-8)",
+    )
+    p.add_argument(
+        "--max-iter", type=count(), default=None, metavar="N", help="iteration budget of the solver"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--plot", metavar="FILE.png", help="write the policy drawn on the grid")
@@ -50,15 +63,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def parse_goals(text: str) -> list[int]:
     """``"10,16"`` (lab labels) -> ``[9, 15]`` (state indices)."""
-    items = [t.strip() for t in text.split(",")]
-    if not text.strip() or any(not t for t in items):
-        raise ValidationError(f"--goals {text!r}: expected comma-separated state labels like 10,16")
-    out = []
-    for t in items:
-        if not t.isdigit() or int(t) < 1:
-            raise ValidationError(f"--goals: {t!r} is not a state label (labels start at 1)")
-        out.append(int(t) - 1)
-    return out
+    return labels(text, "--goals")
 
 
 def _model(args: argparse.Namespace) -> MDP:
