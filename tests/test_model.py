@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -298,3 +300,29 @@ def test_grid_geometry_is_canonical_and_read_only():
     g = Grid(layout=["..", ".."], cells=[[0, 0], [1, 0]], stage_goals=(np.int64(1),))
     assert g.layout == ("..", "..") and g.cells.dtype == np.int64
     assert not g.cells.flags.writeable and g.stage_goals == (1,)
+
+
+@pytest.mark.parametrize(
+    ("P", "r", "match"),
+    [
+        ([[[1.0, 0.0], [0.0, 1.0]], [[1.0, 0.0]]], np.zeros((2, 2)), "P is a ragged list"),
+        ([[[1.0, 0.0], [1.0]], [[1.0, 0.0], [0.0, 1.0]]], np.zeros((2, 2)), "P is a ragged"),
+        (two_state()[0], [[0.0, 1.0], [2.0]], "r is a ragged list"),
+    ],
+)
+def test_ragged_nested_lists_are_refused(P, r, match):
+    with pytest.raises(MDPKitError, match=match):
+        MDP(P, r, 0.9)
+
+
+@pytest.mark.parametrize("unit", ["timedelta64[s]", "timedelta64[ns]", "datetime64[s]"])
+def test_time_arrays_are_refused(unit):
+    P, r = two_state()
+    with pytest.raises(
+        MDPKitError, match=re.escape(f"P must be a numeric array of real numbers, got dtype {unit}")
+    ):
+        MDP(P.astype(unit), r, 0.9)
+    with pytest.raises(
+        MDPKitError, match=re.escape(f"r must be a real numeric array, got dtype {unit}")
+    ):
+        MDP(P, r.astype(unit), 0.9)

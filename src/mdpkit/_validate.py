@@ -26,15 +26,18 @@ if TYPE_CHECKING:
 __all__ = [
     "POLICY_SUM_TOL",
     "PROBABILITY_SUM_TOL",
+    "array",
     "as_generator",
     "as_policy",
     "boolean",
     "callback",
     "choice",
     "finite_array",
+    "fits_in_memory",
     "format_string",
     "instance",
     "integer",
+    "is_real_dtype",
     "nonnegative",
     "path",
     "text",
@@ -187,15 +190,56 @@ def format_string(value: Any, name: str = "fmt") -> str:
     return value
 
 
+def _physical_memory() -> int | None:
+    """Bytes of physical memory of this machine, or None where the system does not say."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def _gib(n_bytes: float) -> str:
+    return f"{n_bytes / 2**30:,.1f} GiB"
+
+
+def fits_in_memory(n_bytes: int, what: str) -> None:
+    """Refuse, before allocating, arrays of ``n_bytes`` in all that exceed physical memory.
+
+    ``what`` names the request in the message, e.g. ``n = 10_000_000_000 demonstrations``.
+    """
+    total = _physical_memory()
+    if total is not None and n_bytes > total:
+        raise ValidationError(
+            f"{what} need about {_gib(n_bytes)}, more than this machine's {_gib(total)} of memory"
+        )
+
+
+def is_real_dtype(dtype: np.dtype) -> bool:
+    """Whether ``dtype`` holds real numbers: integers and floats only.
+
+    Refuses bool, complex, object, strings, and ``timedelta64``/``datetime64`` (which numpy
+    counts among the integers).
+    """
+    return dtype.kind in "iuf"
+
+
+def array(value: Any, name: str) -> np.ndarray:
+    """``np.asarray(value)``, or a ValidationError naming ``name`` for a ragged nested list."""
+    try:
+        return np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        if "inhomogeneous" in str(exc):
+            raise ValidationError(
+                f"{name} is a ragged {type(value).__name__}: its nested lists must have equal "
+                "lengths"
+            ) from None
+        raise ValidationError(f"{name} must be a numeric array: {exc}") from None
+
+
 def _real_array(value: Any, name: str) -> np.ndarray:
     """``value`` as a numpy array of a real numeric dtype (no bool, complex, object)."""
-    try:
-        arr = np.asarray(value)
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(f"{name} must be a numeric array: {exc}") from None
-    if arr.dtype == bool or not (
-        np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
-    ):
+    arr = array(value, name)
+    if not is_real_dtype(arr.dtype):
         raise ValidationError(f"{name} must be a real numeric array, got dtype {arr.dtype}")
     return arr
 

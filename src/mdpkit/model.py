@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import _shown, as_generator
+from mdpkit._validate import _shown, array, as_generator, is_real_dtype
 from mdpkit.errors import ValidationError
 
 __all__ = [
@@ -69,9 +69,7 @@ def _check_finite_nonneg(values: np.ndarray, name: str, locate: Callable[[int], 
 
 def _real_dtype(dtype: np.dtype, name: str) -> None:
     """Refuse every dtype but integers and floats: no silent loss of an imaginary part."""
-    if dtype.kind == "b" or not (
-        np.issubdtype(dtype, np.integer) or np.issubdtype(dtype, np.floating)
-    ):
+    if not is_real_dtype(dtype):
         raise ValidationError(f"{name} must be a numeric array of real numbers, got dtype {dtype}")
 
 
@@ -273,7 +271,7 @@ def _canonical_P(P: Any, *, copy: bool = True) -> tuple[sp.csr_array, int, int]:
         _check_finite_nonneg(csr.data, "P", locate)
         csr.eliminate_zeros()
         return csr, S, A
-    arr = np.asarray(P)
+    arr = array(P, "P")
     _real_dtype(arr.dtype, "P")
     arr = arr.astype(np.float64)
     if arr.ndim != 3 or arr.shape[0] != arr.shape[2]:
@@ -707,8 +705,8 @@ def _sample_rows(
 
 def _canonical_r(r: Any, S: int, A: int, *, copy: bool = True) -> FloatArray:
     """``r`` as a float64 ``(S, A)`` array: a copy, or ``r`` itself if ``copy=False`` allows."""
-    arr = np.asarray(r)
-    if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.complexfloating):
+    arr = array(r, "r")
+    if not is_real_dtype(arr.dtype):
         raise ValidationError(f"r must be a real numeric array, got dtype {arr.dtype}")
     arr = np.array(arr, dtype=np.float64, copy=copy or None)
     if arr.shape == (S,):
@@ -760,7 +758,7 @@ class POMDP:
         if not isinstance(mdp, MDP):
             raise ValidationError(f"mdp must be an mdpkit.MDP, got {type(mdp).__name__}")
         S, A = mdp.n_states, mdp.n_actions
-        arr = np.asarray(O)
+        arr = array(O, "O")
         _real_dtype(arr.dtype, "O")
         arr = np.array(arr, dtype=np.float64)
         if arr.ndim != 3 or arr.shape[:2] != (S, A) or arr.shape[2] == 0:

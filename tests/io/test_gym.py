@@ -53,3 +53,16 @@ def test_numpy_integer_next_states_are_accepted():
     table = {0: {0: [(np.float32(1.0), np.int64(1), np.int32(2), False)]}, 1: GOOD[1]}
     m = from_gymnasium(fake_env(table), 0.9)
     assert m.r[0, 0] == 2.0 and m.dense_P()[0, 0, 1] == 1.0
+
+
+def test_a_state_count_beyond_the_table_is_refused_before_allocating():
+    with pytest.raises(MDPKitError, match="has 2 entries for the 1_000_000_000_000 states"):
+        from_gymnasium(fake_env(GOOD, n_states=10**12), 0.9)
+
+
+def test_a_model_too_big_for_memory_is_refused(monkeypatch):
+    import mdpkit._validate
+
+    monkeypatch.setattr(mdpkit._validate, "_physical_memory", lambda: 10)
+    with pytest.raises(MDPKitError, match="2 states x 1 actions need about 0.0 GiB, more than this machine"):
+        from_gymnasium(fake_env(GOOD), 0.9)

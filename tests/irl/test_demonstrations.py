@@ -103,3 +103,12 @@ def test_bad_model_and_q():
         boltzmann_policy([[0.0, np.nan]], 1.0)
     with pytest.raises(MDPKitError, match=r"Q must have shape \(S, A\)"):
         boltzmann_policy([0.0, 1.0], 1.0)
+
+
+def test_a_sample_too_big_for_memory_is_refused_before_allocating(monkeypatch):
+    import mdpkit._validate
+
+    monkeypatch.setattr(mdpkit._validate, "_physical_memory", lambda: 24 * 2**30)
+    m = worlds.lab("deterministic")
+    with pytest.raises(MDPKitError, match="n = 10_000_000_000 demonstrations need about 642.6 GiB"):
+        sample_demonstrations(m, 10**10, 5.0, Q=np.zeros((16, 5)), rng=0)

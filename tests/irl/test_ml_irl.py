@@ -97,3 +97,11 @@ def test_bad_input(demos, eta, kwargs, match):
 def test_bad_model():
     with pytest.raises(MDPKitError, match="mdp must be an mdpkit.MDP"):
         ml_irl(np.eye(2), ([0], [0]), 1.0)
+
+
+def test_gamma_one_is_refused(solved):
+    m = worlds.lab("deterministic")
+    undiscounted = mdpkit.MDP(m.P, m.r, 1.0)
+    demos = sample_demonstrations(m, 100, 5.0, rng=0)
+    with pytest.raises(MDPKitError, match="gamma = 1 is not supported by ml_irl"):
+        ml_irl(undiscounted, demos, 5.0)

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from mdpkit._validate import real
+from mdpkit._validate import fits_in_memory, real
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 
@@ -62,6 +62,13 @@ def from_gymnasium(env: Any, gamma: float) -> MDP:
         )
     S = _space_size(base.observation_space, "observation_space")
     A = _space_size(base.action_space, "action_space")
+    if len(table) < S:  # found before anything of size S is allocated
+        missing = next(s for s in range(len(table) + 1) if s not in table)
+        raise ValidationError(
+            f"env.unwrapped.P has no entry for state {missing}: it has {len(table):_} entries "
+            f"for the {S:_} states of env.observation_space"
+        )
+    fits_in_memory(16 * (S + 1) * A, f"the rewards and transitions of {S:_} states x {A} actions")
     rows: list[int] = []
     cols: list[int] = []
     probs: list[float] = []

@@ -7,7 +7,14 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import as_generator, finite_array, integer, nonnegative, require_mdp
+from mdpkit._validate import (
+    as_generator,
+    finite_array,
+    fits_in_memory,
+    integer,
+    nonnegative,
+    require_mdp,
+)
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 from mdpkit.planning.solve import solve
@@ -116,6 +123,8 @@ def sample_demonstrations(
     e = nonnegative(eta, "eta")
     gen = as_generator(rng)
     S, A = mdp.n_states, mdp.n_actions
+    # states, uniforms, actions (8 bytes each) and the (n, A) cdf and comparison per sample
+    fits_in_memory(int(n) * (24 + 9 * A), f"n = {int(n):_} demonstrations")
     q = solve(mdp).Q if Q is None else finite_array(Q, "Q", (S, A))
     probs = boltzmann_policy(q, e)
     xs = _demo_states(states, int(n), S, gen)

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray
-from mdpkit._validate import positive, require_mdp
+from mdpkit._validate import positive, require_discounted, require_mdp
 from mdpkit.irl.demonstrations import demo_counts
 from mdpkit.model import MDP
 
@@ -74,6 +74,7 @@ def ml_irl(mdp: MDP, demos: Any, eta: float, *, alpha: float = DEFAULT_PSEUDO_CO
     4
     """
     require_mdp(mdp)
+    require_discounted(mdp, "ml_irl")
     Q = ml_q(mdp, demos, eta, alpha=alpha)
     future = (mdp.P @ Q.max(axis=1)).reshape(mdp.n_states, mdp.n_actions)
     r: FloatArray = Q - mdp.gamma * future

@@ -203,11 +203,15 @@ def step_size(spec: Any, default: StepSize, allowed: tuple[str, ...]) -> tuple[i
 def checkpoint_counts(spec: Any, n_steps: int) -> IntArray:
     """Increasing sample counts at which the history is recorded.
 
-    An int ``k`` gives ``min(k, n_steps)`` distinct, roughly log-spaced counts from 1 to
-    ``n_steps``.
+    An int ``k`` in ``1..n_steps`` gives ``k`` distinct, roughly log-spaced counts from 1 to
+    ``n_steps``; a larger ``k`` is refused, except the default :data:`CHECKPOINTS`, which
+    gives ``min(CHECKPOINTS, n_steps)``.
     """
     if isinstance(spec, (int, np.integer)) and not isinstance(spec, bool):
-        k = min(integer(spec, "checkpoints"), n_steps)
+        if spec == CHECKPOINTS:
+            k = min(CHECKPOINTS, n_steps)
+        else:
+            k = integer(spec, "checkpoints", maximum=n_steps)
         if k == 1:
             return np.array([n_steps], dtype=np.int64)
         i = np.arange(k)

@@ -82,7 +82,8 @@ def q_learning(
         The exact :math:`Q^*` (or :math:`V^*`, compared with :math:`\max_a Q`); the history
         then records the max-norm error.
     checkpoints : int or 1-D int array
-        How many log-spaced checkpoints (default 50), or the sample counts themselves.
+        How many log-spaced checkpoints (default 50, else at most ``n_steps``), or the
+        sample counts themselves.
     callback : callable, optional
         ``callback(info)`` with a :class:`mdpkit.Progress` (``info.iteration`` samples done
         of ``info.total``) after every block of at most 65 536 samples; returning ``True``

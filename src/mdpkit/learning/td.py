@@ -80,7 +80,8 @@ def td0(
     reference : (S,) array, optional
         The exact :math:`V^\pi`; the history then records ``max |V - reference|``.
     checkpoints : int or 1-D int array
-        How many log-spaced checkpoints (default 50), or the sample counts themselves.
+        How many log-spaced checkpoints (default 50, else at most ``n_steps``), or the
+        sample counts themselves.
     callback : callable, optional
         ``callback(info)`` with a :class:`mdpkit.Progress` (``info.iteration`` samples done
         of ``info.total``) after every block of at most 65 536 samples; returning ``True``
