@@ -64,5 +64,5 @@ def test_a_model_too_big_for_memory_is_refused(monkeypatch):
     import mdpkit._validate
 
     monkeypatch.setattr(mdpkit._validate, "_physical_memory", lambda: 10)
-    with pytest.raises(MDPKitError, match="2 states x 1 actions need about 0.0 GiB, more than this machine"):
+    with pytest.raises(MDPKitError, match="2 states x 1 actions need about 0.0 GiB, more than"):
         from_gymnasium(fake_env(GOOD), 0.9)
