@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import math
 import os
+import re
+import shutil
+import socket
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -17,7 +20,9 @@ from mdpkit.errors import ValidationError
 def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], object]) -> Path:
     """Write a file through ``write(fh)`` into a temporary sibling, then rename it into place.
 
-    Either the whole new file appears at ``path`` or nothing changes there.
+    Either the whole new file appears at ``path`` or nothing changes there. The sibling is
+    named ``.NAME.HOST.PID.XXXXXXXX.tmp``; a write to ``path`` first removes the siblings
+    that processes of this host which no longer exist left behind (killed mid-write).
     """
     target = Path(path)
     directory = target.parent if str(target.parent) else Path(".")
@@ -25,8 +30,10 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], obje
         raise ValidationError(
             f"cannot write {str(target)!r}: folder {str(directory)!r} does not exist"
         )
+    owner = f"{_HOST}.{os.getpid()}"
+    remove_dead_leftovers(directory, target.name, ".tmp")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{owner}.", suffix=".tmp", dir=directory)
     except OSError as exc:
         raise _naming(exc, target) from None
     try:
@@ -45,6 +52,55 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], obje
             os.unlink(tmp)
         raise
     return target
+
+
+#: This host's name as it appears in the names of temporary files (letters, digits, ``-``).
+_HOST = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname())[:40] or "host"
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists on this host (one of another user counts)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except (OSError, OverflowError):
+        return False
+    return True
+
+
+def remove_dead_leftovers(directory: Path, name: str, suffix: str) -> list[Path]:
+    """Remove ``.NAME.HOST.PID.XXXXXXXX<suffix>`` entries of ``directory`` whose writer is dead.
+
+    Only entries of this host whose process ``PID`` no longer exists are removed (files,
+    or folders as a whole; symbolic links are left alone): never by age, and never those of
+    another host, whose processes cannot be seen from here. Returns the removed paths.
+    """
+    pattern = re.compile(
+        rf"\.{re.escape(name)}\.{re.escape(_HOST)}\.([0-9]+)\.[a-z0-9_]{{8}}{re.escape(suffix)}"
+    )
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(directory))
+    except OSError:
+        return removed
+    for entry in entries:
+        match = pattern.fullmatch(entry.name)
+        if match is None or pid_alive(int(match.group(1))):
+            continue
+        try:
+            if entry.is_dir(follow_symlinks=False):
+                shutil.rmtree(entry.path)
+            elif entry.is_file(follow_symlinks=False):
+                os.unlink(entry.path)
+            else:
+                continue
+        except OSError:
+            continue
+        removed.append(Path(entry.path))
+    return removed
 
 
 def _naming(exc: OSError, target: Path) -> OSError:

@@ -138,3 +138,90 @@ def test_an_empty_existing_folder_becomes_the_report(tmp_path):
     out.mkdir()
     report = run_lab(out, quick=True, only=["1.1"])
     assert is_complete_report(out, seed=0) and report.out_dir == out
+
+
+def test_a_second_run_on_the_same_folder_is_told_another_is_writing(tmp_path, capsys):
+    out = tmp_path / "R"
+    with runner._report_lock(out):
+        assert (tmp_path / ".R.lock").read_text() == f"{runner._HOST} {os.getpid()}\n"
+        with pytest.raises(ValidationError, match=r"another mdpkit lab run \(host .+, pid \d+\)"):
+            run_lab(out, quick=True, only=["1.1"])
+        assert main(["lab", "--quick", "--only", "1.1", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"is writing {str(out)!r}" in err
+    assert not out.exists()
+    assert leftovers(tmp_path, "R") == []  # the lock file goes with the run that held it
+    run_lab(out, quick=True, only=["1.1"])
+    assert is_complete_report(out, seed=0)
+
+
+def test_a_concurrent_process_holding_the_lock_is_refused(tmp_path):
+    out = tmp_path / "R"
+    code = (
+        "import sys, time; from pathlib import Path; from mdpkit.lab import runner\n"
+        f"with runner._report_lock(Path({str(out)!r})):\n"
+        "    print('locked', flush=True); sys.stdin.readline()\n"
+    )
+    holder = subprocess.Popen(
+        [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert holder.stdout is not None and holder.stdout.readline() == "locked\n"
+        with pytest.raises(ValidationError, match=f"pid {holder.pid}"):
+            run_lab(out, quick=True, only=["1.1"])
+        holder.kill()  # SIGKILL: the lock file stays, but its lock goes with the process
+        holder.wait(timeout=60)
+        assert (tmp_path / ".R.lock").exists()
+        run_lab(out, quick=True, only=["1.1"])
+    finally:
+        if holder.poll() is None:
+            holder.kill()
+    assert is_complete_report(out, seed=0)
+    assert leftovers(tmp_path, "R") == []
+
+
+def test_leftovers_of_dead_runs_are_removed_and_live_ones_kept(tmp_path):
+    out = tmp_path / "R"
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    dead_pid = int(dead.stdout)
+    host = runner._HOST
+    stale = [
+        tmp_path / f".R.{host}.{dead_pid}.abcd1234.building",
+        tmp_path / f".R.{host}.{dead_pid}.abcd1234.old",
+    ]
+    for folder in stale:
+        (folder / "R").mkdir(parents=True)
+        (folder / "R" / "index.html").write_text("half")
+    kept = [
+        tmp_path / f".R.{host}.{os.getpid()}.abcd1234.building",  # a live process
+        tmp_path / f".R.otherhost.{dead_pid}.abcd1234.building",  # not ours to judge
+        tmp_path / f".R2.{host}.{dead_pid}.abcd1234.building",  # another report
+    ]
+    for folder in kept:
+        folder.mkdir()
+    run_lab(out, quick=True, only=["1.1"])
+    assert is_complete_report(out, seed=0)
+    assert leftovers(tmp_path, "R") == sorted(p.name for p in kept)
+
+
+def test_temporary_files_of_dead_writers_are_removed_on_the_next_write(tmp_path):
+    from mdpkit._util import _HOST, atomic_write_text
+
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    stale = tmp_path / f".x.json.{_HOST}.{int(dead.stdout)}.abcd1234.tmp"
+    live = tmp_path / f".x.json.{_HOST}.{os.getpid()}.abcd1234.tmp"
+    other = tmp_path / f".y.json.{_HOST}.{int(dead.stdout)}.abcd1234.tmp"
+    for p in (stale, live, other):
+        p.write_text("partial")
+    atomic_write_text(tmp_path / "x.json", "{}")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["x.json", live.name, other.name])

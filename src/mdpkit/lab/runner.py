@@ -18,12 +18,18 @@ from pathlib import Path
 from typing import Any
 
 from mdpkit import __version__
-from mdpkit._util import _umask, atomic_write_text, to_jsonable
+from mdpkit._util import _HOST, _umask, atomic_write_text, remove_dead_leftovers, to_jsonable
 from mdpkit._validate import integer
 from mdpkit.errors import ValidationError
 from mdpkit.lab import irl, learning, models, planning
 from mdpkit.lab._core import Context, Image, LabSettings, Section, SectionSpec
 from mdpkit.lab.render import to_html, to_markdown
+
+fcntl: Any
+try:
+    import fcntl
+except ImportError:  # pragma: no cover (Windows)
+    fcntl = None
 
 __all__ = ["LabReport", "SECTION_IDS", "SPECS", "run_lab"]
 
@@ -168,7 +174,11 @@ def run_lab(
     figures as PNG files. The report is all-or-nothing: it is built in a temporary sibling
     folder and swapped in at the end, so ``out_dir`` holds either the earlier report or the
     new one, never a mix; an error, Ctrl-C or any fatal signal Python can catch removes the
-    temporary folder and leaves ``out_dir`` untouched.
+    temporary folder and leaves ``out_dir`` untouched. A run holds a lock on ``out_dir``
+    (the file ``.NAME.lock`` beside it, released by the system when the run ends, however it
+    ends): a second run on the same folder is refused while the first writes. Temporary
+    folders of runs that were killed outright (SIGKILL) are removed by the next run; they
+    are recognised by the host and process id in their names, the process being gone.
 
     Parameters
     ----------
@@ -197,7 +207,8 @@ def run_lab(
     Raises
     ------
     ValidationError
-        For a bad ``out_dir``, ``seed`` or ``only``.
+        For a bad ``out_dir``, ``seed`` or ``only``, or an ``out_dir`` that another run is
+        writing.
 
     Examples
     --------
@@ -287,8 +298,61 @@ def _handlers(handler: Callable[[int, Any], None]) -> Iterator[None]:
             signal.signal(sig, old)
 
 
+def _owned(out: Path) -> str:
+    """Prefix of this process's temporary siblings of ``out`` (read by remove_dead_leftovers)."""
+    return f".{out.name}.{_HOST}.{os.getpid()}."
+
+
+@contextlib.contextmanager
+def _report_lock(out: Path) -> Iterator[Path | None]:
+    """Hold the lock file ``.NAME.lock`` beside ``out`` while a run writes ``out``.
+
+    An advisory ``flock``: the system releases it when its process ends, even by SIGKILL, so
+    a lock is never stale. A second run on the same folder is refused at once, naming the
+    host and process that hold it. Where ``fcntl`` is missing (Windows) no lock is taken.
+    """
+    if fcntl is None:
+        yield None
+        return
+    path = out.parent / f".{out.name}.lock"
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 200, 0).decode("utf-8", "replace").split()
+            os.close(fd)
+            who = f" (host {holder[0]}, pid {holder[1]})" if len(holder) == 2 else ""
+            raise ValidationError(
+                f"another mdpkit lab run{who} is writing {str(out)!r}: wait for it to end, or "
+                "write the report to another folder"
+            ) from None
+        try:  # the run that held the lock may have removed the file before this one locked it
+            same = os.path.samestat(os.fstat(fd), os.stat(path))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{_HOST} {os.getpid()}\n".encode(), 0)
+        yield path
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(path)
+        os.close(fd)
+
+
 @contextlib.contextmanager
 def _staging(out: Path) -> Iterator[Path]:
+    """:func:`_building` with the report's lock held (:func:`_report_lock`)."""
+    with _report_lock(out) as lock, _building(out, lock) as build:
+        yield build
+
+
+@contextlib.contextmanager
+def _building(out: Path, lock: Path | None) -> Iterator[Path]:
     """Build the report in a temporary sibling of ``out``; swap it in if the block succeeds.
 
     Whatever stops the block (an error, Ctrl-C, a fatal signal) removes the sibling and
@@ -298,13 +362,18 @@ def _staging(out: Path) -> Iterator[Path]:
     a second sibling, the new folder to ``out``, the old one removed) runs with the signals
     blocked, so ``out`` holds the old report or the new one.
     """
+    for suffix in (".building", ".old"):  # left by runs killed before they could clean up
+        remove_dead_leftovers(out.parent, out.name, suffix)
     with _signals_blocked():
-        build = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".building", dir=out.parent))
+        build = Path(tempfile.mkdtemp(prefix=_owned(out), suffix=".building", dir=out.parent))
     interrupted = []
 
     def on_signal(signum: int, frame: Any) -> None:
         with _signals_blocked():
             shutil.rmtree(build, ignore_errors=True)
+            if lock is not None and signum != signal.SIGINT:  # the process ends here
+                with contextlib.suppress(OSError):
+                    os.unlink(lock)
         if signum == signal.SIGINT:
             interrupted.append(signum)
             raise KeyboardInterrupt
@@ -366,7 +435,7 @@ def _swap(build: Path, out: Path) -> None:
         os.chmod(build, 0o777 & ~_umask())
         old = None
         if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".old", dir=out.parent))
+            old = Path(tempfile.mkdtemp(prefix=_owned(out), suffix=".old", dir=out.parent))
             os.replace(out, old / out.name)
         try:
             os.replace(build, out)
