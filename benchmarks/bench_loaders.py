@@ -8,7 +8,10 @@ Cases (issue 10, items 4 and 9):
   (255,025 states, 5.3 million transition entries), read back;
 - ``huge-declaration``: a 100-byte file declaring 4,000,000 states and a matrix form (must fail
   at once, without allocating);
-- ``grid``: ``worlds.grid`` on a 1000 x 1000 map, and the refusal of a 3000 x 3000 map.
+- ``grid``: ``worlds.grid`` on a 1000 x 1000 map, and the refusal of a 3000 x 3000 map;
+- ``pomdp-big``: a ~110 MB ``.POMDP`` file written by ``write_pomdp`` for a random POMDP
+  with S = 40,000, A = 4, Z = 8 (12 successors per pair, a dense random ``O``; issue 25
+  item 9 asks for a read peak of at most 3 times the model), read back.
 
 Each case runs in its own interpreter, so the peak resident set size (``ru_maxrss``,
 ``peak_MB``) is the case's own; the model's size is printed next to it. The read cases also
@@ -17,7 +20,8 @@ high-water mark during the read less the resident set before it) as a multiple o
 (``read_peak_x_model``; issue 10 item 4 asks for at most 4). Generated files go to a
 temporary folder.
 
-    python benchmarks/bench_loaders.py [--cases wildcards,big,huge-declaration,grid] [--grid N]
+    python benchmarks/bench_loaders.py [--cases wildcards,big,huge-declaration,grid,pomdp-big]
+                                       [--grid N]
 
 About a minute on a quiet 2-core machine, most of it writing and reading the 160 MB file.
 """
@@ -32,7 +36,7 @@ import tempfile
 import textwrap
 from pathlib import Path
 
-CASES = ("wildcards", "big", "huge-declaration", "grid")
+CASES = ("wildcards", "big", "huge-declaration", "grid", "pomdp-big")
 
 
 FOOTER = """
@@ -54,7 +58,7 @@ def run(code: str) -> dict[str, float]:
     return out
 
 
-def read_case(path: Path) -> str:
+def read_case(path: Path, reader: str = "read_mdp") -> str:
     """Code that reads ``path`` and records seconds, s/MB, the model's bytes and the read's peak.
 
     The read's own peak is the high-water mark of the resident set during the read (Linux:
@@ -78,10 +82,13 @@ def read_case(path: Path) -> str:
         "except OSError:\n"
         "    before = None\n"
         "t = time.perf_counter()\n"
-        f"m = mdpkit.io.read_mdp({str(path)!r})\n"
+        f"m = mdpkit.io.{reader}({str(path)!r})\n"
         "seconds = time.perf_counter() - t\n"
         "hwm = vm('VmHWM')\n"
-        "nbytes = m.P.data.nbytes + m.P.indices.nbytes + m.P.indptr.nbytes + m.r.nbytes\n"
+        "O = getattr(m, 'O', None)\n"
+        "nbytes = 0 if O is None else O.nbytes + m.start.nbytes\n"
+        "m = getattr(m, 'mdp', m)\n"
+        "nbytes += m.P.data.nbytes + m.P.indices.nbytes + m.P.indptr.nbytes + m.r.nbytes\n"
         f"file_MB = os.path.getsize({str(path)!r}) / 2**20\n"
         "result = {'seconds': seconds, 's_per_MB': seconds / file_MB, 'file_MB': file_MB,\n"
         "          'model_MB': nbytes / 2**20}\n"
@@ -122,6 +129,24 @@ def main() -> int:
                 )
                 code = read_case(path)
                 print(f"big: file {path.stat().st_size / 2**20:.0f} MiB")
+            elif case == "pomdp-big":
+                path = d / "big.POMDP"
+                subprocess.run(
+                    [
+                        sys.executable,
+                        "-c",
+                        "import numpy as np, mdpkit\n"
+                        "from mdpkit.testing import random_mdp\n"
+                        "rng = np.random.default_rng(0)\n"
+                        "m = random_mdp(40_000, 4, 12, rng)\n"
+                        "O = rng.random((40_000, 4, 8))\n"
+                        "O /= O.sum(axis=2, keepdims=True)\n"
+                        f"mdpkit.io.write_pomdp(mdpkit.POMDP(m, O), {str(path)!r})",
+                    ],
+                    check=True,
+                )
+                code = read_case(path, "read_pomdp")
+                print(f"pomdp-big: file {path.stat().st_size / 2**20:.0f} MiB")
             elif case == "huge-declaration":
                 path = d / "huge.MDP"
                 path.write_text(

@@ -96,8 +96,17 @@ SPACE = st.sampled_from([" ", "  ", "\t", " \r"])
 def line(draw, pomdp: bool):
     sp = draw(SPACE)
     bad = draw(st.integers(0, 9)) == 0
-    form = draw(st.sampled_from(["T", "T", "T", "R", "R", "Trow", "Tstar", "Tuniform", "other"]))
+    forms = ["T", "T", "T", "R", "R", "Trow", "Tstar", "Tuniform", "other"]
+    form = draw(st.sampled_from(forms + (["O", "O", "Orow", "Orow"] if pomdp else [])))
     comment = draw(st.sampled_from(["", "", " # note", "#x"]))
+    if form == "O":  # O: a : s' : o p
+        a, s, o = (ref(draw, n, bad=bad) for n in (ACTIONS, STATES, OBS))
+        return f"O{sp}:{sp}{a} : {s}{sp}:{o}{sp}{draw(st.sampled_from(PROBS))}{comment}"
+    if form == "Orow":  # O: a : s' p_1 .. p_Z, now and then of another length or not a row
+        a, s = ref(draw, ACTIONS, bad=bad), ref(draw, STATES)
+        row = draw(st.sampled_from(["0.5 0.5", "1 0", "0\t1.", "0.25 0.75", "1.5 0", "1", "0 0 1"]))
+        row = draw(st.sampled_from([row, row, "uniform", "- 0.5 0.5", "1e999 0"]))
+        return f"O: {a} : {s}{sp}{row}{comment}"
     if form == "T":
         a, s, s2 = (ref(draw, n, bad=bad) for n in (ACTIONS, STATES, STATES))
         return f"T{sp}:{sp}{a} : {s}{sp}:{s2}{sp}{draw(st.sampled_from(PROBS))}{comment}"
@@ -332,6 +341,59 @@ def test_reading_holds_neither_the_file_nor_a_second_model(tmp_path):
     assert path.stat().st_size > 1.5 * model
     assert peak < 4 * model, (peak / model, model)
     assert abs(m.P - world.P).max() <= 1e-12  # sparse: the dense P would take 4 GB
+
+
+def test_a_pomdp_read_holds_under_3x_its_model(tmp_path, monkeypatch):
+    """Peak traced memory of a ``.POMDP`` read stays under 3x the model (issue 25, item 9).
+
+    A random POMDP with a dense ``O``, written as one ``O: a : s' p_1 .. p_Z`` row per pair:
+    read token by token, those rows alone took about 8 times the model.
+    """
+    import mdpkit
+    from mdpkit.testing import random_mdp
+
+    rng = np.random.default_rng(3)
+    S, A, Z = 3000, 4, 8
+    O = rng.random((S, A, Z))
+    O /= O.sum(axis=2, keepdims=True)
+    pomdp = mdpkit.POMDP(random_mdp(S, A, 12, rng), O)
+    path = tmp_path / "big.POMDP"
+    mdpkit.io.write_pomdp(pomdp, path)
+    monkeypatch.setattr(cassandra, "_REWARD_SLICE", 1 << 14)  # to scale with the file
+    with blocks_of(1 << 16):
+        tracemalloc.start()
+        try:
+            m = read_pomdp(path)
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+    P = m.mdp.P
+    model = P.data.nbytes + P.indices.nbytes + P.indptr.nbytes + m.mdp.r.nbytes + m.O.nbytes
+    assert path.stat().st_size > 2 * model
+    assert peak < 3 * model, (peak / model, model)
+    np.testing.assert_allclose(m.O, pomdp.O, rtol=1e-12)
+    assert abs(P - pomdp.mdp.P).max() <= 1e-12
+
+
+def test_observation_lines_are_runs():
+    head = "discount: 0.9 values: reward states: 3 actions: 1 observations: 2\nT: * identity\n"
+    rows = "O: 0 : 0 0.5 0.5\nO: 0 : 1 1 0\nO: 0 : 2 0.25 0.75\n" * 6
+    cells = "O: 0 : 0 : 0 0.0 # a comment\nO: 0 : 0 : 1 1.0\n" * 8
+    assert runs_of(head + rows + cells, 16) == ["OZ", "O4"]
+    with reader(True, 16):
+        parser = cassandra._Parser(head + rows + cells, "<string>", "pomdp")
+        m = parse_pomdp(head + rows + cells)
+    assert len(parser.kinds) < 30  # each run is one placeholder token
+    np.testing.assert_array_equal(m.O[:, 0], [[0.0, 1.0], [1, 0], [0.25, 0.75]])
+    short = head + "O: 0 : 0 0.5 0.5\n" * 20 + "O: 0 : 1 1\n" + "O: 0 : 1 1 0\n" * 20
+    for fast in (True, False):
+        with (
+            reader(fast, 16),
+            pytest.raises(
+                ParseError, match=r"<string>:24:1: expected a probability \(entry 2 of the 2"
+            ),
+        ):
+            parse_pomdp(short)
 
 
 @pytest.mark.parametrize(

@@ -5,10 +5,12 @@ line break, so a line start is always a token boundary):
 
 - **runs**: stretches of at least :data:`MIN_RUN` lines that each hold one simple entry of a
   fixed shape and nothing else but blanks and a trailing comment: ``T: a : s : s' p``
-  (kind ``"T"``), ``R: a : s : s' v`` (``"R3"``) or ``R: a : s : s' : o v`` (``"R4"``),
-  where ``a`` and ``s`` are names or indices and, for ``R``, ``s'`` and ``o`` may also be
-  ``*`` (:func:`stretches`). The parser converts a run in bulk, a chunk of lines at a time,
-  without a token per word (:data:`LINES` gives the fields of each line);
+  (kind ``"T"``), ``R: a : s : s' v`` (``"R3"``), ``R: a : s : s' : o v`` (``"R4"``),
+  ``O: a : s' : o p`` (``"O4"``) or ``O: a : s' p_1 ... p_n`` (``"OZ"``, a row of
+  unsigned numbers, however many), where ``a``, ``s`` and ``o`` are names or indices and,
+  for ``R``, ``s'`` and ``o`` may also be ``*`` (:func:`stretches`). The parser converts a
+  run in bulk, a chunk of lines at a time, without a token per word (:data:`LINES` gives
+  the fields of each line);
 - **text**: everything else, split by :func:`split` into two parallel lists, the kind and
   the text of each token. Kinds: ``"int"``, ``"float"``, ``"name"``, ``"kw"`` (a reserved
   word), ``":"``, ``"*"``, ``"+"``, ``"-"``, and ``"bad"`` for an illegal character.
@@ -70,11 +72,13 @@ _REF_R = f"({_NAME}|[0-9]++|\\*)"
 _END = _SP + r"(?:\#[^\n]*+)?\n"
 _VALUE = r"(?:[ \t\r]++|(?=[+-]))([+-]?)" + _SP + f"({_NUM})"
 #: The line pattern of each kind of run; groups: the references, then (for R) the sign,
-#: then the number.
+#: then the number (for OZ, the row's numbers as one field).
 LINES = {
     "T": f"{_SP}T{_COLON}{_REF}{_COLON}{_REF}{_COLON}{_REF}[ \\t\\r]++({_NUM}){_END}",
     "R3": f"{_SP}R{_COLON}{_REF}{_COLON}{_REF}{_COLON}{_REF_R}{_VALUE}{_END}",
     "R4": f"{_SP}R{_COLON}{_REF}{_COLON}{_REF}{_COLON}{_REF_R}{_COLON}{_REF_R}{_VALUE}{_END}",
+    "O4": f"{_SP}O{_COLON}{_REF}{_COLON}{_REF}{_COLON}{_REF}[ \\t\\r]++({_NUM}){_END}",
+    "OZ": f"{_SP}O{_COLON}{_REF}{_COLON}{_REF}((?:[ \\t\\r]++{_NUM})++){_END}",
 }
 #: Fewest lines that make a run (shorter stretches are read token by token).
 MIN_RUN = 16
@@ -97,7 +101,7 @@ _T_LINES = {
 
 
 def line_pattern(kind: str, data: str | bytes) -> re.Pattern[Any]:
-    """The compiled pattern of one line of a run of ``kind`` (``"T"``, ``"R3"``, ``"R4"``)."""
+    """The compiled pattern of one line of a run of ``kind`` (a key of :data:`LINES`)."""
     return _LINE_RE[type(data)][kind]
 
 

@@ -112,6 +112,8 @@ _MIN_RUN = _lexer.MIN_RUN
 #: lines become Python objects for a moment (several bytes per character), so blocks are
 #: kept small.
 _RUN_CHUNK = 1 << 19
+#: Cells of ``T`` weighted at a time when the rewards are summed: a few MB of temporaries.
+_REWARD_SLICE = 1 << 18
 #: Largest text (outside runs), in characters, whose entries' lines are worked out before
 #: the model is built so that the file's text can be freed first.
 _TEXT_LINES = 1 << 24
@@ -121,8 +123,8 @@ _TEXT_LINES = 1 << 24
 class _Piece:
     """A stretch of the file, from token ``local`` and line ``line``.
 
-    Kinds: ``"text"`` (tokenised), a run (``"T"``, ``"R3"``, ``"R4"``: one placeholder
-    token) or ``"eof"``.
+    Kinds: ``"text"`` (tokenised), a run (``"T"``, ``"R3"``, ``"R4"``, ``"O4"``, ``"OZ"``:
+    one placeholder token) or ``"eof"``.
     """
 
     local: int
@@ -618,14 +620,17 @@ class _Parser:
         """
         if piece.kind == "T":
             rest = self._t_run(piece)
+        elif piece.kind in ("O4", "OZ"):
+            rest = self._o_run(piece) if self.pomdp else (piece.start, piece.line)
         elif (piece.kind == "R4") == self.pomdp:
             rest = self._r_run(piece)
         else:
             rest = piece.start, piece.line
         if rest is not None:
             self._unfold(j, piece, *rest)
-        elif piece.kind == "R3" and self.kinds[self.i] in (*_NUMBER, "+", "-"):
-            raise self.fail(self.i, "the end of this R entry (1 entries)")
+        elif piece.kind in ("R3", "OZ") and self.kinds[self.i] in (*_NUMBER, "+", "-"):
+            what = "R entry (1" if piece.kind == "R3" else f"O row ({self.sizes['observation']}"
+            raise self.fail(self.i, f"the end of this {what} entries)")
 
     def _indices(self, words: Sequence[Any], kind: str, wildcard: bool) -> np.ndarray:
         """Index of each word (a name, an index or ``*``): -1 for ``*``, -2 if invalid."""
@@ -660,6 +665,47 @@ class _Parser:
             if good:
                 rows = ai[:good] * S + si[:good]
                 T.set_block(rows, ni[:good], pv[:good], -(line + np.arange(good)))
+            if good < n:
+                return start + _after_lines(block, good, src.nl), line + good
+            line += n
+        return None
+
+    def _o_run(self, piece: _Piece) -> tuple[int, int] | None:
+        """``O: a : s' : o p`` (``"O4"``) or ``O: a : s' p_1 .. p_Z`` (``"OZ"``) lines in bulk.
+
+        A row of another length than ``Z`` is handed back as text, like any line the bulk
+        path cannot take (the token-by-token parser then reports it).
+        """
+        src = cast(_Source, self.src)
+        Z = self.sizes["observation"]
+        line = piece.line
+        for start, block in src.blocks(piece.start, piece.end):
+            found = _lexer.line_pattern(piece.kind, block).findall(block)
+            n = len(found)
+            if n != block.count(src.nl):
+                return start, line
+            fields = list(zip(*found, strict=True))
+            ai = self._indices(fields[0], "action", False)
+            si = self._indices(fields[1], "state", False)
+            ok = (ai >= 0) & (si >= 0)
+            if piece.kind == "O4":
+                oi = self._indices(fields[2], "observation", False)
+                pv = np.fromiter(map(float, fields[3]), np.float64, n)
+                ok &= (oi >= 0) & (pv <= 1.0)
+            else:
+                ok &= np.fromiter((len(row.split()) for row in fields[2]), np.int64, n) == Z
+                whole = n if ok.all() else int(np.argmin(ok))
+                words = block[:0].join(fields[2][:whole]).split()
+                pv = np.fromiter(map(float, words), np.float64, whole * Z).reshape(whole, Z)
+                ok[:whole] &= (pv <= 1.0).all(axis=1)
+            good = n if ok.all() else int(np.argmin(ok))
+            if good:
+                a, s = ai[:good], si[:good]
+                if piece.kind == "O4":
+                    self.O[a, s, oi[:good]] = pv[:good]  # repeated cells: the last line wins
+                else:
+                    self.O[a, s] = pv[:good]
+                self.O_token[a, s] = -(line + np.arange(good))
             if good < n:
                 return start + _after_lines(block, good, src.nl), line + good
             line += n
@@ -855,7 +901,7 @@ class _Parser:
         while kinds[self.i] != "eof":
             j = self.take()
             word = texts[j] if kinds[j] == "kw" else ""
-            run = self.runs.get(j) if word in ("T", "R") else None
+            run = self.runs.get(j) if word in ("T", "R", "O") else None
             if run is not None:
                 self.run(j, run)
             elif word == "T":
@@ -1195,7 +1241,8 @@ class _Parser:
         if self.pomdp:
             osum = self.O.sum(axis=2)
             self._check_rows(osum, self.O_token, "O")
-            obs = self.O / osum[:, :, None]
+            obs = self.O
+            obs /= osum[:, :, None]  # in place: no second (A, S, Z) array
         self.src = None  # no message needs a position any more
         step = 1 << 20
         for lo in range(0, vals.size, step):
@@ -1283,6 +1330,7 @@ def _expected_reward(
     w = t_vals
     cn: np.ndarray = t_cols
     co: Any = None
+    o_weight = None
     if obs is not None:
         if any(e[0] in ("obs", "next_obs") or e[4] is not None for e in entries):
             flat = sp.csr_array(obs.reshape(A * S, obs.shape[2]))
@@ -1300,8 +1348,8 @@ def _expected_reward(
             slab, cn = t_rows[rep], t_cols[rep]
             co = flat.indices[pos]
             w = w[rep] * flat.data[pos]
-        else:
-            w = w * obs.sum(axis=2)[t_rows // S, t_cols]
+        else:  # T(s'|s,a) sum_o O(o|s',a), the O factor taken slice by slice below
+            o_weight = obs.sum(axis=2).reshape(-1)
     slabs_of = _SlabValues(A, S)
     cells = _Cells(slab, cn, co, A, S)
     k = 0
@@ -1331,9 +1379,9 @@ def _expected_reward(
         k += 1
     slab_seq, slab_val = slabs_of.resolve()
     r = np.zeros(A * S)
-    # In slices of about a million cells that end at slab boundaries (so each sum is the one
-    # a single pass over all cells makes).
-    cuts = np.searchsorted(slab, slab[:: 1 << 20]).tolist() + [slab.size]
+    # In slices of about _REWARD_SLICE cells that end at slab boundaries (so each sum is the
+    # one a single pass over all cells makes).
+    cuts = np.searchsorted(slab, slab[::_REWARD_SLICE]).tolist() + [slab.size]
     for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
         if hi <= lo:
             continue
@@ -1343,7 +1391,10 @@ def _expected_reward(
             own = cells.seq[lo:hi] > slab_seq[sl]
             val = np.where(own, cells.val[lo:hi], val)
         first = int(sl[0])
-        r[first : int(sl[-1]) + 1] += np.bincount(sl - first, weights=w[lo:hi] * val)
+        weight = w[lo:hi]
+        if o_weight is not None:  # slab is t_rows (a*S + s) and cn is t_cols (s') here
+            weight = weight * o_weight[(sl // S) * S + cn[lo:hi]]
+        r[first : int(sl[-1]) + 1] += np.bincount(sl - first, weights=weight * val)
     return r.reshape(A, S).T.copy()
 
 
