@@ -17,23 +17,28 @@ class Clock:
 def test_a_long_run_reports_progress_and_the_time_left(capsys):
     clock = Clock()
     advance = _lines(1_000_000, "RTDP on stochastic", clock)
-    clock.now += 3.0  # compilation before the first unit: not counted in the rate
+    clock.now += 3.0  # compilation before the first units: not counted
     advance(1_000)
     clock.now += 1.0
-    advance(1_000)
-    assert capsys.readouterr().err == ""  # quiet for the first QUIET_SECONDS
-    clock.now += 1.0
-    advance(2_000)  # 4,000 done; 3,000 in the 2 s since the first unit: 1,500 per second
+    advance(2_000)
+    clock.now += 3.9
+    advance(1)
+    assert capsys.readouterr().err == ""  # quiet for QUIET_SECONDS after the first units
+    clock.now += 0.1
+    advance(1_999)  # 5,000 done, 4,000 of them in the 5 s since the first: 800 per second
     err = capsys.readouterr().err
-    left = _duration((1_000_000 - 4_000) / 1_500)
-    assert err == f"RTDP on stochastic: 4,000 of 1,000,000 (0.4 %) in 5 s, about {left} left\n"
-    assert left == "11 min"
-    clock.now += 4.0
+    left = _duration((1_000_000 - 5_000) / 800)
+    assert err == f"RTDP on stochastic: 5,000 of 1,000,000 (0.5 %) in 8 s, about {left} left\n"
+    assert left == "21 min"
+    clock.now += 7.0
     advance(1)
     assert capsys.readouterr().err == ""  # the next report waits until the elapsed time doubles
     clock.now += 1.0
     advance(1)
-    assert "in 10 s" in capsys.readouterr().err
+    assert "in 16 s" in capsys.readouterr().err
+    clock.now += 100.0
+    advance(1_000_000)
+    assert capsys.readouterr().err == ""  # done: nothing more to say
 
 
 def test_durations():

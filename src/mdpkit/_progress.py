@@ -35,21 +35,23 @@ def _duration(seconds: float) -> str:
 def _lines(
     total: float, description: str, clock: Callable[[], float] = time.monotonic
 ) -> Callable[[float], None]:
-    """``advance(n)`` that writes one line to stderr once the run is past :data:`QUIET_SECONDS`.
+    """``advance(n)`` writing a line to stderr now and then, once the run is long.
 
-    Then again each time the elapsed time doubles (at most :data:`MAX_REPORT_GAP` apart). The
-    estimate of the time left is ``(total - done) / rate``, the rate measured after the first
-    advance (so that a compilation before the first units does not count).
+    The first line comes :data:`QUIET_SECONDS` after the first advance (a compilation before
+    the first units does not count), the next ones each time the elapsed time doubles (at
+    most :data:`MAX_REPORT_GAP` apart), until the work is done. The estimate of the time
+    left is ``(total - done) / rate``, the rate measured after the first advance.
     """
     start = clock()
-    state = {"done": 0.0, "first_at": -1.0, "first_done": 0.0, "next": start + QUIET_SECONDS}
+    state = {"done": 0.0, "first_at": -1.0, "first_done": 0.0, "next": 0.0}
 
     def advance(n: float = 1) -> None:
         now = clock()
         state["done"] += n
         if state["first_at"] < 0:
             state["first_at"], state["first_done"] = now, state["done"]
-        if now < state["next"]:
+            state["next"] = now + QUIET_SECONDS
+        if now < state["next"] or state["done"] >= total:
             return
         elapsed = now - start
         state["next"] = now + min(max(elapsed, QUIET_SECONDS), MAX_REPORT_GAP)
