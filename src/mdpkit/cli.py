@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
+import io
+import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 
 from mdpkit import __version__
@@ -45,13 +50,27 @@ def _usage_error(
         for action in parser._subparsers._group_actions if parser._subparsers else ():
             target = getattr(action, "choices", {}).get(command, target)
     name = exc.argument_name or ""
-    is_count = any(
-        getattr(action.type, "__name__", "") == "count" and name in action.option_strings
+    if name == "COMMAND":  # an unknown subcommand
+        return _no_command(words)
+    is_checked = any(
+        getattr(action.type, "__name__", "") in ("count", "number")
+        and name in action.option_strings
         for action in target._actions
     )
-    if not is_count:
+    if not is_checked:
         target.error(str(exc))
     print(f"mdpkit {command}: error: {name} {exc.message}", file=sys.stderr)
+    return 2
+
+
+def _no_command(words: Sequence[str]) -> int:
+    """One line for a missing or unknown subcommand; returns exit status 2."""
+    given = next((w for w in words if not w.startswith("-")), None)
+    what = "no command given" if given is None else f"unknown command {given!r}"
+    print(
+        f"mdpkit: error: {what}; expected one of {', '.join(COMMANDS)} (mdpkit --help)",
+        file=sys.stderr,
+    )
     return 2
 
 
@@ -60,13 +79,76 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Library errors (:class:`~mdpkit.errors.MDPKitError`), unreadable files, running out of
     memory and bad option values (``--steps 1e30``) become one line on stderr and exit
-    status 2; Ctrl-C gives exit status 130; nothing prints a traceback.
+    status 2; Ctrl-C gives exit status 130 (a second Ctrl-C ends the process at once); a
+    closed standard output gives one line and status 2 when the command writes to it; a
+    pipe closed early (``mdpkit ... | head``) ends quietly with status 141; nothing prints
+    a traceback.
     """
+    interrupted = False
+
+    def on_sigint(signum: int, frame: object) -> None:
+        nonlocal interrupted
+        if interrupted:  # a second Ctrl-C while the first is being handled
+            os._exit(130)
+        interrupted = True
+        raise KeyboardInterrupt
+
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, on_sigint) if in_main_thread else None
+    if previous is None:  # a handler set outside Python, or not the main thread
+        previous = signal.default_int_handler
+    stdout = sys.stdout
+    if stdout is None:  # started with stdout closed (``>&-``): writing fails, with a message
+        sys.stdout = _ClosedStream()
+    try:
+        status = _main(argv)
+        sys.stdout.flush()  # a reader that went away is seen here, not at the exit
+        return 130 if interrupted else status
+    except BrokenPipeError:
+        return _pipe_closed()
+    except BaseException as exc:
+        # An interrupt can surface as another error (an extension module's ImportError).
+        if isinstance(exc, SystemExit) or not (interrupted or isinstance(exc, KeyboardInterrupt)):
+            raise
+        print("mdpkit: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        sys.stdout = stdout
+        if in_main_thread:
+            # Run as the command and interrupted: a Ctrl-C during the exit ends it with 130 too.
+            keep = interrupted and argv is None
+            signal.signal(signal.SIGINT, on_sigint if keep else previous)
+
+
+class _ClosedStream(io.TextIOBase):
+    """``sys.stdout`` when file descriptor 1 was closed: every write fails with ``EBADF``."""
+
+    name = "<stdout>"
+
+    def write(self, text: str) -> int:
+        raise OSError(errno.EBADF, "standard output is closed", "<stdout>")
+
+
+def _pipe_closed() -> int:
+    """The reader of stdout went away: end quietly with 128 + SIGPIPE, as Unix tools do."""
+    try:  # point stdout at /dev/null so that flushing it at exit fails no more
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
+    return 141
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    """:func:`main` without the signal and stream handling."""
     try:
         parser = build_parser()
     except KeyboardInterrupt:
         print("mdpkit: interrupted", file=sys.stderr)
         return 130
+    words = list(sys.argv[1:] if argv is None else argv)
+    if not any(w in COMMANDS or w in ("-h", "--help", "--version") for w in words):
+        return _no_command(words)
     try:
         args = parser.parse_args(argv)
     except argparse.ArgumentError as exc:
@@ -74,7 +156,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.run(args) or 0)
     except MDPKitError as exc:
-        print(f"mdpkit {args.command}: error: {exc}", file=sys.stderr)
+        one_line = " ".join(str(exc).split())
+        print(f"mdpkit {args.command}: error: {one_line}", file=sys.stderr)
         return 2
     except MemoryError:
         print(
@@ -84,8 +167,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 2
     except BrokenPipeError:
-        sys.stderr.close()
-        return 141
+        return _pipe_closed()
     except OSError as exc:
         print(
             f"mdpkit {args.command}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(
