@@ -49,7 +49,7 @@ def test_other_bad_options_keep_argparse_usage(capsys):
 def test_interrupt_while_building_the_parser_is_status_130(monkeypatch, capsys):
     import mdpkit.cli as cli
 
-    def interrupted():
+    def interrupted(*args):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(cli, "build_parser", interrupted)

@@ -4,69 +4,75 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from mdpkit import io, worlds
-from mdpkit._result import Progress, Result
-from mdpkit.errors import ConvergenceWarning, MDPKitError, ParseError, SolverError, ValidationError
-from mdpkit.irl import (
-    LPIRLResult,
-    MaxEntIRLResult,
-    lp_irl,
-    lp_irl_result,
-    maxent_irl,
-    maxent_irl_result,
-    ml_irl,
-    sample_demonstrations,
-)
-from mdpkit.learning import EpsilonGreedy, Estimate, q_learning, rtdp, td0, td_lambda
-from mdpkit.model import MDP, POMDP, Grid
-from mdpkit.planning import (
-    AverageRewardSolution,
-    FiniteHorizonSolution,
-    Solution,
-    evaluate_policy,
-    finite_horizon,
-    policy_iteration,
-    q_from_v,
-    relative_value_iteration,
-    solve,
-    value_iteration,
-)
-from mdpkit.pomdp import (
-    AlphaVectorPolicy,
-    ExactSolution,
-    POMDPEvaluation,
-    POMDPSolution,
-    belief_update,
-    evaluate_pomdp_policy,
-    mls_policy,
-    qmdp_policy,
-    solve_pomdp,
-    solve_pomdp_exact,
-)
+from mdpkit._lazy import attach
 
 if TYPE_CHECKING:
-    from types import ModuleType
+    # The public names, imported on first access (mdpkit._lazy reads this block).
+    from mdpkit import io, worlds
+    from mdpkit._result import Progress, Result
+    from mdpkit.errors import (
+        ConvergenceWarning,
+        MDPKitError,
+        ParseError,
+        SolverError,
+        ValidationError,
+    )
+    from mdpkit.irl import (
+        LPIRLResult,
+        MaxEntIRLResult,
+        lp_irl,
+        lp_irl_result,
+        maxent_irl,
+        maxent_irl_result,
+        ml_irl,
+        sample_demonstrations,
+    )
+    from mdpkit.learning import EpsilonGreedy, Estimate, q_learning, rtdp, td0, td_lambda
+    from mdpkit.model import MDP, POMDP, Grid
+    from mdpkit.planning import (
+        AverageRewardSolution,
+        FiniteHorizonSolution,
+        Solution,
+        evaluate_policy,
+        finite_horizon,
+        policy_iteration,
+        q_from_v,
+        relative_value_iteration,
+        solve,
+        value_iteration,
+    )
+    from mdpkit.pomdp import (
+        AlphaVectorPolicy,
+        ExactSolution,
+        POMDPEvaluation,
+        POMDPSolution,
+        belief_update,
+        evaluate_pomdp_policy,
+        mls_policy,
+        qmdp_policy,
+        solve_pomdp,
+        solve_pomdp_exact,
+    )
 
 __version__ = "0.1.0"
 
-#: Submodules imported on first use (they pull in matplotlib or gymnasium).
-_LAZY = ("envs", "lab", "plot", "scaling", "testing")
-
-
-def __getattr__(name: str) -> ModuleType:
-    """Import the lazy submodule ``name`` on first access (PEP 562).
-
-    Raises
-    ------
-    AttributeError
-        If ``name`` is not a lazy submodule.
-    """
-    if name in _LAZY:
-        import importlib
-
-        return importlib.import_module(f"mdpkit.{name}")
-    raise AttributeError(f"module 'mdpkit' has no attribute {name!r}")
-
+__getattr__, __dir__ = attach(
+    __name__,
+    __file__,
+    extra_submodules=(
+        "envs",
+        "errors",
+        "irl",
+        "lab",
+        "learning",
+        "model",
+        "planning",
+        "plot",
+        "pomdp",
+        "scaling",
+        "testing",
+    ),
+)
 
 __all__ = [
     "MDP",

@@ -5,27 +5,50 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 from mdpkit import __version__
 from mdpkit.errors import MDPKitError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["COMMANDS", "build_parser", "main", "requested_command"]
 
-#: Subcommand modules under ``mdpkit.commands``, in the order ``mdpkit --help`` lists them.
-COMMANDS: tuple[str, ...] = ("solve", "scaling", "irl", "learn", "lab", "pomdp")
+#: Subcommand modules under ``mdpkit.commands``, in the order ``mdpkit --help`` lists them,
+#: with their one-line summaries (``mdpkit --help`` prints them without importing a module).
+COMMANDS: dict[str, str] = {
+    "solve": "solve a lab world or model file (any planner: vi, gs, pi, mpi, lp, auto)",
+    "scaling": "time sequential tasks of length 1..K (assignment 1.3 f)",
+    "irl": "recover a reward from a policy (LP) or from demonstrations (ML, MaxEnt)",
+    "learn": "learn values or a policy from samples (TD(0), TD(λ), Q-learning, RTDP)",
+    "lab": "run all 13 assignments of the lab and write one report (HTML, Markdown, JSON)",
+    "pomdp": "evaluate a belief rule (MLS, QMDP, point-based) on a POMDP",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the ``mdpkit`` parser with every subcommand of :data:`COMMANDS` registered."""
+def requested_command(argv: Sequence[str] | None) -> str | None:
+    """The subcommand ``argv`` (default ``sys.argv[1:]``) names: its first word not an option."""
+    words = list(sys.argv[1:] if argv is None else argv)
+    word = next((w for w in words if not w.startswith("-")), None)
+    return word if word in COMMANDS else None
+
+
+def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentParser:
+    """Build the ``mdpkit`` parser; the subcommands in ``commands`` (default all) are complete.
+
+    Only those modules of :data:`COMMANDS` are imported (with the libraries they need); the
+    others are registered with their summary alone, which is all ``mdpkit --help`` prints.
+    """
     parser = argparse.ArgumentParser(
         prog="mdpkit",
         description="Finite MDPs: solve, learn, POMDPs, inverse RL, and the lab report.",
     )
     parser.add_argument("--version", action="version", version=f"mdpkit {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in COMMANDS:
-        importlib.import_module(f"mdpkit.commands.{name}").register(sub)
+    full = set(COMMANDS if commands is None else commands)
+    for name, summary in COMMANDS.items():
+        if name in full:
+            importlib.import_module(f"mdpkit.commands.{name}").register(sub)
+        else:
+            sub.add_parser(name, help=summary)
     for command_parser in (parser, *sub.choices.values()):
         command_parser.exit_on_error = False
     return parser
@@ -63,7 +86,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     status 2; Ctrl-C gives exit status 130; nothing prints a traceback.
     """
     try:
-        parser = build_parser()
+        parser = build_parser([requested_command(argv) or ""])
     except KeyboardInterrupt:
         print("mdpkit: interrupted", file=sys.stderr)
         return 130

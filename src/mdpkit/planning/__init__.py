@@ -6,25 +6,33 @@ Evaluation, VI, Gauss-Seidel, PI, MPI, LP, average reward, finite horizon, and t
 
 from __future__ import annotations
 
-from mdpkit._validate import as_policy
-from mdpkit.planning.average import relative_value_iteration
-from mdpkit.planning.evaluation import LU_MAX_STATES, evaluate_policy, q_from_v
-from mdpkit.planning.finite_horizon import finite_horizon
-from mdpkit.planning.kernels import (
-    TIE_TOL,
-    bellman_residual,
-    greedy,
-    optimal_actions,
-    policy_model,
-    policy_optimal,
-    q_values,
-    row_max,
-)
-from mdpkit.planning.lp import linear_program
-from mdpkit.planning.policy_iteration import modified_policy_iteration, policy_iteration
-from mdpkit.planning.result import AverageRewardSolution, FiniteHorizonSolution, Solution
-from mdpkit.planning.solve import ALIASES, METHODS, auto_method, method_options, solve
-from mdpkit.planning.value_iteration import gauss_seidel, value_iteration
+from typing import TYPE_CHECKING
+
+from mdpkit._lazy import attach
+
+if TYPE_CHECKING:
+    # The public names, imported on first access (mdpkit._lazy reads this block).
+    from mdpkit._validate import as_policy
+    from mdpkit.planning.average import relative_value_iteration
+    from mdpkit.planning.evaluation import LU_MAX_STATES, evaluate_policy, q_from_v
+    from mdpkit.planning.finite_horizon import finite_horizon
+    from mdpkit.planning.kernels import (
+        TIE_TOL,
+        bellman_residual,
+        greedy,
+        optimal_actions,
+        policy_model,
+        policy_optimal,
+        q_values,
+        row_max,
+    )
+    from mdpkit.planning.lp import linear_program
+    from mdpkit.planning.policy_iteration import modified_policy_iteration, policy_iteration
+    from mdpkit.planning.result import AverageRewardSolution, FiniteHorizonSolution, Solution
+    from mdpkit.planning.solve import ALIASES, METHODS, auto_method, method_options, solve
+    from mdpkit.planning.value_iteration import gauss_seidel, value_iteration
+
+__getattr__, __dir__ = attach(__name__, __file__)
 
 __all__ = [
     "ALIASES",

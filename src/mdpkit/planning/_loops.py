@@ -5,10 +5,9 @@ from __future__ import annotations
 import functools
 import time
 from collections.abc import Callable, Iterator
-from contextlib import AbstractContextManager, contextmanager
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from typing import TYPE_CHECKING, Any, TypeVar
 
-import numba
 import numpy as np
 
 from mdpkit._result import Progress, notify, warn_not_converged
@@ -17,7 +16,7 @@ from mdpkit._validate import callback as check_callback
 from mdpkit._validate import finite_array, integer, positive, require_discounted, require_mdp
 from mdpkit.errors import SolverError
 from mdpkit.model import MDP
-from mdpkit.planning._numba import bellman_sweep_stats
+from mdpkit.planning._backend import compiled, kernels
 from mdpkit.planning.stopping import bound_corrected, error_bound, macqueen_bounds
 
 if TYPE_CHECKING:
@@ -49,6 +48,8 @@ PARALLEL_MIN_STATES = 20_000
 @contextmanager
 def numba_threads(n: int) -> Iterator[None]:
     """Run the enclosed numba kernels on ``n`` threads, restoring the count afterwards."""
+    import numba
+
     saved = numba.get_num_threads()
     numba.set_num_threads(n)
     try:
@@ -58,7 +59,14 @@ def numba_threads(n: int) -> Iterator[None]:
 
 
 def kernel_threads(n_states: int) -> AbstractContextManager[None]:
-    """Run the enclosed numba kernels on one thread for small models, on all threads above."""
+    """Run the enclosed numba kernels on one thread for small models, on all threads above.
+
+    Models below the compile threshold run numpy kernels: nothing to set (numba stays unloaded).
+    """
+    if not compiled(n_states):
+        return nullcontext()
+    import numba
+
     all_threads: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
     return numba_threads(1 if n_states < PARALLEL_MIN_STATES else all_threads)
 
@@ -80,7 +88,11 @@ class ThreadChooser:
 
     def __init__(self, n_states: int, clock: Callable[[], float] = time.perf_counter) -> None:
         self.clock = clock
-        self.most = int(numba.get_num_threads()) if n_states >= PARALLEL_MIN_STATES else 1
+        self.most = 1
+        if n_states >= PARALLEL_MIN_STATES and compiled(n_states):
+            import numba
+
+            self.most = int(numba.get_num_threads())
         self.seconds: dict[Any, dict[int, float]] = {}
         self.calls: dict[Any, int] = {}
         self.probe_at: dict[Any, int] = {}
@@ -234,6 +246,7 @@ def certified_sweep(
     ``run(kernel, *args)`` calls the kernel (a :class:`ThreadChooser`, or :func:`direct`).
     """
     ip, ix, dt, r = arrays
+    bellman_sweep_stats = kernels(pol.shape[0]).bellman_sweep_stats
     dmin, dmax, bad = run(bellman_sweep_stats, ip, ix, dt, r, gamma, V, n_actions, W, pol)
     check_finite(bad, method, k)
     lo, hi = macqueen_bounds(dmin, dmax, gamma)

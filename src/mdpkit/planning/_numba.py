@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange, uint64
 
+from mdpkit.planning._numpy import GS_BLOCKS, policy_buffers
+
 __all__ = [
     "GS_BLOCKS",
     "bellman_sweep",
@@ -30,10 +32,6 @@ __all__ = [
 
 #: Number of chunks the stats kernels split the states into (per-chunk partial min/max).
 _CHUNKS = 256
-
-#: Blocks of :func:`block_gauss_seidel_sweep`: Gauss-Seidel inside a block, Jacobi across
-#: blocks. A constant, so the result does not depend on the number of threads.
-GS_BLOCKS = 8
 
 
 @njit(inline="always")
@@ -209,28 +207,6 @@ def _block(b, S):  # type: ignore[no-untyped-def]
     """``(start, stop)`` of Gauss-Seidel block ``b`` of ``S`` states."""
     n_blocks = min(GS_BLOCKS, S)
     return b * S // n_blocks, (b + 1) * S // n_blocks
-
-
-def policy_buffers(
-    indptr: np.ndarray, indices: np.ndarray, n_actions: int, blocked: bool
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Arrays ``(indptr, indices, data, r, inv)`` that hold any policy's compact rows.
-
-    Their capacity is the sum over states of the longest row, allocated once per solve
-    (fresh arrays on every gather would cost a page fault per 4 KiB). The indices keep
-    ``indices``' dtype; blocked ones (see :func:`policy_rows`) are int32 while
-    ``2 S < 2**31``.
-    """
-    S = (indptr.shape[0] - 1) // n_actions
-    cap = int(np.diff(indptr).reshape(S, n_actions).max(axis=1).sum()) if S else 0
-    kind = (np.int32 if 2 * S < 2**31 else np.int64) if blocked else indices.dtype
-    return (
-        np.zeros(S + 1, dtype=np.int64),
-        np.empty(cap, dtype=kind),
-        np.empty(cap),
-        np.empty(S),
-        np.empty(S if blocked else 0),
-    )
 
 
 @njit(cache=True, parallel=True)

@@ -12,8 +12,8 @@ from mdpkit._result import Progress, notify, warn_not_converged
 from mdpkit._validate import callback as check_callback
 from mdpkit._validate import integer, positive, real, require_mdp
 from mdpkit.model import MDP
+from mdpkit.planning._backend import kernels
 from mdpkit.planning._loops import check_finite, csr, readonly, start_values, threaded
-from mdpkit.planning._numba import bellman_sweep_stats
 from mdpkit.planning.result import AverageRewardSolution
 
 __all__ = ["relative_value_iteration"]
@@ -97,12 +97,13 @@ def relative_value_iteration(
     h -= h[ref]
     w = np.empty_like(h)
     pol = np.empty(m.n_states, dtype=np.int64)
+    sweep = kernels(m.n_states).bellman_sweep_stats
     start = time.perf_counter()
     lo, hi = -np.inf, np.inf
     converged = False
     k = 0
     while k < max_iter:
-        bellman_sweep_stats(ip, ix, dt, r, 1.0, h, A, w, pol)
+        sweep(ip, ix, dt, r, 1.0, h, A, w, pol)
         k += 1
         if tau != 1.0:
             w *= tau

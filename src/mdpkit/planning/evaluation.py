@@ -20,12 +20,8 @@ from mdpkit._validate import (
 )
 from mdpkit.errors import SolverError
 from mdpkit.model import MDP
-from mdpkit.planning._loops import numba_threads, start_values
-from mdpkit.planning._numba import (
-    block_gauss_seidel_sweep,
-    policy_buffers,
-    policy_rows,
-)
+from mdpkit.planning._backend import kernels, single_thread
+from mdpkit.planning._loops import start_values
 from mdpkit.planning.kernels import policy_model, q_values
 
 __all__ = [
@@ -65,9 +61,10 @@ def _gauss_seidel_preconditioner(
     ``x -> z`` is linear: a valid preconditioner. Returns it and its call counter.
     """
     S = P_pi.shape[0]
+    K = kernels(S)
     rows = np.zeros(S, dtype=np.int64)
-    out = policy_buffers(P_pi.indptr, P_pi.indices, 1, True)
-    policy_rows(P_pi.indptr, P_pi.indices, P_pi.data, np.zeros(S), 1, rows, True, gamma, out)
+    out = K.policy_buffers(P_pi.indptr, P_pi.indices, 1, True)
+    K.policy_rows(P_pi.indptr, P_pi.indices, P_pi.data, np.zeros(S), 1, rows, True, gamma, out)
     ptr, ix, dt, _, inv = out
     X = np.empty(2 * S)
     calls = [0]
@@ -76,9 +73,9 @@ def _gauss_seidel_preconditioner(
         calls[0] += 1
         rhs = np.ascontiguousarray(x, dtype=np.float64).reshape(-1)
         X[:S] = 0.0
-        with numba_threads(1):  # between scipy's BLAS calls: two spinning pools, 4x slower
-            block_gauss_seidel_sweep(ptr, ix, dt, rhs, gamma, X, inv, False)
-            block_gauss_seidel_sweep(ptr, ix, dt, rhs, gamma, X, inv, True)
+        with single_thread(S):  # between scipy's BLAS calls: two spinning pools, 4x slower
+            K.block_gauss_seidel_sweep(ptr, ix, dt, rhs, gamma, X, inv, False)
+            K.block_gauss_seidel_sweep(ptr, ix, dt, rhs, gamma, X, inv, True)
         return X[:S].copy()
 
     return spla.LinearOperator((S, S), matvec=apply, dtype=np.float64), calls

@@ -9,8 +9,8 @@ import numpy as np
 
 from mdpkit._validate import finite_array, integer, require_mdp
 from mdpkit.model import MDP
+from mdpkit.planning._backend import kernels
 from mdpkit.planning._loops import check_finite, csr, threaded
-from mdpkit.planning._numba import bellman_sweep
 from mdpkit.planning.result import FiniteHorizonSolution
 
 __all__ = ["finite_horizon"]
@@ -65,8 +65,9 @@ def finite_horizon(mdp: MDP, horizon: int, terminal: Any = None) -> FiniteHorizo
     V[T] = 0.0 if terminal is None else finite_array(terminal, "terminal", (S,))
     pol = np.empty((T, S), dtype=np.int64)
     ip, ix, dt, r = csr(m)
+    sweep = kernels(S).bellman_sweep
     start = time.perf_counter()
     for t in range(T - 1, -1, -1):
-        bellman_sweep(ip, ix, dt, r, m.gamma, V[t + 1], m.n_actions, V[t], pol[t])
+        sweep(ip, ix, dt, r, m.gamma, V[t + 1], m.n_actions, V[t], pol[t])
         check_finite(int(np.count_nonzero(~np.isfinite(V[t]))), "finite_horizon", T - t)
     return FiniteHorizonSolution(V=V, policy=pol, iterations=T, seconds=time.perf_counter() - start)

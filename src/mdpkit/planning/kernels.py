@@ -13,7 +13,7 @@ import scipy.sparse as sp
 from mdpkit._typing import BoolArray, FloatArray, IntArray
 from mdpkit._validate import as_policy
 from mdpkit.model import MDP
-from mdpkit.planning._numba import q_rows
+from mdpkit.planning._backend import kernels
 
 __all__ = [
     "TIE_TOL",
@@ -35,14 +35,16 @@ TIE_TOL = 1e-9
 def q_values(mdp: MDP, V: FloatArray) -> FloatArray:
     r"""Return :math:`Q(x, a) = r(x, a) + \gamma \sum_y P(x, a, y) V(y)` (eq. 4), shape ``(S, A)``.
 
-    One pass over the CSR arrays (a numba kernel, parallel over rows): cost
-    ``O(nnz(P) + S*A)``.
+    One pass over the CSR arrays (a numba kernel, parallel over rows, or its numpy twin
+    below the compile threshold): cost ``O(nnz(P) + S*A)``.
     """
     P = mdp.P
     Q = np.empty((mdp.n_states, mdp.n_actions))
     r = np.ascontiguousarray(mdp.r, dtype=np.float64).reshape(-1)
     values = np.ascontiguousarray(V, dtype=np.float64)
-    q_rows(P.indptr, P.indices, P.data, r, float(mdp.gamma), values, Q.reshape(-1))
+    kernels(mdp.n_states).q_rows(
+        P.indptr, P.indices, P.data, r, float(mdp.gamma), values, Q.reshape(-1)
+    )
     return Q
 
 

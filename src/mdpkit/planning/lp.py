@@ -7,7 +7,6 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import linprog
 
 from mdpkit.errors import SolverError
 from mdpkit.model import MDP
@@ -68,6 +67,10 @@ def linear_program(mdp: MDP, *, tol: float = 1e-8, max_iter: int = _POLISH_SWEEP
     method = "linear_program"
     m, tol, max_iter = common_options(mdp, tol, max_iter, None, method)
     S, A = m.n_states, m.n_actions
+    from scipy.optimize import (
+        linprog,
+    )  # here: scipy.optimize takes longer to import than most solves
+
     start = time.perf_counter()
     E = sp.csr_array(
         (np.ones(S * A), np.repeat(np.arange(S), A), np.arange(S * A + 1)), shape=(S * A, S)

@@ -13,6 +13,7 @@ from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import as_policy, choice, integer, nonnegative
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
+from mdpkit.planning._backend import kernels
 from mdpkit.planning._loops import (
     ThreadChooser,
     certified_sweep,
@@ -24,12 +25,6 @@ from mdpkit.planning._loops import (
     span_loop,
     start_values,
     threaded,
-)
-from mdpkit.planning._numba import (
-    block_gauss_seidel_sweep,
-    policy_buffers,
-    policy_rows,
-    policy_sweep_stats,
 )
 from mdpkit.planning.evaluation import evaluate_deterministic
 from mdpkit.planning.kernels import greedy, q_values, row_max
@@ -290,8 +285,9 @@ def modified_policy_iteration(
     k = sweeps = 0
     run = ThreadChooser(m.n_states)
     S = m.n_states
+    K = kernels(S)
     rows = np.zeros(S, dtype=np.int64)  # row x of the compact P_pi is its policy row
-    compact = policy_buffers(ip, ix, A, in_place) if n_eval else None  # the policy's rows
+    compact = K.policy_buffers(ip, ix, A, in_place) if n_eval else None  # the policy's rows
     X = np.empty(2 * S if evaluation != "jacobi" and n_eval else 0)  # V and its old copy
     while k < max_iter:
         k += 1
@@ -319,17 +315,17 @@ def modified_policy_iteration(
         spans = []
         if n_eval:
             assert compact is not None
-            run(policy_rows, ip, ix, dt, r, A, pol, in_place, g, compact)
+            run(K.policy_rows, ip, ix, dt, r, A, pol, in_place, g, compact)
             pp, px, pd, pr, pl = compact
             if in_place:
                 X[:S] = V
         for j in range(n_eval):
             if in_place:
                 emin, emax, bad = run(
-                    block_gauss_seidel_sweep, pp, px, pd, pr, g, X, pl, j % 2 == 1
+                    K.block_gauss_seidel_sweep, pp, px, pd, pr, g, X, pl, j % 2 == 1
                 )
             else:
-                emin, emax, bad = run(policy_sweep_stats, pp, px, pd, pr, g, V, 1, rows, W)
+                emin, emax, bad = run(K.policy_sweep_stats, pp, px, pd, pr, g, V, 1, rows, W)
                 V, W = W, V
             sweeps += 1
             check_finite(bad, method, k)
@@ -340,7 +336,7 @@ def modified_policy_iteration(
             V[:] = X[:S]
         if evaluation == "auto" and not in_place and mixes_slowly(spans):
             in_place = True
-            compact = policy_buffers(ip, ix, A, True)
+            compact = K.policy_buffers(ip, ix, A, True)
     return finish(
         m,
         bound_corrected(V, lo, hi),

@@ -11,6 +11,7 @@ import numpy as np
 from mdpkit._result import Progress, notify
 from mdpkit._validate import choice
 from mdpkit.model import MDP
+from mdpkit.planning._backend import kernels
 from mdpkit.planning._loops import (
     ThreadChooser,
     certified_sweep,
@@ -23,7 +24,6 @@ from mdpkit.planning._loops import (
     start_values,
     threaded,
 )
-from mdpkit.planning._numba import bellman_sweep_stats, gauss_seidel_sweep, self_loops
 from mdpkit.planning.result import Solution
 from mdpkit.planning.stopping import bound_corrected, error_bound, macqueen_bounds, supnorm_bound
 
@@ -134,8 +134,9 @@ def value_iteration(
     bound = np.inf
     k = 0
     run = ThreadChooser(m.n_states)
+    sweep = kernels(m.n_states).bellman_sweep_stats
     while k < max_iter:
-        dmin, dmax, bad = run(bellman_sweep_stats, ip, ix, dt, r, g, V, A, W, pol)
+        dmin, dmax, bad = run(sweep, ip, ix, dt, r, g, V, A, W, pol)
         k += 1
         check_finite(bad, method, k)
         V, W = W, V
@@ -229,8 +230,9 @@ def gauss_seidel(
     g, A = m.gamma, m.n_actions
     pol = np.empty(m.n_states, dtype=np.int64)
     W = np.empty_like(V)
+    K = kernels(m.n_states)
     loops = np.empty(r.shape[0])
-    self_loops(ip, ix, A, dt, loops)
+    K.self_loops(ip, ix, A, dt, loops)
     run = ThreadChooser(m.n_states)
     start = time.perf_counter()
     bound = np.inf
@@ -250,7 +252,7 @@ def gauss_seidel(
                 break
             next_check, gap, check = k + gap, 2 * gap, False
         else:
-            dmin, dmax, bad = gauss_seidel_sweep(ip, ix, dt, r, g, V, A, pol, k % 2 == 1, loops)
+            dmin, dmax, bad = K.gauss_seidel_sweep(ip, ix, dt, r, g, V, A, pol, k % 2 == 1, loops)
             k += 1
             check_finite(bad, method, k)
             guess = error_bound(*macqueen_bounds(dmin, dmax, g))

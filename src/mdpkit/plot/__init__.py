@@ -6,12 +6,21 @@ Every function draws with matplotlib's object API (no pyplot state), takes an op
 
 from __future__ import annotations
 
-from mdpkit.plot.belief import belief_episode
-from mdpkit.plot.grid import policy, policy_differences, save, values
-from mdpkit.plot.irl import irl_comparison, reward_per_action
-from mdpkit.plot.learning import error_bar_curves, learning_curve
-from mdpkit.plot.scaling import scaling_curve
-from mdpkit.plot.text import policy_text, values_text
+from typing import TYPE_CHECKING
+
+from mdpkit._lazy import attach
+
+if TYPE_CHECKING:
+    # The public names, imported on first access (mdpkit._lazy reads this block): the text
+    # renderings need no matplotlib.
+    from mdpkit.plot.belief import belief_episode
+    from mdpkit.plot.grid import policy, policy_differences, save, values
+    from mdpkit.plot.irl import irl_comparison, reward_per_action
+    from mdpkit.plot.learning import error_bar_curves, learning_curve
+    from mdpkit.plot.scaling import scaling_curve
+    from mdpkit.plot.text import policy_text, values_text
+
+__getattr__, __dir__ = attach(__name__, __file__)
 
 __all__ = [
     "belief_episode",
