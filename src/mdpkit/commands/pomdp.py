@@ -21,7 +21,6 @@ from mdpkit.pomdp import (
     mls_policy,
     qmdp_policy,
     simulate_episode,
-    solve_pomdp,
 )
 from mdpkit.worlds import LAB_WORLDS
 from mdpkit.worlds.lab_pomdp import lab_pomdp
@@ -160,6 +159,8 @@ def _run(args: argparse.Namespace) -> int:
     elif args.rule == "qmdp":
         rule = qmdp_policy(pomdp)
     else:
+        from mdpkit.pomdp import solve_pomdp  # with numba: only the point-based rule needs it
+
         solution = solve_pomdp(
             pomdp,
             rtol=args.gap,

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from mdpkit._result import warn_not_converged
 from mdpkit._typing import FloatArray, IntArray
@@ -23,6 +22,9 @@ from mdpkit.model import MDP
 from mdpkit.planning._backend import kernels, single_thread
 from mdpkit.planning._loops import start_values
 from mdpkit.planning.kernels import policy_model, q_values
+
+if TYPE_CHECKING:
+    import scipy.sparse.linalg as spla
 
 __all__ = [
     "LU_MAX_STATES",
@@ -47,6 +49,8 @@ def solve_linear(P_pi: sp.csr_array, r_pi: FloatArray, gamma: float) -> FloatArr
 
     Cost: one sparse factorisation; for grid-like chains about ``O(S^1.5)``.
     """
+    import scipy.sparse.linalg as spla  # here: it takes longer to import than a small solve
+
     S = P_pi.shape[0]
     M = sp.csc_array(sp.identity(S, format="csc") - gamma * P_pi)
     return np.asarray(spla.spsolve(M, r_pi), dtype=np.float64).reshape(S)
@@ -60,6 +64,8 @@ def _gauss_seidel_preconditioner(
     Both sweeps start from fixed values (zero, then the forward sweep's), so the map
     ``x -> z`` is linear: a valid preconditioner. Returns it and its call counter.
     """
+    import scipy.sparse.linalg as spla
+
     S = P_pi.shape[0]
     K = kernels(S)
     rows = np.zeros(S, dtype=np.int64)
@@ -94,6 +100,8 @@ def solve_krylov(
     \gamma)`. Returns ``(v, passes)``, counting mat-vecs and Gauss-Seidel sweeps, each
     ``O(nnz(P_pi))``; memory ``O(restart * S)``.
     """
+    import scipy.sparse.linalg as spla
+
     S = P_pi.shape[0]
     M = sp.csr_array(sp.identity(S, format="csr") - gamma * P_pi)
     precond, calls = _gauss_seidel_preconditioner(sp.csr_array(P_pi), gamma)

@@ -12,19 +12,28 @@
 
 from __future__ import annotations
 
-from mdpkit.pomdp.belief import belief_update, observation_probabilities
-from mdpkit.pomdp.bounds import blind_lower_bound, fib_upper_bound, qmdp_upper_bound
-from mdpkit.pomdp.evaluate import (
-    EpisodeStats,
-    EpisodeTrace,
-    POMDPEvaluation,
-    default_goal_states,
-    evaluate_pomdp_policy,
-    simulate_episode,
-)
-from mdpkit.pomdp.exact import ExactSolution, exact_backup, prune, solve_pomdp_exact
-from mdpkit.pomdp.pointbased import POMDPSolution, point_backup, solve_pomdp
-from mdpkit.pomdp.rules import AlphaVectorPolicy, BeliefRule, MLSPolicy, mls_policy, qmdp_policy
+from typing import TYPE_CHECKING
+
+from mdpkit._lazy import attach
+
+if TYPE_CHECKING:
+    # The public names, imported on first access (mdpkit._lazy reads this block): a belief
+    # rule needs neither numba nor the point-based search.
+    from mdpkit.pomdp.belief import belief_update, observation_probabilities
+    from mdpkit.pomdp.bounds import blind_lower_bound, fib_upper_bound, qmdp_upper_bound
+    from mdpkit.pomdp.evaluate import (
+        EpisodeStats,
+        EpisodeTrace,
+        POMDPEvaluation,
+        default_goal_states,
+        evaluate_pomdp_policy,
+        simulate_episode,
+    )
+    from mdpkit.pomdp.exact import ExactSolution, exact_backup, prune, solve_pomdp_exact
+    from mdpkit.pomdp.pointbased import POMDPSolution, point_backup, solve_pomdp
+    from mdpkit.pomdp.rules import AlphaVectorPolicy, BeliefRule, MLSPolicy, mls_policy, qmdp_policy
+
+__getattr__, __dir__ = attach(__name__, __file__)
 
 __all__ = [
     "AlphaVectorPolicy",
