@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from mdpkit._compile import work_seconds
 from mdpkit._result import Progress, notify, warn_not_converged
 from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import (
@@ -314,7 +315,7 @@ def run_blocks(
         info = Progress(run.method, done, n_steps, seconds=time.perf_counter() - begin)
         if notify(callback, info):
             break
-    return time.perf_counter() - begin, done
+    return work_seconds(begin), done
 
 
 def estimate(

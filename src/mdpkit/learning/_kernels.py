@@ -17,6 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from mdpkit._compile import watch
+
 __all__ = [
     "q_block",
     "row_cdf",
@@ -317,3 +319,6 @@ def row_cdf(indptr, data):
         if indptr[k + 1] > indptr[k]:
             out[indptr[k + 1] - 1] = 1.0
     return out
+
+
+watch()  # time numba's compiler, so that compiling is not reported as work

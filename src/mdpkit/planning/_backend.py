@@ -7,8 +7,11 @@ same kernels with the same arguments and results; the planners call
 
 from __future__ import annotations
 
+import sys
 from contextlib import AbstractContextManager, nullcontext
 from types import ModuleType
+
+from mdpkit._compile import loading
 
 __all__ = ["COMPILE_MIN_STATES", "compiled", "kernels", "single_thread"]
 
@@ -29,6 +32,9 @@ def compiled(n_states: int) -> bool:
 def kernels(n_states: int) -> ModuleType:
     """The kernel module for a model of ``n_states`` states (numba from the threshold on)."""
     if compiled(n_states):
+        if "mdpkit.planning._numba" not in sys.modules:
+            with loading():  # numba's import is loading the compiler, not work
+                from mdpkit.planning import _numba
         from mdpkit.planning import _numba
 
         return _numba

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
+from mdpkit._compile import work_seconds
 from mdpkit._result import Progress, notify, warn_not_converged
 from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import callback as check_callback
@@ -183,7 +184,7 @@ def finish(
     from mdpkit.planning.result import Solution
 
     Q = q_values(mdp, V)
-    seconds = time.perf_counter() - start
+    seconds = work_seconds(start)  # compiling is not solving (mdpkit._compile)
     if converged:
         message = f"{what}: error bound {bound:.3g} <= tol={tol:g}"
     else:

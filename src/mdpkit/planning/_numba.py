@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange, uint64
 
+from mdpkit._compile import watch
 from mdpkit.planning._numpy import GS_BLOCKS, policy_buffers
 
 __all__ = [
@@ -310,3 +311,6 @@ def row_sums(indptr, indices, data, V, out):  # type: ignore[no-untyped-def]
     """
     for j in range(out.shape[0]):
         out[j] = _row_dot(indptr, indices, data, V, uint64(j))
+
+
+watch()  # time numba's compiler, so that compiling is not reported as work

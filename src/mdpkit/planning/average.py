@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from mdpkit._compile import work_seconds
 from mdpkit._result import Progress, notify, warn_not_converged
 from mdpkit._validate import callback as check_callback
 from mdpkit._validate import integer, positive, real, require_mdp
@@ -142,7 +143,7 @@ def relative_value_iteration(
         policy=pol,
         error_bound=bound,
         iterations=k,
-        seconds=time.perf_counter() - start,
+        seconds=work_seconds(start),
         converged=converged,
         method=method,
         message=message,

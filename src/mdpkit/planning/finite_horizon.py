@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from mdpkit._compile import work_seconds
 from mdpkit._validate import finite_array, integer, require_mdp
 from mdpkit.model import MDP
 from mdpkit.planning._backend import kernels
@@ -70,4 +71,4 @@ def finite_horizon(mdp: MDP, horizon: int, terminal: Any = None) -> FiniteHorizo
     for t in range(T - 1, -1, -1):
         sweep(ip, ix, dt, r, m.gamma, V[t + 1], m.n_actions, V[t], pol[t])
         check_finite(int(np.count_nonzero(~np.isfinite(V[t]))), "finite_horizon", T - t)
-    return FiniteHorizonSolution(V=V, policy=pol, iterations=T, seconds=time.perf_counter() - start)
+    return FiniteHorizonSolution(V=V, policy=pol, iterations=T, seconds=work_seconds(start))

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from mdpkit._compile import watch
+
 __all__ = [
     "backup_kernel",
     "dominator_kernel",
@@ -394,3 +396,6 @@ def dominator_kernel(AT, K, total, lo, hi, alias):  # type: ignore[no-untyped-de
                 best = j
                 bt = tj
         alias[i] = best if best >= 0 else i
+
+
+watch()  # time numba's compiler, so that compiling is not reported as work
