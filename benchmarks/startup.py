@@ -9,7 +9,11 @@ Times, as the wall clock of a child process (interpreter start included):
   the first run after ``pip install``);
 * ``mdpkit pomdp lab``, warm and with an empty cache;
 * optionally (``--lab``) ``mdpkit lab --quick`` twice in one fresh cache: the first run
-  after install against the second.
+  after install against the second;
+* optionally (``--threshold``) the measurement behind ``COMPILE_MIN_STATES``
+  (:mod:`mdpkit.planning._backend`): for grid worlds of growing size, each planner on the
+  numpy kernels against the numba ones (compiled beforehand), beside the cost of loading
+  the numba kernels from a warm cache in a fresh interpreter.
 
 Each warm command runs once untimed (to fill the numba cache and the file cache), then
 ``--runs`` times; the best and the median are printed, with the load average before and
@@ -80,12 +84,71 @@ def time_lab(cwd: str) -> tuple[float, float]:
     return first, second
 
 
+#: A fresh interpreter that imports numba and loads the planning kernels from a warm cache.
+LOAD_KERNELS = """
+import time
+from mdpkit import planning, worlds
+from mdpkit.planning import _backend
+m = worlds.lab("stochastic")
+t = time.perf_counter()
+_backend.COMPILE_MIN_STATES = 0
+for key in ("vi", "gs", "pi", "mpi"):
+    planning.solve(m, key)
+print(time.perf_counter() - t)
+"""
+
+
+def grid_world(size: int):  # type: ignore[no-untyped-def]
+    """A noisy square grid world of about ``size`` states (as in benchmarks/planning.py)."""
+    from mdpkit import worlds
+
+    n = max(2, round(size**0.5))
+    rows = ["." * n for _ in range(n)]
+    rows[-1] = rows[-1][:-1] + "G"
+    return worlds.grid(rows, gamma=0.99)
+
+
+def threshold_table(sizes: list[int]) -> dict[str, dict[str, float]]:
+    """Seconds of each planner on the numpy and the numba kernels, by size; prints a table."""
+    from mdpkit import planning
+    from mdpkit.planning import _backend
+
+    env = dict(os.environ)
+    run_once(("-c", LOAD_KERNELS), env, ".")  # compile into the cache once
+    out = subprocess.run(
+        [sys.executable, "-c", LOAD_KERNELS], env=env, capture_output=True, text=True, check=True
+    )
+    load = float(out.stdout.strip().splitlines()[-1])
+    print(f"loading numba and the planning kernels from a warm cache: {load:.3f} s")
+    table: dict[str, dict[str, float]] = {"load": {"seconds": load}}
+    print(f"{'states':>7} {'method':>6} {'numpy s':>9} {'numba s':>9}")
+    for size in sizes:
+        m = grid_world(size)
+        for key in ("vi", "gs", "pi", "mpi"):
+            seconds = {}
+            for name, threshold in (("numba", 0), ("numpy", 10**12)):
+                _backend.COMPILE_MIN_STATES = threshold
+                planning.solve(m, key, tol=1e-8, max_iter=10**6)  # warm
+                t = time.perf_counter()
+                planning.solve(m, key, tol=1e-8, max_iter=10**6)
+                seconds[name] = time.perf_counter() - t
+            table[f"{m.n_states} {key}"] = seconds
+            print(f"{m.n_states:7d} {key:>6} {seconds['numpy']:9.4f} {seconds['numba']:9.4f}")
+    return table
+
+
 def main(argv: list[str] | None = None) -> int:
     """Time every command of :data:`COMMANDS` (and the quick lab with ``--lab``); print a table."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=5, help="timed runs of a warm command")
     parser.add_argument("--cold-runs", type=int, default=3, help="timed runs with an empty cache")
     parser.add_argument("--lab", action="store_true", help="also mdpkit lab --quick, twice")
+    parser.add_argument(
+        "--threshold",
+        default="",
+        help="comma-separated sizes: time the numpy kernels against numba's at each "
+        "(and no command unless --only names some)",
+    )
     parser.add_argument("--only", default="", help="run only commands whose label contains this")
     parser.add_argument("--out", default="", help="write the figures as JSON to this file")
     opts = parser.parse_args(argv)
@@ -97,10 +160,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"python {platform.python_version()} on {platform.machine()}, CPUs allowed {cpus}")
     print(f"load average before: {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f}")
     results: dict[str, dict[str, float | list[float]]] = {}
+    if opts.threshold:
+        sizes = [int(x) for x in opts.threshold.split(",")]
+        results.update(threshold_table(sizes))  # type: ignore[arg-type]
     with tempfile.TemporaryDirectory(prefix="mdpkit-startup-") as cwd:
         print(f"{'command':<40} {'best s':>8} {'median s':>9}  runs")
         for label, args, cold in COMMANDS:
-            if opts.only not in label:
+            if opts.only not in label or (opts.threshold and not opts.only):
                 continue
             times = time_command(args, cold, opts.cold_runs if cold else opts.runs, cwd)
             best, median = min(times), statistics.median(times)

@@ -16,12 +16,14 @@ from mdpkit._compile import loading
 __all__ = ["COMPILE_MIN_STATES", "compiled", "kernels", "single_thread"]
 
 #: From this many states on, the planners run the numba kernels; below, the numpy ones.
-#: Chosen from ``benchmarks/startup.py --threshold``: the size where the numpy path of
-#: ``solve(method='auto')`` on a grid world starts to take longer than loading the numba
-#: kernels from a warm cache plus their solve (about 0.6 s on one core). Below it no
-#: compiler runs, so a small model needs neither numba's import (about 0.4 s) nor, on the
-#: first run after install, its compilation (several seconds).
-COMPILE_MIN_STATES = 2_000
+#: Measured with ``benchmarks/startup.py --threshold`` on grid worlds (gamma = 0.99, one
+#: core, load average about 8): at 1,024 states every planner on the numpy kernels took less
+#: than a fresh interpreter needs to load numba and the kernels from a warm cache (3.3 s
+#: there) plus the compiled solve (slowest, Gauss-Seidel's state-by-state Python sweeps:
+#: 1.4 s; modified policy iteration 0.5 s); at 1,521 states Gauss-Seidel took 5.0 s. Below
+#: the threshold no compiler runs: neither numba's import nor, on the first run after
+#: install, its compilation (several seconds).
+COMPILE_MIN_STATES = 1_000
 
 
 def compiled(n_states: int) -> bool:
