@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mdpkit._compile import watch
 from mdpkit._jit import njit
 
 __all__ = [
@@ -318,3 +319,6 @@ def row_cdf(indptr, data):
         if indptr[k + 1] > indptr[k]:
             out[indptr[k + 1] - 1] = 1.0
     return out
+
+
+watch()  # time numba's compiler, so that compiling is not reported as work

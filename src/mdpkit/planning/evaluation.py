@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from mdpkit._result import warn_not_converged
 from mdpkit._typing import FloatArray, IntArray
@@ -20,13 +19,12 @@ from mdpkit._validate import (
 )
 from mdpkit.errors import SolverError
 from mdpkit.model import MDP
-from mdpkit.planning._loops import numba_threads, start_values
-from mdpkit.planning._numba import (
-    block_gauss_seidel_sweep,
-    policy_buffers,
-    policy_rows,
-)
+from mdpkit.planning._backend import kernels, single_thread
+from mdpkit.planning._loops import start_values
 from mdpkit.planning.kernels import policy_model, q_values
+
+if TYPE_CHECKING:
+    import scipy.sparse.linalg as spla
 
 __all__ = [
     "LU_MAX_STATES",
@@ -51,6 +49,8 @@ def solve_linear(P_pi: sp.csr_array, r_pi: FloatArray, gamma: float) -> FloatArr
 
     Cost: one sparse factorisation; for grid-like chains about ``O(S^1.5)``.
     """
+    import scipy.sparse.linalg as spla  # here: it takes longer to import than a small solve
+
     S = P_pi.shape[0]
     M = sp.csc_array(sp.identity(S, format="csc") - gamma * P_pi)
     return np.asarray(spla.spsolve(M, r_pi), dtype=np.float64).reshape(S)
@@ -64,10 +64,13 @@ def _gauss_seidel_preconditioner(
     Both sweeps start from fixed values (zero, then the forward sweep's), so the map
     ``x -> z`` is linear: a valid preconditioner. Returns it and its call counter.
     """
+    import scipy.sparse.linalg as spla
+
     S = P_pi.shape[0]
+    K = kernels(S)
     rows = np.zeros(S, dtype=np.int64)
-    out = policy_buffers(P_pi.indptr, P_pi.indices, 1, True)
-    policy_rows(P_pi.indptr, P_pi.indices, P_pi.data, np.zeros(S), 1, rows, True, gamma, out)
+    out = K.policy_buffers(P_pi.indptr, P_pi.indices, 1, True)
+    K.policy_rows(P_pi.indptr, P_pi.indices, P_pi.data, np.zeros(S), 1, rows, True, gamma, out)
     ptr, ix, dt, _, inv = out
     X = np.empty(2 * S)
     calls = [0]
@@ -76,9 +79,9 @@ def _gauss_seidel_preconditioner(
         calls[0] += 1
         rhs = np.ascontiguousarray(x, dtype=np.float64).reshape(-1)
         X[:S] = 0.0
-        with numba_threads(1):  # between scipy's BLAS calls: two spinning pools, 4x slower
-            block_gauss_seidel_sweep(ptr, ix, dt, rhs, gamma, X, inv, False)
-            block_gauss_seidel_sweep(ptr, ix, dt, rhs, gamma, X, inv, True)
+        with single_thread(S):  # between scipy's BLAS calls: two spinning pools, 4x slower
+            K.block_gauss_seidel_sweep(ptr, ix, dt, rhs, gamma, X, inv, False)
+            K.block_gauss_seidel_sweep(ptr, ix, dt, rhs, gamma, X, inv, True)
         return X[:S].copy()
 
     return spla.LinearOperator((S, S), matvec=apply, dtype=np.float64), calls
@@ -97,6 +100,8 @@ def solve_krylov(
     \gamma)`. Returns ``(v, passes)``, counting mat-vecs and Gauss-Seidel sweeps, each
     ``O(nnz(P_pi))``; memory ``O(restart * S)``.
     """
+    import scipy.sparse.linalg as spla
+
     S = P_pi.shape[0]
     M = sp.csr_array(sp.identity(S, format="csr") - gamma * P_pi)
     precond, calls = _gauss_seidel_preconditioner(sp.csr_array(P_pi), gamma)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mdpkit._compile import watch
 from mdpkit._jit import njit
 
 __all__ = [
@@ -395,3 +396,6 @@ def dominator_kernel(AT, K, total, lo, hi, alias):  # type: ignore[no-untyped-de
                 best = j
                 bt = tj
         alias[i] = best if best >= 0 else i
+
+
+watch()  # time numba's compiler, so that compiling is not reported as work
