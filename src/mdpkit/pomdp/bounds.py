@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 
 import numpy as np
 import scipy.sparse as sp
@@ -16,12 +17,48 @@ from scipy.sparse.linalg import spsolve
 from mdpkit._result import warn_not_converged
 from mdpkit._typing import FloatArray
 from mdpkit._validate import integer, positive, require_discounted, require_pomdp
+from mdpkit.errors import ConvergenceWarning
 from mdpkit.model import POMDP
-from mdpkit.planning import value_iteration
+from mdpkit.planning import evaluate_policy, q_from_v, value_iteration
+from mdpkit.planning.evaluation import LU_MAX_STATES
 from mdpkit.pomdp._kernels import fib_sweep
 from mdpkit.pomdp._sparse import sparse_arrays
 
-__all__ = ["blind_lower_bound", "fib_iterate", "fib_upper_bound", "qmdp_upper_bound"]
+__all__ = [
+    "blind_iterate",
+    "blind_lower_bound",
+    "fib_iterate",
+    "fib_upper_bound",
+    "qmdp_iterate",
+    "qmdp_upper_bound",
+]
+
+#: Sweeps of the QMDP value iteration before its bound is certified by policy evaluation.
+QMDP_SWEEPS = 10_000
+#: Policy-iteration steps that tighten an unconverged QMDP bound on models of at most
+#: ``LU_MAX_STATES`` states (exact evaluation by sparse LU).
+QMDP_PI_STEPS = 20
+#: Relative slack added to the QMDP vectors for the rounding of the value iteration.
+SLACK = 1e-12
+
+
+class _Clock:
+    """A deadline for a loop of similar steps: a step starts only if the last one would fit.
+
+    ``spent()`` (also usable as a callback, whatever its arguments) is True once
+    ``time.perf_counter() + last step >= deadline``, where the last step is the time since
+    the previous call. So a stage overruns its deadline by at most its first step.
+    """
+
+    def __init__(self, deadline: float) -> None:
+        self.deadline = deadline
+        self.last = time.perf_counter()
+        self.step = 0.0
+
+    def spent(self, *_: object) -> bool:
+        now = time.perf_counter()
+        self.step, self.last = now - self.last, now
+        return now + self.step >= self.deadline
 
 
 def qmdp_upper_bound(pomdp: POMDP, *, tol: float = 1e-9) -> FloatArray:
@@ -29,13 +66,54 @@ def qmdp_upper_bound(pomdp: POMDP, *, tol: float = 1e-9) -> FloatArray:
 
     .. math:: V^*(b) \le \max_a \sum_x b(x)\, Q^*_{MDP}(x, a)
 
-    ``Q*`` comes from :func:`mdpkit.value_iteration` with error at most ``tol``, and ``tol``
-    is added so that the bound holds despite that error. Cost: one value iteration,
-    ``O(nnz(P) + S*A)`` per sweep (Littman, Cassandra & Kaelbling 1995).
+    ``Q`` comes from :func:`mdpkit.value_iteration` (target error ``tol``), and its
+    certified ``error_bound`` :math:`\epsilon` (with :math:`|Q - Q^*| \le \gamma \epsilon`)
+    is added, so that the bound holds even where the iteration stopped unconverged.
+    Cost: one value iteration, ``O(nnz(P) + S*A)`` per sweep (Littman, Cassandra &
+    Kaelbling 1995).
     """
     require_discounted(pomdp.mdp, "qmdp_upper_bound")
-    sol = value_iteration(pomdp.mdp, tol=tol)
-    return np.ascontiguousarray(sol.Q.T + tol)
+    Q, _ = qmdp_iterate(pomdp, tol=tol, deadline=math.inf)
+    return Q
+
+
+def qmdp_iterate(pomdp: POMDP, *, tol: float, deadline: float) -> tuple[FloatArray, bool]:
+    """QMDP vectors ``(A, S)`` plus their certified error, and whether ``tol`` was met.
+
+    The value iteration stops at ``tol`` or once ``time.perf_counter() >= deadline``
+    (checked after every sweep); either way the vectors are an upper bound. A relative
+    slack of ``1e-12`` covers the rounding of the sweeps.
+    """
+    mdp = pomdp.mdp
+    g = mdp.gamma
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        sol = value_iteration(
+            mdp,
+            tol=tol,
+            max_iter=QMDP_SWEEPS,
+            callback=_Clock(deadline).spent,
+        )
+    Q = sol.Q.T + sol.error_bound
+    done = bool(sol.converged)
+    pol = sol.policy
+    steps = 0
+    while not done and mdp.n_states <= LU_MAX_STATES and steps < QMDP_PI_STEPS:
+        if time.perf_counter() >= deadline:
+            break
+        # for any V, |V* - V| <= |T V - V| / (1 - gamma): certify the exact value of pol
+        V = evaluate_policy(mdp, pol, method="exact")
+        QV = q_from_v(mdp, V)
+        res = float(np.abs(QV.max(axis=1) - V).max())
+        Q = np.minimum(Q, QV.T + g * res / (1.0 - g))
+        done = g * res / (1.0 - g) <= tol
+        new = QV.argmax(axis=1)
+        if np.array_equal(new, pol):
+            break
+        pol = new
+        steps += 1
+    Q += SLACK * (1.0 + np.abs(Q))
+    return np.ascontiguousarray(Q), done
 
 
 def fib_upper_bound(pomdp: POMDP, *, tol: float = 1e-9, max_iter: int = 10_000) -> FloatArray:
@@ -91,22 +169,29 @@ def fib_upper_bound(pomdp: POMDP, *, tol: float = 1e-9, max_iter: int = 10_000) 
 
 
 def fib_iterate(
-    pomdp: POMDP, *, tol: float, max_iter: int, deadline: float
+    pomdp: POMDP,
+    *,
+    tol: float,
+    max_iter: int,
+    deadline: float,
+    start: FloatArray | None = None,
 ) -> tuple[FloatArray, bool]:
-    """FIB iterations from QMDP until ``tol``, ``max_iter`` or ``time.perf_counter() > deadline``.
+    """FIB iterations from ``start`` (default QMDP) until ``tol``, ``max_iter`` or the deadline.
 
-    Returns the bound ``(A, S)`` (an upper bound whenever it stops) and whether it met
-    ``tol``. Used by :func:`fib_upper_bound` and, on a time budget, by the solver.
+    ``start`` must be an upper bound ``(A, S)``; every iterate is then one too. Returns the
+    bound and whether it met ``tol``; ``time.perf_counter() >= deadline`` is checked after
+    every sweep. Used by :func:`fib_upper_bound` and, on a time budget, by the solver.
     """
-    Q = qmdp_upper_bound(pomdp, tol=tol)
+    Q = qmdp_upper_bound(pomdp, tol=tol) if start is None else start
     m = sparse_arrays(pomdp)
     Q = np.ascontiguousarray(Q)
+    clock = _Clock(deadline)
     for _ in range(max_iter):
+        if clock.spent():
+            break
         Q, delta = fib_sweep(Q, m.indptr, m.indices, m.data, m.O, m.R, m.gamma)
         if delta < tol:
             return Q, True
-        if time.perf_counter() > deadline:
-            break
     return Q, False
 
 
@@ -142,10 +227,24 @@ def blind_lower_bound(pomdp: POMDP) -> FloatArray:
     """
     require_pomdp(pomdp)
     require_discounted(pomdp.mdp, "blind_lower_bound")
+    vecs, _ = blind_iterate(pomdp, deadline=math.inf)
+    return vecs
+
+
+def blind_iterate(pomdp: POMDP, *, deadline: float) -> tuple[FloatArray, bool]:
+    """The blind vectors ``(A, S)``, one LU solve per action until the deadline.
+
+    Actions not solved by ``deadline`` get the constant vector ``min r / (1 - gamma)``, a
+    lower bound on the value of every plan. Returns the vectors and whether all were solved.
+    """
     m = sparse_arrays(pomdp)
-    S = m.R.shape[1]
+    A, S = m.R.shape
+    out = np.full((A, S), float(m.R.min()) / (1.0 - m.gamma))
     eye = sp.identity(S, format="csc")
-    out = [
-        spsolve(sp.csc_array(eye - m.gamma * T_a), r_a) for T_a, r_a in zip(m.T, m.R, strict=True)
-    ]
-    return np.stack([np.asarray(v, dtype=np.float64).reshape(S) for v in out])
+    clock = _Clock(deadline)
+    for a, (T_a, r_a) in enumerate(zip(m.T, m.R, strict=True)):
+        if clock.spent():
+            return out, False
+        v = spsolve(sp.csc_array(eye - m.gamma * T_a), r_a)
+        out[a] = np.asarray(v, dtype=np.float64).reshape(S)
+    return out, True

@@ -35,7 +35,7 @@ from mdpkit.model import POMDP
 from mdpkit.pomdp._search import Lower, Upper, backup_vector, expand
 from mdpkit.pomdp._sparse import sparse_arrays
 from mdpkit.pomdp.belief import check_beliefs
-from mdpkit.pomdp.bounds import blind_lower_bound, fib_iterate, qmdp_upper_bound
+from mdpkit.pomdp.bounds import blind_iterate, fib_iterate, qmdp_iterate
 from mdpkit.pomdp.rules import AlphaVectorPolicy
 
 __all__ = ["POMDPSolution", "point_backup", "solve_pomdp"]
@@ -318,6 +318,66 @@ def _trial(
         _update(m, lo, up, node[0], node[1], budget)
 
 
+@dataclass(frozen=True)
+class _Start:
+    """The initial bounds: ``lower`` and ``upper`` ``(A, S)`` vector sets, their values at b0."""
+
+    lower: FloatArray
+    upper: FloatArray
+    qmdp: float
+    fib: float
+    complete: bool
+    stage: str
+
+
+def _start_bounds(
+    pomdp: POMDP, b0: FloatArray, rtol: float, atol: float, deadline: float
+) -> _Start:
+    r"""The start of the search, stage by stage, each stopped at ``deadline``.
+
+    The constant bounds :math:`\min r / (1-\gamma) \le V^* \le \max r / (1-\gamma)`
+    (free), then the sparse arrays (one ``O(nnz(P) + S A Z)`` pass, the only step not
+    interrupted), QMDP (checked after each sweep), the blind vectors (after each action)
+    and FIB (after each sweep). FIB stops at a change below ``1e-3`` of the target gap of
+    the QMDP bracket (never below ``1e-9``) or 10,000 sweeps: a rule of the model and the
+    tolerances only, so ``max_backups`` runs do not depend on the clock. Every stage keeps
+    the bracket sound; ``complete`` says whether all of them finished.
+    """
+    r = pomdp.mdp.r
+    A, S = pomdp.n_actions, pomdp.n_states
+    g = pomdp.gamma
+    lower = np.full((A, S), float(r.min()) / (1.0 - g))
+    upper = np.full((A, S), float(r.max()) / (1.0 - g))
+
+    def at(vecs: FloatArray) -> float:
+        return float((vecs @ b0).max())
+
+    def stop(stage: str) -> _Start:
+        return _Start(lower, upper, at(upper), at(upper), False, stage)
+
+    if time.perf_counter() >= deadline:
+        return stop("set-up")
+    sparse_arrays(pomdp)
+    if time.perf_counter() >= deadline:
+        return stop("set-up")
+    Q, done = qmdp_iterate(pomdp, tol=1e-9, deadline=deadline)
+    upper = np.minimum(upper, Q)
+    if not done and time.perf_counter() >= deadline:
+        return stop("QMDP bound")
+    qmdp = at(upper)
+    lower, done = blind_iterate(pomdp, deadline=deadline)
+    if not done:
+        return _Start(lower, upper, qmdp, qmdp, False, "blind lower bound")
+    low = at(lower)
+    fib_tol = max(1e-9, 1e-3 * max(rtol * abs(qmdp), atol, 0.0))
+    if qmdp - low <= max(rtol * abs(qmdp), atol):
+        fib_tol = math.inf  # the QMDP bracket already meets the target
+    upper, done = fib_iterate(pomdp, tol=fib_tol, max_iter=10_000, deadline=deadline, start=upper)
+    if not done and time.perf_counter() >= deadline:
+        return _Start(lower, upper, qmdp, at(upper), False, "FIB bound")
+    return _Start(lower, upper, qmdp, at(upper), True, "")
+
+
 def solve_pomdp(
     pomdp: POMDP,
     *,
@@ -357,11 +417,16 @@ def solve_pomdp(
     rtol, atol : float
         Target gap at ``b0``: stop when ``upper - value <= max(rtol |upper|, atol)``.
     max_seconds : float
-        Wall-clock budget, checked before every node of every trial (so kept to within one
-        backup).
+        Wall-clock budget, set-up included: the QMDP, blind and FIB stages check it after
+        every sweep or solve (and do not start a step that the previous one says will not
+        fit), the search before every node of every trial. Only the ``O(nnz(P) + S A Z)``
+        pass that builds the sparse arrays is not interrupted. Whatever stage it stops,
+        the bracket is sound (down to the constant bounds ``[min r, max r] / (1-gamma)``).
     max_backups : int, optional
-        Deterministic budget: stop after this many belief backups. With it (and a
-        ``max_seconds`` that does not bind), the result is identical on every run.
+        Deterministic budget: stop after this many belief backups. No stage depends on the
+        clock otherwise, so when ``max_backups`` (or the target gap) stops the run before
+        ``max_seconds`` does, the result is identical to the run without ``max_seconds``;
+        whichever budget binds first stops the run, and ``message`` says which.
     callback : callable, optional
         ``callback(info)`` with a :class:`~mdpkit.Progress` after each trial (``residual`` and
         ``error_bound`` are the gap at ``b0``); returning True stops the run.
@@ -426,17 +491,14 @@ def solve_pomdp(
     as_generator(rng)
     t0 = time.perf_counter()
     budget = _Budget(deadline=t0 + max_seconds, max_backups=max_backups)
-    m = sparse_arrays(pomdp)
-    g = m.gamma
     b0 = check_beliefs(pomdp, pomdp.start, "start")
-    qmdp = float((qmdp_upper_bound(pomdp) @ b0).max())
-    # every FIB iterate is an upper bound: on a short budget, stop it at a fifth of it
-    fib_vecs, _ = fib_iterate(pomdp, tol=1e-9, max_iter=10_000, deadline=t0 + 0.2 * max_seconds)
-    fib = float((fib_vecs @ b0).max())
-    blind = blind_lower_bound(pomdp)
-    lo = Lower.start(blind, np.arange(blind.shape[0]), pomdp.n_observations)
-    up = Upper(vc=fib_vecs.max(axis=0), fibT=np.ascontiguousarray(fib_vecs.T))
-    width = float(np.ptp(m.R)) / (1.0 - g) + 1.0
+    start = _start_bounds(pomdp, b0, rtol, atol, budget.deadline)
+    m = sparse_arrays(pomdp) if start.complete else None
+    qmdp, fib = start.qmdp, start.fib
+    lo = Lower.start(start.lower, np.arange(start.lower.shape[0]), pomdp.n_observations)
+    up = Upper(vc=start.upper.max(axis=0), fibT=np.ascontiguousarray(start.upper.T))
+    g = pomdp.gamma
+    width = float(np.ptp(pomdp.mdp.r)) / (1.0 - g) + 1.0
     idx0, val0 = _sparse(b0)
 
     def bracket() -> tuple[float, float]:
@@ -446,11 +508,15 @@ def solve_pomdp(
     trials = 0
     next_corner = 0
     next_prune = max(PRUNE_AT, 2 * lo.k)
-    low, high = bracket()
+    # without the sparse arrays the search cannot start: no compiled kernel is loaded
+    low, high = bracket() if m is not None else (float((start.lower @ b0).max()), fib)
     while True:
         target = max(rtol * abs(high), atol)
         if high - low <= target:
             message = f"reached the target gap {target:.3g}"
+            break
+        if m is None:
+            message = f"stopped at max_seconds during the {start.stage}"
             break
         if budget.spent():
             message = budget.reason
