@@ -5,13 +5,15 @@
   :class:`AlphaVectorPolicy` of any set of alpha vectors;
 * :func:`evaluate_pomdp_policy` — a rule against the fully observed MDP policy;
 * :func:`solve_pomdp` — bound-guided point-based search (HSVI class) on sparse models,
-  with a certified bracket at the start belief;
+  with a certified bracket at the start belief, over beliefs of one observed value on
+  models with mixed observability (:func:`observed_partition` finds such a factor);
 * :func:`solve_pomdp_exact` — exact finite-horizon value iteration with LP pruning;
 * bounds — :func:`qmdp_upper_bound`, :func:`fib_upper_bound`, :func:`blind_lower_bound`.
 """
 
 from __future__ import annotations
 
+from mdpkit.pomdp._factored import observed_partition
 from mdpkit.pomdp.belief import belief_update, observation_probabilities
 from mdpkit.pomdp.bounds import blind_lower_bound, fib_upper_bound, qmdp_upper_bound
 from mdpkit.pomdp.evaluate import (
@@ -43,6 +45,7 @@ __all__ = [
     "fib_upper_bound",
     "mls_policy",
     "observation_probabilities",
+    "observed_partition",
     "point_backup",
     "prune",
     "qmdp_policy",

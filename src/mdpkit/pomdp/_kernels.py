@@ -367,10 +367,12 @@ def fib_sweep(Q, Tp, Ti, Td, O, R, gamma):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def dominator_kernel(AT, K, total, lo, hi, alias):  # type: ignore[no-untyped-def]
+def dominator_kernel(AT, K, total, lo, hi, alias, block):  # type: ignore[no-untyped-def]
     r"""For ``lo <= i < hi``: ``alias[i]`` = the dominator of largest sum, or ``i``.
 
-    ``j`` dominates ``i`` when :math:`\alpha_j(x) \ge \alpha_i(x)` for every ``x`` and
+    Only vectors of the same ``block`` (the observed value of factored vectors; all 0 for
+    flat ones) are compared. ``j`` dominates ``i`` when
+    :math:`\alpha_j(x) \ge \alpha_i(x)` for every ``x`` and
     ``j`` is ahead of ``i`` (larger sum, or an equal sum and a lower index). Candidates are
     tried only when their sum beats the best dominator so far, and a comparison stops at
     the first state where ``i`` is larger, so the cost is far below ``O(K^2 S)`` in
@@ -383,7 +385,7 @@ def dominator_kernel(AT, K, total, lo, hi, alias):  # type: ignore[no-untyped-de
         bt = -np.inf
         for j in range(K):
             tj = total[j]
-            if j == i or tj < ti or (tj == ti and j > i) or tj <= bt:
+            if j == i or tj < ti or (tj == ti and j > i) or tj <= bt or block[j] != block[i]:
                 continue
             ok = True
             for x in range(S):

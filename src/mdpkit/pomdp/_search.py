@@ -100,10 +100,11 @@ class Lower:
         K = self.k
         total = self.AT[:, :K].sum(axis=0)
         alias = np.arange(K)
+        block = np.zeros(K, dtype=np.int64)
         for s in range(0, K, DOMINANCE_BLOCK):
             if time.perf_counter() > deadline:
                 break
-            dominator_kernel(self.AT, K, total, s, min(K, s + DOMINANCE_BLOCK), alias)
+            dominator_kernel(self.AT, K, total, s, min(K, s + DOMINANCE_BLOCK), alias, block)
         while True:
             nxt = alias[alias]
             if np.array_equal(nxt, alias):
@@ -140,6 +141,10 @@ class Lower:
         self.acts[:n] = self.acts[keep]
         self.succ[:n] = new[self.succ[keep]]
         self.k = n
+
+    def add_backup(self, m: SparseArrays, ex: Expansion, a: int) -> None:
+        """Append the backup of action ``a`` at the expanded belief (:func:`backup_vector`)."""
+        self.add(backup_vector(m, self, a, ex.best[a]), a, ex.best[a])
 
     def alphas(self) -> tuple[FloatArray, IntArray]:
         """The vectors ``(K, S)`` and a copy of the actions ``(K,)``.
@@ -291,6 +296,16 @@ class Expansion:
     def best(self) -> IntArray:
         """``(A, Z)``: the vector best at each successor."""
         return self.KB
+
+    def pz_a(self, a: int) -> FloatArray:
+        """``P(z | b, a)`` for each ``z``."""
+        out: FloatArray = self.pz[a]
+        return out
+
+    def gap_a(self, a: int) -> FloatArray:
+        """``U - L`` at each normalised successor of ``a``."""
+        out: FloatArray = self.gapz[a]
+        return out
 
     def successor(self, a: int, z: int) -> tuple[IntArray, FloatArray]:
         """The normalised successor belief ``b^{az}`` as ``(support, values)``."""

@@ -21,6 +21,7 @@ from mdpkit.errors import ConvergenceWarning
 from mdpkit.model import POMDP
 from mdpkit.planning import evaluate_policy, q_from_v, value_iteration
 from mdpkit.planning.evaluation import LU_MAX_STATES
+from mdpkit.pomdp._factored import factored_arrays, fib_sweep_f
 from mdpkit.pomdp._kernels import fib_sweep
 from mdpkit.pomdp._sparse import sparse_arrays
 
@@ -175,21 +176,29 @@ def fib_iterate(
     max_iter: int,
     deadline: float,
     start: FloatArray | None = None,
+    observed: bool = False,
 ) -> tuple[FloatArray, bool]:
     """FIB iterations from ``start`` (default QMDP) until ``tol``, ``max_iter`` or the deadline.
 
     ``start`` must be an upper bound ``(A, S)``; every iterate is then one too. Returns the
     bound and whether it met ``tol``; ``time.perf_counter() >= deadline`` is checked after
-    every sweep. Used by :func:`fib_upper_bound` and, on a time budget, by the solver.
+    every sweep. With ``observed`` the observation is ``(x', z)`` of the model's factor
+    (:func:`~mdpkit.pomdp._factored.fib_sweep_f`), the FIB of the mixed-observability
+    problem. Used by :func:`fib_upper_bound` and, on a time budget, by the solver.
     """
     Q = qmdp_upper_bound(pomdp, tol=tol) if start is None else start
-    m = sparse_arrays(pomdp)
     Q = np.ascontiguousarray(Q)
     clock = _Clock(deadline)
+    if observed:
+        f = factored_arrays(pomdp)
     for _ in range(max_iter):
         if clock.spent():
             break
-        Q, delta = fib_sweep(Q, m.indptr, m.indices, m.data, m.O, m.R, m.gamma)
+        if observed:
+            Q, delta = fib_sweep_f(Q, f.indptr, f.indices, f.data, f.O, f.R, f.gamma, f.fx)
+        else:
+            m = sparse_arrays(pomdp)
+            Q, delta = fib_sweep(Q, m.indptr, m.indices, m.data, m.O, m.R, m.gamma)
         if delta < tol:
             return Q, True
     return Q, False

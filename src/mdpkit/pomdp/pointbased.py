@@ -22,6 +22,7 @@ from mdpkit._result import Progress, freeze, notify, warn_not_converged
 from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import (
     as_generator,
+    choice,
     finite_array,
     integer,
     nonnegative,
@@ -31,7 +32,8 @@ from mdpkit._validate import (
 )
 from mdpkit._validate import callback as check_callback
 from mdpkit.errors import ValidationError
-from mdpkit.model import POMDP
+from mdpkit.model import POMDP, Factor
+from mdpkit.pomdp._factored import FLower, expand_factored, factored_arrays
 from mdpkit.pomdp._search import Lower, Upper, backup_vector, expand
 from mdpkit.pomdp._sparse import sparse_arrays
 from mdpkit.pomdp.belief import check_beliefs
@@ -233,7 +235,7 @@ class _Budget:
         return False
 
 
-def _prune(lo: Lower, up: Upper, b0: FloatArray, deadline: float) -> None:
+def _prune(lo: Lower | FLower, up: Upper, b0: FloatArray, deadline: float) -> None:
     """Keep the vectors best at ``b0`` or at a sawtooth point, and their successors.
 
     Cost ``O(nnz K)`` for the stored entries ``nnz`` of the points, plus the dominance
@@ -243,9 +245,13 @@ def _prune(lo: Lower, up: Upper, b0: FloatArray, deadline: float) -> None:
     pts = sp.csr_array(
         (up.data[: up.nnz], up.indices[: up.nnz], up.indptr[: n + 1]), shape=(n, b0.shape[0])
     )
+    B = sp.vstack([sp.csr_array(b0[None, :]), pts], format="csr")
+    if isinstance(lo, FLower):
+        ip = np.asarray(B.indptr, dtype=np.int64)
+        lo.keep(lo.best_at((ip, np.asarray(B.indices, dtype=np.int64), B.data, n + 1)), deadline)
+        return
     # the vector best at b0 and at each point, over column blocks of the vectors (each
     # block and its products hold at most PRUNE_ENTRIES floats, so memory stays bounded)
-    B = sp.vstack([sp.csr_array(b0[None, :]), pts], format="csr")
     best = np.full(n + 1, -np.inf)
     arg = np.zeros(n + 1, dtype=np.int64)
     step = max(1, PRUNE_ENTRIES // max(b0.shape[0], n + 1))
@@ -260,24 +266,34 @@ def _prune(lo: Lower, up: Upper, b0: FloatArray, deadline: float) -> None:
     lo.keep(np.unique(arg), deadline)
 
 
-def _update(m: Any, lo: Lower, up: Upper, idx: IntArray, val: FloatArray, budget: _Budget) -> None:
+def _look(m: Any, lo: Lower | FLower, up: Upper, idx: IntArray, val: FloatArray,
+          **kw: bool) -> Any:  # fmt: skip
+    """The look-ahead at ``(idx, val)``: flat, or over ``(x', z)`` for factored vectors."""
+    if isinstance(lo, FLower):
+        return expand_factored(m, lo, up, idx, val, **kw)
+    return expand(m, lo, up, idx, val, **kw)
+
+
+def _update(
+    m: Any, lo: Lower | FLower, up: Upper, idx: IntArray, val: FloatArray, budget: _Budget
+) -> None:
     """One backup at ``b``: a new alpha vector where it improves ``L(b)``, and ``U(b)``.
 
     The vector is kept if it raises ``L(b)`` by more than ``max(IMPROVEMENT (1 + |Q_L|),
     GAP_FRACTION (U(b) - L(b)))``.
     """
-    ex = expand(m, lo, up, idx, val)
+    ex = _look(m, lo, up, idx, val)
     a = int(ex.QL.argmax())
     gain = max(IMPROVEMENT * (1.0 + abs(float(ex.QL[a]))), GAP_FRACTION * (ex.upper - ex.lower))
     if ex.QL[a] > ex.lower + gain:
-        lo.add(backup_vector(m, lo, a, ex.best[a]), a, ex.best[a])
+        lo.add_backup(m, ex, a)
     up.update(idx, val, min(float(ex.QU.max()), ex.upper))
     budget.backups += 1
 
 
 def _trial(
     m: Any,
-    lo: Lower,
+    lo: Lower | FLower,
     up: Upper,
     b0: tuple[IntArray, FloatArray],
     eps: float,
@@ -299,7 +315,7 @@ def _trial(
     for _t in range(depth):
         if budget.spent():
             return
-        ex = expand(m, lo, up, idx, val, forward=True)
+        ex = _look(m, lo, up, idx, val, forward=True)
         a = int(ex.QU.argmax())
         u = min(float(ex.QU[a]), ex.upper)
         up.update(idx, val, u)
@@ -307,9 +323,10 @@ def _trial(
         if u - max(float(ex.QL[a]), ex.lower) <= thr:
             break
         thr = thr / g if g > 0 else math.inf
-        excess = ex.pz[a] * (ex.gapz[a] - thr)
+        pz = ex.pz_a(a)
+        excess = pz * (ex.gap_a(a) - thr)
         z = int(excess.argmax())
-        if not ex.pz[a, z] > 0:
+        if not pz[z] > 0:
             break
         idx, val = ex.successor(a, z)
     for node in reversed(path):
@@ -331,7 +348,7 @@ class _Start:
 
 
 def _start_bounds(
-    pomdp: POMDP, b0: FloatArray, rtol: float, atol: float, deadline: float
+    pomdp: POMDP, b0: FloatArray, rtol: float, atol: float, deadline: float, observed: bool
 ) -> _Start:
     r"""The start of the search, stage by stage, each stopped at ``deadline``.
 
@@ -372,10 +389,25 @@ def _start_bounds(
     fib_tol = max(1e-9, 1e-3 * max(rtol * abs(qmdp), atol, 0.0))
     if qmdp - low <= max(rtol * abs(qmdp), atol):
         fib_tol = math.inf  # the QMDP bracket already meets the target
-    upper, done = fib_iterate(pomdp, tol=fib_tol, max_iter=10_000, deadline=deadline, start=upper)
+    upper, done = fib_iterate(
+        pomdp, tol=fib_tol, max_iter=10_000, deadline=deadline, start=upper, observed=observed
+    )
     if not done and time.perf_counter() >= deadline:
         return _Start(lower, upper, qmdp, at(upper), False, "FIB bound")
     return _Start(lower, upper, qmdp, at(upper), True, "")
+
+
+def _factor_of(pomdp: POMDP, b0: FloatArray, method: str) -> Factor | None:
+    """The factor the search runs on: ``None`` for the flat search (see ``method``)."""
+    method = choice(method, "method", ("auto", "flat", "momdp"))
+    f = pomdp.factor
+    if method == "flat":
+        return None
+    one = f is not None and np.unique(f.x[np.flatnonzero(b0)]).size == 1
+    if method == "momdp" and not one:
+        why = "no observed factor" if f is None else "a start belief over several observed values"
+        raise ValidationError(f"method='momdp' needs a model with one observed start value: {why}")
+    return f if one else None
 
 
 def solve_pomdp(
@@ -387,6 +419,7 @@ def solve_pomdp(
     max_backups: int | None = None,
     callback: Callable[[Progress], Any] | None = None,
     rng: Any = 0,
+    method: str = "auto",
 ) -> POMDPSolution:
     r"""Solve a discounted POMDP from its start belief by bound-guided point-based search.
 
@@ -492,10 +525,17 @@ def solve_pomdp(
     t0 = time.perf_counter()
     budget = _Budget(deadline=t0 + max_seconds, max_backups=max_backups)
     b0 = check_beliefs(pomdp, pomdp.start, "start")
-    start = _start_bounds(pomdp, b0, rtol, atol, budget.deadline)
-    m = sparse_arrays(pomdp) if start.complete else None
+    fac = _factor_of(pomdp, b0, method)
+    start = _start_bounds(pomdp, b0, rtol, atol, budget.deadline, fac is not None)
     qmdp, fib = start.qmdp, start.fib
-    lo = Lower.start(start.lower, np.arange(start.lower.shape[0]), pomdp.n_observations)
+    m: Any = None
+    lo: Lower | FLower
+    if fac is not None:
+        m = factored_arrays(pomdp) if start.complete else None
+        lo = FLower.start(start.lower, fac, factored_arrays(pomdp).width)
+    else:
+        m = sparse_arrays(pomdp) if start.complete else None
+        lo = Lower.start(start.lower, np.arange(start.lower.shape[0]), pomdp.n_observations)
     up = Upper(vc=start.upper.max(axis=0), fibT=np.ascontiguousarray(start.upper.T))
     g = pomdp.gamma
     width = float(np.ptp(pomdp.mdp.r)) / (1.0 - g) + 1.0
@@ -531,7 +571,7 @@ def solve_pomdp(
             for _ in range(CORNERS_PER_TRIAL):
                 if budget.spent():
                     break
-                ex = expand(m, lo, up, np.array([next_corner]), np.ones(1))
+                ex = _look(m, lo, up, np.array([next_corner]), np.ones(1))
                 up.lower_corner(next_corner, float(ex.QU.max()))
                 budget.backups += 1
                 next_corner = (next_corner + 1) % S
@@ -556,7 +596,12 @@ def solve_pomdp(
             "solve_pomdp",
             f"{message}; gap {high - low:.4g} at the start belief [{low:.6g}, {high:.6g}]",
         )
-    alphas, acts = lo.alphas()
+    if isinstance(lo, FLower):
+        alphas, acts, xk = lo.alphas()
+        rule = AlphaVectorPolicy(alphas, acts, observed=xk, factor=fac)
+    else:
+        alphas, acts = lo.alphas()
+        rule = AlphaVectorPolicy(alphas, acts)
     n = up.n
     pts = sp.csr_array(
         (up.data[: up.nnz].copy(), up.indices[: up.nnz].copy(), up.indptr[: n + 1].copy()),
@@ -571,10 +616,11 @@ def solve_pomdp(
         actions=acts,
         beliefs=pts,
         upper_values=up.v[:n].copy(),
-        rule=AlphaVectorPolicy(alphas, acts),
+        rule=rule,
         iterations=trials,
         backups=budget.backups,
         seconds=time.perf_counter() - t0,
         converged=converged,
         message=message,
+        method="momdp" if fac is not None else "hsvi",
     )

@@ -22,7 +22,22 @@ ROCK_LAYOUTS: dict[tuple[int, int], tuple[tuple[int, int], ...]] = {
     (5, 5): ((2, 4), (0, 4), (3, 3), (2, 2), (4, 1)),
     (5, 7): ((1, 0), (2, 1), (1, 2), (2, 2), (4, 2), (0, 3), (3, 4)),
     (7, 8): ((2, 0), (0, 1), (3, 1), (6, 3), (2, 4), (3, 4), (5, 5), (1, 6)),
+    (11, 11): (
+        (0, 3),
+        (0, 7),
+        (1, 8),
+        (2, 4),
+        (3, 3),
+        (3, 8),
+        (4, 3),
+        (5, 8),
+        (6, 1),
+        (9, 3),
+        (9, 9),
+    ),  # fmt: skip
 }
+#: Largest model, in bytes of its flat arrays (``P``, ``r``, ``O``), that is built.
+MAX_BYTES = 6 * 2**30
 _MOVES = ((0, 1), (0, -1), (1, 0), (-1, 0))
 
 
@@ -42,7 +57,10 @@ def rocksample(
     each good or bad (independently 1/2 at the start). State ``(x + n y) 2^k + m``, where
     bit ``i`` of ``m`` says rock ``i`` is good; the last state is the exit (absorbing,
     reward 0). Actions, in order: ``North`` (``y + 1``), ``South``, ``East``, ``West``,
-    ``Sample``, ``Check0 .. Check{k-1}``. Moves are deterministic (a wall leaves the robot
+    ``Sample``, ``Check0 .. Check{k-1}``. The robot's cell is the model's observed factor
+    (:attr:`~mdpkit.POMDP.observed`; the exit is a value of its own), so
+    :func:`~mdpkit.solve_pomdp` keeps beliefs over the ``2^k`` rock states of one cell.
+    Moves are deterministic (a wall leaves the robot
     in place) and cost nothing, except ``East`` from the last column, which exits with
     ``+10``. ``Sample`` on a good rock earns ``+10`` and turns it bad; on a bad rock, or
     where there is no rock, ``-10``. ``Check_i`` returns ``good`` or ``bad`` for rock ``i``,
@@ -73,7 +91,9 @@ def rocksample(
     Raises
     ------
     ValidationError
-        On a bad size or rock position.
+        On a bad size or rock position, or a model whose flat arrays would exceed
+        :data:`MAX_BYTES` (6 GiB; RockSample[15, 15] needs about 9 GB): the message names
+        the memory.
 
     References
     ----------
@@ -112,6 +132,12 @@ def rocksample(
         raise ValidationError(f"start = {(sx, sy)} is outside the {n} x {n} grid")
     M = 1 << k
     S, A = n * n * M + 1, 5 + k
+    need = S * A * (8 + 8 + 8 + 3 * 8 + 8) + 8 * S  # P (data, indices, rows), r, O; labels
+    if need > MAX_BYTES:
+        raise ValidationError(
+            f"rocksample({n}, {k}) has {S:,} states: its flat arrays need about "
+            f"{need / 1e9:.1f} GB, above the {MAX_BYTES / 2**30:.0f} GiB this builder allows"
+        )
     exit_state = S - 1
     rock_at = {p: i for i, p in enumerate(pos)}
     rows: list[int] = []
@@ -161,4 +187,5 @@ def rocksample(
     labels = [f"({c % n},{c // n}) rocks={m:0{max(k, 1)}b}" for c in range(n * n) for m in range(M)]
     labels.append("exit")
     mdp = MDP(P, r, gamma, state_labels=labels, action_labels=actions)
-    return POMDP(mdp, O, start=b0, observation_labels=("good", "bad", "none"))
+    observed = np.append(np.repeat(np.arange(n * n), M), n * n)
+    return POMDP(mdp, O, start=b0, observation_labels=("good", "bad", "none"), observed=observed)

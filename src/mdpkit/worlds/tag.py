@@ -135,4 +135,5 @@ def tag(gamma: float = 0.95) -> POMDP:
     ]
     mdp = MDP(P, r, gamma, state_labels=labels, action_labels=TAG_ACTIONS)
     obs = [f"at{c}" for c in range(C)] + ["same"]
-    return POMDP(mdp, O, start=start, observation_labels=obs)
+    cell_of = np.concatenate([np.arange(C * C) // C, np.arange(C)])
+    return POMDP(mdp, O, start=start, observation_labels=obs, observed=cell_of)
