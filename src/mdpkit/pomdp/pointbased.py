@@ -79,8 +79,9 @@ class POMDPSolution:
         above the FIB or QMDP bound.
     fib, qmdp : float
         The fast informed bound and the QMDP bound at the start belief (both ``>= upper``).
-    alphas : (K, S) float array
-        Alpha vectors of the lower bound.
+    alphas : (K, S) or (K, Y) float array
+        Alpha vectors of the lower bound; with ``method="momdp"`` vector ``k`` is over the
+        ``Y`` coordinates of the observed value ``rule.observed[k]``.
     actions : (K,) int array
         First action of each vector's plan.
     beliefs : (N, S) CSR array
@@ -88,7 +89,8 @@ class POMDPSolution:
     upper_values : (N,) float array
         Upper-bound values at ``beliefs``.
     rule : AlphaVectorPolicy
-        Greedy rule of the alpha vectors, usable in
+        Greedy rule of the alpha vectors (factored, with ``observed`` and ``factor``, for
+        ``method="momdp"``), usable in
         :func:`~mdpkit.pomdp.evaluate_pomdp_policy`.
     iterations : int
         Trials (search passes from ``b0``).
@@ -100,7 +102,7 @@ class POMDPSolution:
     message : str
         Why the search stopped.
     method : str
-        ``"hsvi"``.
+        ``"hsvi"`` (flat search) or ``"momdp"`` (mixed observability).
     """
 
     value: float
@@ -465,6 +467,12 @@ def solve_pomdp(
         ``error_bound`` are the gap at ``b0``); returning True stops the run.
     rng : numpy.random.Generator or int
         Accepted for a uniform interface; the search itself is deterministic.
+    method : {'auto', 'flat', 'momdp'}
+        ``'momdp'`` searches beliefs over ``y`` of one observed ``x`` of the model's
+        :attr:`~mdpkit.POMDP.factor` (mixed observability: the observation is ``(x', z)``),
+        with vectors of ``Y`` entries each belonging to one ``x``; it needs a factor and a
+        start belief on one ``x``. ``'flat'`` ignores any factor. ``'auto'`` (default) is
+        ``'momdp'`` where it applies, else ``'flat'``.
 
     Returns
     -------
@@ -473,7 +481,8 @@ def solve_pomdp(
     Raises
     ------
     ValidationError
-        On a bad argument or ``gamma = 1``.
+        On a bad argument or ``gamma = 1``, or ``method="momdp"`` on a model without a
+        factor or with a start belief over several observed values.
 
     Warns
     -----
@@ -500,6 +509,8 @@ def solve_pomdp(
     T. Smith and R. Simmons, "Heuristic search value iteration for POMDPs", UAI 2004;
     "Point-based POMDP algorithms: improved analysis and implementation", UAI 2005.
     H. Kurniawati, D. Hsu and W. S. Lee, "SARSOP", RSS 2008.
+    S. C. W. Ong, S. W. Png, D. Hsu and W. S. Lee, "Planning under uncertainty for robotic
+    tasks with mixed observability", IJRR 29(8), 2010.
     M. Hauskrecht, "Value-function approximations for POMDPs", JAIR 13, 2000.
 
     Examples
