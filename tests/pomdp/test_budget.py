@@ -34,6 +34,7 @@ def test_the_crafted_bracket_is_sound_at_every_budget(max_seconds):
     # issue 25: value 15000000.0079 > upper 14999999.5553 with converged=True, in 27 s
     p = frozen_chain(4, 0.9999999)
     exact = 1.5 / (1.0 - p.gamma)
+    quiet(frozen_chain(4, 0.9), max_backups=1)  # compile the kernels first (a fresh clone)
     start = time.perf_counter()
     sol = quiet(p, max_seconds=max_seconds)
     assert time.perf_counter() - start <= max_seconds + 2.0
