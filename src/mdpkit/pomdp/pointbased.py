@@ -22,6 +22,7 @@ from mdpkit._result import Progress, freeze, notify, warn_not_converged
 from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import (
     as_generator,
+    choice,
     finite_array,
     integer,
     nonnegative,
@@ -31,11 +32,12 @@ from mdpkit._validate import (
 )
 from mdpkit._validate import callback as check_callback
 from mdpkit.errors import ValidationError
-from mdpkit.model import POMDP
+from mdpkit.model import POMDP, Factor
+from mdpkit.pomdp._factored import FLower, expand_factored, factored_arrays
 from mdpkit.pomdp._search import Lower, Upper, backup_vector, expand
 from mdpkit.pomdp._sparse import sparse_arrays
 from mdpkit.pomdp.belief import check_beliefs
-from mdpkit.pomdp.bounds import blind_lower_bound, fib_iterate, qmdp_upper_bound
+from mdpkit.pomdp.bounds import blind_iterate, fib_iterate, qmdp_iterate
 from mdpkit.pomdp.rules import AlphaVectorPolicy
 
 __all__ = ["POMDPSolution", "point_backup", "solve_pomdp"]
@@ -77,8 +79,9 @@ class POMDPSolution:
         above the FIB or QMDP bound.
     fib, qmdp : float
         The fast informed bound and the QMDP bound at the start belief (both ``>= upper``).
-    alphas : (K, S) float array
-        Alpha vectors of the lower bound.
+    alphas : (K, S) or (K, Y) float array
+        Alpha vectors of the lower bound; with ``method="momdp"`` vector ``k`` is over the
+        ``Y`` coordinates of the observed value ``rule.observed[k]``.
     actions : (K,) int array
         First action of each vector's plan.
     beliefs : (N, S) CSR array
@@ -86,7 +89,8 @@ class POMDPSolution:
     upper_values : (N,) float array
         Upper-bound values at ``beliefs``.
     rule : AlphaVectorPolicy
-        Greedy rule of the alpha vectors, usable in
+        Greedy rule of the alpha vectors (factored, with ``observed`` and ``factor``, for
+        ``method="momdp"``), usable in
         :func:`~mdpkit.pomdp.evaluate_pomdp_policy`.
     iterations : int
         Trials (search passes from ``b0``).
@@ -98,7 +102,7 @@ class POMDPSolution:
     message : str
         Why the search stopped.
     method : str
-        ``"hsvi"``.
+        ``"hsvi"`` (flat search) or ``"momdp"`` (mixed observability).
     """
 
     value: float
@@ -233,7 +237,7 @@ class _Budget:
         return False
 
 
-def _prune(lo: Lower, up: Upper, b0: FloatArray, deadline: float) -> None:
+def _prune(lo: Lower | FLower, up: Upper, b0: FloatArray, deadline: float) -> None:
     """Keep the vectors best at ``b0`` or at a sawtooth point, and their successors.
 
     Cost ``O(nnz K)`` for the stored entries ``nnz`` of the points, plus the dominance
@@ -243,9 +247,13 @@ def _prune(lo: Lower, up: Upper, b0: FloatArray, deadline: float) -> None:
     pts = sp.csr_array(
         (up.data[: up.nnz], up.indices[: up.nnz], up.indptr[: n + 1]), shape=(n, b0.shape[0])
     )
+    B = sp.vstack([sp.csr_array(b0[None, :]), pts], format="csr")
+    if isinstance(lo, FLower):
+        ip = np.asarray(B.indptr, dtype=np.int64)
+        lo.keep(lo.best_at((ip, np.asarray(B.indices, dtype=np.int64), B.data, n + 1)), deadline)
+        return
     # the vector best at b0 and at each point, over column blocks of the vectors (each
     # block and its products hold at most PRUNE_ENTRIES floats, so memory stays bounded)
-    B = sp.vstack([sp.csr_array(b0[None, :]), pts], format="csr")
     best = np.full(n + 1, -np.inf)
     arg = np.zeros(n + 1, dtype=np.int64)
     step = max(1, PRUNE_ENTRIES // max(b0.shape[0], n + 1))
@@ -260,24 +268,34 @@ def _prune(lo: Lower, up: Upper, b0: FloatArray, deadline: float) -> None:
     lo.keep(np.unique(arg), deadline)
 
 
-def _update(m: Any, lo: Lower, up: Upper, idx: IntArray, val: FloatArray, budget: _Budget) -> None:
+def _look(m: Any, lo: Lower | FLower, up: Upper, idx: IntArray, val: FloatArray,
+          **kw: bool) -> Any:  # fmt: skip
+    """The look-ahead at ``(idx, val)``: flat, or over ``(x', z)`` for factored vectors."""
+    if isinstance(lo, FLower):
+        return expand_factored(m, lo, up, idx, val, **kw)
+    return expand(m, lo, up, idx, val, **kw)
+
+
+def _update(
+    m: Any, lo: Lower | FLower, up: Upper, idx: IntArray, val: FloatArray, budget: _Budget
+) -> None:
     """One backup at ``b``: a new alpha vector where it improves ``L(b)``, and ``U(b)``.
 
     The vector is kept if it raises ``L(b)`` by more than ``max(IMPROVEMENT (1 + |Q_L|),
     GAP_FRACTION (U(b) - L(b)))``.
     """
-    ex = expand(m, lo, up, idx, val)
+    ex = _look(m, lo, up, idx, val)
     a = int(ex.QL.argmax())
     gain = max(IMPROVEMENT * (1.0 + abs(float(ex.QL[a]))), GAP_FRACTION * (ex.upper - ex.lower))
     if ex.QL[a] > ex.lower + gain:
-        lo.add(backup_vector(m, lo, a, ex.best[a]), a, ex.best[a])
+        lo.add_backup(m, ex, a)
     up.update(idx, val, min(float(ex.QU.max()), ex.upper))
     budget.backups += 1
 
 
 def _trial(
     m: Any,
-    lo: Lower,
+    lo: Lower | FLower,
     up: Upper,
     b0: tuple[IntArray, FloatArray],
     eps: float,
@@ -299,7 +317,7 @@ def _trial(
     for _t in range(depth):
         if budget.spent():
             return
-        ex = expand(m, lo, up, idx, val, forward=True)
+        ex = _look(m, lo, up, idx, val, forward=True)
         a = int(ex.QU.argmax())
         u = min(float(ex.QU[a]), ex.upper)
         up.update(idx, val, u)
@@ -307,15 +325,91 @@ def _trial(
         if u - max(float(ex.QL[a]), ex.lower) <= thr:
             break
         thr = thr / g if g > 0 else math.inf
-        excess = ex.pz[a] * (ex.gapz[a] - thr)
+        pz = ex.pz_a(a)
+        excess = pz * (ex.gap_a(a) - thr)
         z = int(excess.argmax())
-        if not ex.pz[a, z] > 0:
+        if not pz[z] > 0:
             break
         idx, val = ex.successor(a, z)
     for node in reversed(path):
         if budget.spent():
             return
         _update(m, lo, up, node[0], node[1], budget)
+
+
+@dataclass(frozen=True)
+class _Start:
+    """The initial bounds: ``lower`` and ``upper`` ``(A, S)`` vector sets, their values at b0."""
+
+    lower: FloatArray
+    upper: FloatArray
+    qmdp: float
+    fib: float
+    complete: bool
+    stage: str
+
+
+def _start_bounds(
+    pomdp: POMDP, b0: FloatArray, rtol: float, atol: float, deadline: float, observed: bool
+) -> _Start:
+    r"""The start of the search, stage by stage, each stopped at ``deadline``.
+
+    The constant bounds :math:`\min r / (1-\gamma) \le V^* \le \max r / (1-\gamma)`
+    (free), then the sparse arrays (one ``O(nnz(P) + S A Z)`` pass, the only step not
+    interrupted), QMDP (checked after each sweep), the blind vectors (after each action)
+    and FIB (after each sweep). FIB stops at a change below ``1e-3`` of the target gap of
+    the QMDP bracket (never below ``1e-9``) or 10,000 sweeps: a rule of the model and the
+    tolerances only, so ``max_backups`` runs do not depend on the clock. Every stage keeps
+    the bracket sound; ``complete`` says whether all of them finished.
+    """
+    r = pomdp.mdp.r
+    A, S = pomdp.n_actions, pomdp.n_states
+    g = pomdp.gamma
+    lower = np.full((A, S), float(r.min()) / (1.0 - g))
+    upper = np.full((A, S), float(r.max()) / (1.0 - g))
+
+    def at(vecs: FloatArray) -> float:
+        return float((vecs @ b0).max())
+
+    def stop(stage: str) -> _Start:
+        return _Start(lower, upper, at(upper), at(upper), False, stage)
+
+    if time.perf_counter() >= deadline:
+        return stop("set-up")
+    sparse_arrays(pomdp)
+    if time.perf_counter() >= deadline:
+        return stop("set-up")
+    Q, done = qmdp_iterate(pomdp, tol=1e-9, deadline=deadline)
+    upper = np.minimum(upper, Q)
+    if not done and time.perf_counter() >= deadline:
+        return stop("QMDP bound")
+    qmdp = at(upper)
+    lower, done = blind_iterate(pomdp, deadline=deadline)
+    if not done:
+        return _Start(lower, upper, qmdp, qmdp, False, "blind lower bound")
+    low = at(lower)
+    fib_tol = max(1e-9, 1e-3 * max(rtol * abs(qmdp), atol, 0.0))
+    if qmdp - low <= max(rtol * abs(qmdp), atol):
+        fib_tol = math.inf  # the QMDP bracket already meets the target
+    upper, done = fib_iterate(
+        pomdp, tol=fib_tol, max_iter=10_000, deadline=deadline, start=upper, observed=observed
+    )
+    if not done and time.perf_counter() >= deadline:
+        return _Start(lower, upper, qmdp, at(upper), False, "FIB bound")
+    return _Start(lower, upper, qmdp, at(upper), True, "")
+
+
+def _factor_of(pomdp: POMDP, b0: FloatArray, method: str) -> Factor | None:
+    """The factor the search runs on: ``None`` for the flat search (see ``method``)."""
+    method = choice(method, "method", ("auto", "flat", "momdp"))
+    f = pomdp.factor
+    if method == "flat":
+        return None
+    one = f is not None and np.unique(f.x[np.flatnonzero(b0)]).size == 1
+    if method == "momdp" and not one:
+        why = "no observed factor" if f is None else "a start belief over several observed values"
+        raise ValidationError(f"method='momdp' needs a model with one observed start value: {why}")
+    return f if one else None
 
 
 def solve_pomdp(
@@ -327,6 +421,7 @@ def solve_pomdp(
     max_backups: int | None = None,
     callback: Callable[[Progress], Any] | None = None,
     rng: Any = 0,
+    method: str = "auto",
 ) -> POMDPSolution:
     r"""Solve a discounted POMDP from its start belief by bound-guided point-based search.
 
@@ -357,16 +452,27 @@ def solve_pomdp(
     rtol, atol : float
         Target gap at ``b0``: stop when ``upper - value <= max(rtol |upper|, atol)``.
     max_seconds : float
-        Wall-clock budget, checked before every node of every trial (so kept to within one
-        backup).
+        Wall-clock budget, set-up included: the QMDP, blind and FIB stages check it after
+        every sweep or solve (and do not start a step that the previous one says will not
+        fit), the search before every node of every trial. Only the ``O(nnz(P) + S A Z)``
+        pass that builds the sparse arrays is not interrupted. Whatever stage it stops,
+        the bracket is sound (down to the constant bounds ``[min r, max r] / (1-gamma)``).
     max_backups : int, optional
-        Deterministic budget: stop after this many belief backups. With it (and a
-        ``max_seconds`` that does not bind), the result is identical on every run.
+        Deterministic budget: stop after this many belief backups. No stage depends on the
+        clock otherwise, so when ``max_backups`` (or the target gap) stops the run before
+        ``max_seconds`` does, the result is identical to the run without ``max_seconds``;
+        whichever budget binds first stops the run, and ``message`` says which.
     callback : callable, optional
         ``callback(info)`` with a :class:`~mdpkit.Progress` after each trial (``residual`` and
         ``error_bound`` are the gap at ``b0``); returning True stops the run.
     rng : numpy.random.Generator or int
         Accepted for a uniform interface; the search itself is deterministic.
+    method : {'auto', 'flat', 'momdp'}
+        ``'momdp'`` searches beliefs over ``y`` of one observed ``x`` of the model's
+        :attr:`~mdpkit.POMDP.factor` (mixed observability: the observation is ``(x', z)``),
+        with vectors of ``Y`` entries each belonging to one ``x``; it needs a factor and a
+        start belief on one ``x``. ``'flat'`` ignores any factor. ``'auto'`` (default) is
+        ``'momdp'`` where it applies, else ``'flat'``.
 
     Returns
     -------
@@ -375,7 +481,8 @@ def solve_pomdp(
     Raises
     ------
     ValidationError
-        On a bad argument or ``gamma = 1``.
+        On a bad argument or ``gamma = 1``, or ``method="momdp"`` on a model without a
+        factor or with a start belief over several observed values.
 
     Warns
     -----
@@ -402,6 +509,8 @@ def solve_pomdp(
     T. Smith and R. Simmons, "Heuristic search value iteration for POMDPs", UAI 2004;
     "Point-based POMDP algorithms: improved analysis and implementation", UAI 2005.
     H. Kurniawati, D. Hsu and W. S. Lee, "SARSOP", RSS 2008.
+    S. C. W. Ong, S. W. Png, D. Hsu and W. S. Lee, "Planning under uncertainty for robotic
+    tasks with mixed observability", IJRR 29(8), 2010.
     M. Hauskrecht, "Value-function approximations for POMDPs", JAIR 13, 2000.
 
     Examples
@@ -426,17 +535,21 @@ def solve_pomdp(
     as_generator(rng)
     t0 = time.perf_counter()
     budget = _Budget(deadline=t0 + max_seconds, max_backups=max_backups)
-    m = sparse_arrays(pomdp)
-    g = m.gamma
     b0 = check_beliefs(pomdp, pomdp.start, "start")
-    qmdp = float((qmdp_upper_bound(pomdp) @ b0).max())
-    # every FIB iterate is an upper bound: on a short budget, stop it at a fifth of it
-    fib_vecs, _ = fib_iterate(pomdp, tol=1e-9, max_iter=10_000, deadline=t0 + 0.2 * max_seconds)
-    fib = float((fib_vecs @ b0).max())
-    blind = blind_lower_bound(pomdp)
-    lo = Lower.start(blind, np.arange(blind.shape[0]), pomdp.n_observations)
-    up = Upper(vc=fib_vecs.max(axis=0), fibT=np.ascontiguousarray(fib_vecs.T))
-    width = float(np.ptp(m.R)) / (1.0 - g) + 1.0
+    fac = _factor_of(pomdp, b0, method)
+    start = _start_bounds(pomdp, b0, rtol, atol, budget.deadline, fac is not None)
+    qmdp, fib = start.qmdp, start.fib
+    m: Any = None
+    lo: Lower | FLower
+    if fac is not None:
+        m = factored_arrays(pomdp) if start.complete else None
+        lo = FLower.start(start.lower, fac, factored_arrays(pomdp).width)
+    else:
+        m = sparse_arrays(pomdp) if start.complete else None
+        lo = Lower.start(start.lower, np.arange(start.lower.shape[0]), pomdp.n_observations)
+    up = Upper(vc=start.upper.max(axis=0), fibT=np.ascontiguousarray(start.upper.T))
+    g = pomdp.gamma
+    width = float(np.ptp(pomdp.mdp.r)) / (1.0 - g) + 1.0
     idx0, val0 = _sparse(b0)
 
     def bracket() -> tuple[float, float]:
@@ -446,11 +559,15 @@ def solve_pomdp(
     trials = 0
     next_corner = 0
     next_prune = max(PRUNE_AT, 2 * lo.k)
-    low, high = bracket()
+    # without the sparse arrays the search cannot start: no compiled kernel is loaded
+    low, high = bracket() if m is not None else (float((start.lower @ b0).max()), fib)
     while True:
         target = max(rtol * abs(high), atol)
         if high - low <= target:
             message = f"reached the target gap {target:.3g}"
+            break
+        if m is None:
+            message = f"stopped at max_seconds during the {start.stage}"
             break
         if budget.spent():
             message = budget.reason
@@ -465,7 +582,7 @@ def solve_pomdp(
             for _ in range(CORNERS_PER_TRIAL):
                 if budget.spent():
                     break
-                ex = expand(m, lo, up, np.array([next_corner]), np.ones(1))
+                ex = _look(m, lo, up, np.array([next_corner]), np.ones(1))
                 up.lower_corner(next_corner, float(ex.QU.max()))
                 budget.backups += 1
                 next_corner = (next_corner + 1) % S
@@ -490,7 +607,12 @@ def solve_pomdp(
             "solve_pomdp",
             f"{message}; gap {high - low:.4g} at the start belief [{low:.6g}, {high:.6g}]",
         )
-    alphas, acts = lo.alphas()
+    if isinstance(lo, FLower):
+        alphas, acts, xk = lo.alphas()
+        rule = AlphaVectorPolicy(alphas, acts, observed=xk, factor=fac)
+    else:
+        alphas, acts = lo.alphas()
+        rule = AlphaVectorPolicy(alphas, acts)
     n = up.n
     pts = sp.csr_array(
         (up.data[: up.nnz].copy(), up.indices[: up.nnz].copy(), up.indptr[: n + 1].copy()),
@@ -505,10 +627,11 @@ def solve_pomdp(
         actions=acts,
         beliefs=pts,
         upper_values=up.v[:n].copy(),
-        rule=AlphaVectorPolicy(alphas, acts),
+        rule=rule,
         iterations=trials,
         backups=budget.backups,
         seconds=time.perf_counter() - t0,
         converged=converged,
         message=message,
+        method="momdp" if fac is not None else "hsvi",
     )
