@@ -37,3 +37,31 @@ def test_the_readme_example_runs(tmp_path, monkeypatch, pomdp_data):
     monkeypatch.chdir(tmp_path)
     exec(compile(code, "README.md", "exec"), {"__name__": "readme"})
     assert (tmp_path / "policy.png").stat().st_size > 0
+
+
+#: The files that hold the method table, between these two markers.
+METHOD_TABLE_FILES = ("README.md", "docs/guide/planning-at-scale.md")
+TABLE_START = (
+    "<!-- methods: generated from mdpkit.planning.METHODS; tests/test_docs.py checks it -->"
+)
+TABLE_END = "<!-- /methods -->"
+
+
+def stale_method_tables() -> list[str]:
+    """The files whose method table differs from :func:`mdpkit.planning.method_table`."""
+    from pathlib import Path
+
+    from mdpkit.planning import method_table
+
+    root = Path(__file__).resolve().parents[1]
+    stale = []
+    for name in METHOD_TABLE_FILES:
+        text = (root / name).read_text(encoding="utf-8")
+        start = text.index(TABLE_START) + len(TABLE_START)
+        if text[start : text.index(TABLE_END, start)].strip() != method_table():
+            stale.append(name)
+    return stale
+
+
+def test_the_method_tables_match_the_registry():
+    assert stale_method_tables() == []

@@ -20,26 +20,24 @@ from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import as_generator, choice, integer, positive, require_mdp
 from mdpkit._validate import callback as check_callback
 from mdpkit.model import MDP
-from mdpkit.planning.result import Solution
-from mdpkit.planning.solve import METHODS
+from mdpkit.planning.methods import METHODS, Method
 from mdpkit.worlds.sequential import sequential
 
 __all__ = ["ScalingResult", "ScalingRow", "planners", "scaling_study"]
 
 
-def planners() -> dict[str, Callable[..., Solution]]:
-    """Return the planners the study can time, by name.
+def planners() -> dict[str, Method]:
+    """Return the planners the study can time, by every name the method registry accepts.
 
-    The keys of :data:`mdpkit.planning.solve.METHODS`, and each planner's function name
-    (``"value_iteration"`` for ``"vi"``, ...).
+    The short names, each planner's function name (``"value_iteration"`` for ``"vi"``, ...)
+    and the aliases, all read from the registry.
 
     Examples
     --------
-    >>> planners()["vi"].__name__
-    'value_iteration'
+    >>> planners()["value_iteration"] is planners()["vi"]
+    True
     """
-    by_name = {f.__name__: f for f in METHODS.values()}
-    return {**METHODS, **{k: f for k, f in by_name.items() if k not in METHODS}}
+    return {name: m for m in METHODS.values() for name in m.names}
 
 
 @dataclass(frozen=True)
@@ -187,7 +185,7 @@ def scaling_study(
     rng : numpy.random.Generator or int
         Source of the goal sequences (default seed 0).
     method : str
-        A key of the planning method table :data:`mdpkit.planning.solve.METHODS` (``'vi'``,
+        A key of the planning method table :data:`mdpkit.planning.METHODS` (``'vi'``,
         ``'pi'``, ...) or the planner's function name (``'value_iteration'``, ...); see
         :func:`planners`.
     tol : float

@@ -15,7 +15,7 @@ from mdpkit.cli import main
 
 
 def test_text_output_has_the_handout_summary_and_the_policy(capsys):
-    assert main(["solve", "stochastic"]) == 0
+    assert main(["solve", "stochastic", "--method", "vi"]) == 0
     out = capsys.readouterr().out
     for line in (
         "Running value iteration... Done.",

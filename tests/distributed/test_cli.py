@@ -34,7 +34,7 @@ def one_line(stderr: str) -> list[str]:
 def test_grid_description_json_on_three_ranks(mpirun, tmp_path):  # type: ignore[no-untyped-def]
     """A grid description on 3 ranks prints one JSON object equal to value_iteration."""
     path = grid_description(tmp_path)
-    done = mpirun(3, *MDPKIT, "solve", str(path), "--distributed", "--json")
+    done = mpirun(3, *MDPKIT, "solve", str(path), "--distributed", "--method", "vi", "--json")
     assert done.returncode == 0, done.stderr[-3000:]
     lines = done.stdout.strip().splitlines()
     assert len(lines) == 1  # rank 0 alone prints

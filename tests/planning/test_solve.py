@@ -45,7 +45,7 @@ def test_every_method_on_the_lab_worlds(key, lab_world, oracle):
     _, m = lab_world
     V_star, _ = oracle.optimum(m)
     sol = mdpkit.solve(m, key)
-    assert sol.converged and sol.method == METHODS[key].__name__
+    assert sol.converged and sol.method == METHODS[key].function_name
     assert np.max(np.abs(sol.V - V_star)) <= sol.error_bound + 1e-12 <= 1e-8 + 1e-12
     np.testing.assert_array_equal(sol.policy, mdpkit.policy_iteration(m).policy)
     assert not sol.V.flags.writeable and not sol.Q.flags.writeable
@@ -74,7 +74,7 @@ def test_auto_rule_is_recorded_and_documented():
 def test_long_names_are_aliases():
     m = worlds.lab("deterministic")
     for long, key in ALIASES.items():
-        assert mdpkit.solve(m, long).method == METHODS[key].__name__
+        assert mdpkit.solve(m, long).method == METHODS[key].function_name
 
 
 def test_unknown_method_and_options_list_the_valid_ones():

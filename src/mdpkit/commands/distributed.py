@@ -1,4 +1,6 @@
-"""``mpiexec -n N mdpkit solve MODEL --distributed [--method vi|mpi] [--out DIR] [--json]``.
+"""``mpiexec -n N mdpkit solve MODEL --distributed [--method M] [--out DIR] [--json]``.
+
+``M`` is ``auto`` or a method of :data:`mdpkit.planning.METHODS` that runs distributed.
 
 ``--tol`` and ``--max-iter`` work as without ``--distributed``.
 
@@ -22,15 +24,6 @@ from mdpkit.commands._common import emit_json
 from mdpkit.errors import MDPKitError, ValidationError
 
 __all__ = ["add_arguments", "run"]
-
-#: ``--method`` values the distributed solvers accept (``auto`` means ``vi``).
-METHODS = {
-    "auto": "vi",
-    "vi": "vi",
-    "value_iteration": "vi",
-    "mpi": "mpi",
-    "modified_policy_iteration": "mpi",
-}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -89,14 +82,16 @@ def _printer(comm: Any) -> Any:
 def _check(args: argparse.Namespace) -> str:
     if getattr(args, "goals", None) is not None or getattr(args, "plot", None) is not None:
         raise ValidationError("--goals and --plot are not available with --distributed")
-    method = getattr(args, "method", "vi")
-    if method not in METHODS:
-        raise ValidationError(
-            f"--method {method} is not available with --distributed; use vi or mpi"
-        )
+    from mdpkit.planning.methods import METHODS, resolve
+
+    method = getattr(args, "method", "auto")
+    key = resolve(method)
+    if key != "auto" and METHODS[key].distributed is None:
+        ok = " or ".join(k for k, m in METHODS.items() if m.distributed is not None)
+        raise ValidationError(f"--method {method} is not available with --distributed; use {ok}")
     if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
         raise ValidationError(f"--out {args.out!r} exists and is not a folder")
-    return METHODS[method]
+    return key
 
 
 def run(args: argparse.Namespace) -> int:

@@ -12,7 +12,8 @@ from mdpkit.commands import distributed
 from mdpkit.commands._common import add_world_argument, check_plot_path, emit_json, load_world
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
-from mdpkit.planning import ALIASES, METHODS, solve
+from mdpkit.planning import solve
+from mdpkit.planning.methods import METHODS
 from mdpkit.plot.text import policy_text, values_text
 
 
@@ -20,18 +21,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``solve`` subcommand to ``sub``."""
     p = sub.add_parser(
         "solve",
-        help="solve a lab world or model file (any planner: vi, gs, pi, mpi, lp, auto)",
+        help=f"solve a lab world or model file (any planner: auto, {', '.join(METHODS)})",
         description="Solve an MDP, print the handout-style summary and the policy on the grid.",
     )
     add_world_argument(p)
     p.add_argument(
         "--method",
-        default="vi",
+        default="auto",
         metavar="METHOD",
-        help=(
-            f"one of auto, {', '.join(METHODS)} (or {', '.join(ALIASES)}); default vi, "
-            "value iteration"
-        ),
+        help=_method_help(),
     )
     p.add_argument(
         "--goals",
@@ -46,6 +44,19 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--plot", metavar="FILE.png", help="write the policy drawn on the grid")
     distributed.add_arguments(p)
     p.set_defaults(run=_run)
+
+
+def _method_help() -> str:
+    """``--method``'s help, from the registry (each method, its function name and summary)."""
+    items = [
+        f"{m.name} = {m.function_name}, {m.summary}"
+        + (", also --distributed" if m.distributed is not None else "")
+        for m in METHODS.values()
+    ]
+    return (
+        "auto (default) = the rule of mdpkit.planning.auto_method, mpi where it picks a "
+        f"method --distributed cannot run; {'; '.join(items)}. Function names are accepted too"
+    ).replace("%", "%%")
 
 
 def parse_goals(text: str) -> list[int]:

@@ -42,7 +42,7 @@ from mdpkit.planning.stopping import (
     macqueen_bounds,
 )
 
-__all__ = ["METHODS", "modified_policy_iteration", "solve", "value_iteration"]
+__all__ = ["modified_policy_iteration", "solve", "value_iteration"]
 
 
 def _check_block(block: Block, method: str) -> Block:
@@ -54,13 +54,18 @@ def _check_block(block: Block, method: str) -> Block:
     return block
 
 
-def _run(block: Block, **options: Any) -> BlockSolution:
-    """:func:`_loop` with this node's cores shared between its ranks."""
+def _require_block(block: Any) -> Block:
     if not isinstance(block, Block):
         raise ValidationError(
             f"block must be a mdpkit.distributed.Block (from_rows, from_grid, from_shards, "
             f"from_mdp), got {type(block).__name__}"
         )
+    return block
+
+
+def _run(block: Block, **options: Any) -> BlockSolution:
+    """:func:`_loop` with this node's cores shared between its ranks."""
+    _require_block(block)
     b = collective(block.comm, lambda: _check_block(block, options["method"]))
     with share_cores(b.comm):
         return _loop(b, **options)
@@ -353,18 +358,13 @@ def modified_policy_iteration(
     )
 
 
-METHODS: dict[str, Callable[..., BlockSolution]] = {
-    "vi": value_iteration,
-    "mpi": modified_policy_iteration,
-}
-_ALIASES = {"value_iteration": "vi", "modified_policy_iteration": "mpi"}
+def solve(block: Block, method: str = "auto", **options: Any) -> BlockSolution:
+    """Dispatch to the distributed solver of ``method`` in :data:`mdpkit.planning.METHODS`.
 
-
-def solve(block: Block, method: str = "vi", **options: Any) -> BlockSolution:
-    """Dispatch to :func:`value_iteration` or :func:`modified_policy_iteration`.
-
-    ``method`` is ``'vi'`` or ``'mpi'`` (long names are aliases); keyword options go to the
-    solver.
+    ``method`` is ``'auto'`` (the rule of :func:`mdpkit.planning.auto_method`, with
+    ``'mpi'`` where it picks a method that does not run distributed; ``BlockSolution.method``
+    records the solver that ran) or a short or long name of a method that runs distributed
+    (``'vi'``, ``'mpi'``); keyword options go to the solver.
 
     Raises
     ------
@@ -375,13 +375,15 @@ def solve(block: Block, method: str = "vi", **options: Any) -> BlockSolution:
     --------
     >>> from mdpkit import worlds
     >>> from mdpkit.distributed import from_mdp
-    >>> solve(from_mdp(worlds.lab("deterministic")), "mpi").method
+    >>> solve(from_mdp(worlds.lab("deterministic")), "vi").method
+    'value_iteration'
+    >>> solve(from_mdp(worlds.lab("deterministic").with_gamma(0.9995))).method
     'modified_policy_iteration'
     """
-    key = _ALIASES.get(method, method)
-    if key not in METHODS:
-        raise ValidationError(
-            f"method {method!r} is not available distributed; valid: vi, mpi, "
-            "value_iteration, modified_policy_iteration"
-        )
-    return METHODS[key](block, **options)
+    from mdpkit.planning.methods import METHODS, auto_method, resolve
+
+    key = resolve(method, distributed=True)
+    if key == "auto":
+        key = auto_method(_require_block(block), distributed=True)
+    result: BlockSolution = METHODS[key].load_distributed()(block, **options)
+    return result

@@ -21,9 +21,17 @@ from mdpkit.planning.kernels import (
     row_max,
 )
 from mdpkit.planning.lp import linear_program
+from mdpkit.planning.methods import (
+    ALIASES,
+    METHODS,
+    Method,
+    auto_method,
+    method_options,
+    method_table,
+)
 from mdpkit.planning.policy_iteration import modified_policy_iteration, policy_iteration
 from mdpkit.planning.result import AverageRewardSolution, FiniteHorizonSolution, Solution
-from mdpkit.planning.solve import ALIASES, METHODS, auto_method, method_options, solve
+from mdpkit.planning.solve import solve
 from mdpkit.planning.value_iteration import gauss_seidel, value_iteration
 
 __all__ = [
@@ -32,6 +40,7 @@ __all__ = [
     "METHODS",
     "TIE_TOL",
     "AverageRewardSolution",
+    "Method",
     "FiniteHorizonSolution",
     "Solution",
     "as_policy",
@@ -43,6 +52,7 @@ __all__ = [
     "greedy",
     "linear_program",
     "method_options",
+    "method_table",
     "modified_policy_iteration",
     "optimal_actions",
     "policy_iteration",
