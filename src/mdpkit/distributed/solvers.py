@@ -10,6 +10,7 @@ arithmetic, takes the same number of sweeps and certifies the same ``error_bound
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -27,7 +28,7 @@ from mdpkit.distributed.guard import abort_on_error, collective
 from mdpkit.distributed.halo import build_exchange
 from mdpkit.distributed.result import BlockSolution
 from mdpkit.errors import ValidationError
-from mdpkit.planning._loops import check_finite
+from mdpkit.planning._loops import Step, check_finite, solver_loop
 from mdpkit.planning._numba import (
     bellman_sweep_stats,
     policy_buffers,
@@ -115,61 +116,71 @@ def _loop(
     compact = policy_buffers(ip, ix, A, False)
     asks = comm.allreduce(comm.rank == 0 and callback is not None, op=MPI.LOR)
     red = np.empty(3)
-    bound, lo, hi = np.inf, 0.0, 0.0
-    k = sweeps = bad = 0
-    converged = False
+    st = {"lo": 0.0, "hi": 0.0, "dmin": 0.0, "dmax": 0.0, "sweeps": 0, "bad": 0, "at": 0}
+
+    def reduce(lo: float, hi: float, n_bad: int) -> bool:
+        """Global ``(min, max)`` of a sweep's change into ``red``; True if any rank is bad."""
+        red[:] = (-lo, hi, n_bad)
+        comm.Allreduce(MPI.IN_PLACE, red, op=MPI.MAX)
+        if red[2] > 0:
+            st["bad"] = int(comm.allreduce(int(n_bad)))
+        return bool(red[2] > 0)
+
+    def evaluate(k: int) -> bool:
+        """Up to ``n_eval`` Jacobi sweeps of the current policy; False if one is non-finite."""
+        if n_eval:
+            policy_rows(ip, ix, dt, r, A, pol, False, g, compact)
+        pp, px, pd, pr, _ = compact
+        for _ in range(n_eval):
+            ex.update()
+            emin, emax, e_bad = policy_sweep_stats(pp, px, pd, pr, g, ex.buffer, 1, rows, W)
+            failed = reduce(emin, emax, e_bad)
+            V[:] = W
+            st["sweeps"] += 1
+            if failed:
+                st["at"] = k - 1
+                return False
+            if evaluation_done(red[1] + red[0], st["dmax"] - st["dmin"], g, tol, eval_ratio):
+                break
+        return True
+
+    def step(k: int) -> Step:
+        if k > 1 and not evaluate(k):
+            return Step(math.nan, math.nan, False, halt=True)
+        ex.update()
+        dmin, dmax, n_bad = bellman_sweep_stats(ip, ix, dt, r, g, ex.buffer, A, W, pol)
+        st["sweeps"] += 1
+        if reduce(dmin, dmax, n_bad):
+            st["at"] = k
+            return Step(math.nan, math.nan, False, halt=True)
+        V[:] = W
+        st["dmin"], st["dmax"] = -float(red[0]), float(red[1])
+        st["lo"], st["hi"] = macqueen_bounds(st["dmin"], st["dmax"], g)
+        bound = error_bound(st["lo"], st["hi"])
+        return Step(max(abs(st["dmin"]), abs(st["dmax"])), bound, bound <= tol)
+
+    def tell(cb: Callable[[Progress], Any] | None, info: Progress) -> bool:
+        """Rank 0's callback decides; every rank learns its answer."""
+        if not asks:
+            return False
+        stop = notify(cb, info) if comm.rank == 0 else False
+        return bool(comm.bcast(stop, root=0))
+
     start = time.perf_counter()
     with abort_on_error(comm):
-        while k < max_iter:
-            ex.update()
-            dmin, dmax, n_bad = bellman_sweep_stats(ip, ix, dt, r, g, ex.buffer, A, W, pol)
-            red[:] = (-dmin, dmax, n_bad)
-            comm.Allreduce(MPI.IN_PLACE, red, op=MPI.MAX)
-            k += 1
-            sweeps += 1
-            if red[2] > 0:
-                bad = int(comm.allreduce(int(n_bad)))
-                break
-            V[:] = W
-            dmin, dmax = -float(red[0]), float(red[1])
-            lo, hi = macqueen_bounds(dmin, dmax, g)
-            bound = error_bound(lo, hi)
-            stop = False
-            if asks:
-                if comm.rank == 0:
-                    info = Progress(
-                        method,
-                        k,
-                        max_iter,
-                        max(abs(dmin), abs(dmax)),
-                        bound,
-                        time.perf_counter() - start,
-                    )
-                    stop = notify(callback, info)
-                stop = bool(comm.bcast(stop, root=0))
-            if bound <= tol:
-                converged = True
-                break
-            if stop or k >= max_iter:
-                break
-            if n_eval:
-                policy_rows(ip, ix, dt, r, A, pol, False, g, compact)
-            pp, px, pd, pr, _ = compact
-            for _ in range(n_eval):
-                ex.update()
-                emin, emax, e_bad = policy_sweep_stats(pp, px, pd, pr, g, ex.buffer, 1, rows, W)
-                red[:] = (-emin, emax, e_bad)
-                comm.Allreduce(MPI.IN_PLACE, red, op=MPI.MAX)
-                V[:] = W
-                sweeps += 1
-                if red[2] > 0:
-                    bad = int(comm.allreduce(int(e_bad)))
-                    break
-                if evaluation_done(red[1] + red[0], dmax - dmin, g, tol, eval_ratio):
-                    break
-            if bad:
-                break
-    collective(comm, lambda: check_finite(bad, method, k))
+        out = solver_loop(
+            step,
+            method=method,
+            tol=tol,
+            max_iter=max_iter,
+            callback=callback,
+            start=start,
+            tell=tell,
+        )
+    k, bound, lo, hi = out.iterations, out.error_bound, st["lo"], st["hi"]
+    sweeps = int(st["sweeps"])
+    bad = int(st["bad"])
+    collective(comm, lambda: check_finite(bad, method, int(st["at"])))
     with abort_on_error(comm):
         V[:] = bound_corrected(V, lo, hi)
         ex.update()
@@ -182,13 +193,9 @@ def _loop(
         comm.Allreduce(MPI.IN_PLACE, red[:2], op=MPI.MAX)
         total_bytes = int(comm.allreduce(ex.bytes_sent))
     where = f"{comm.size} rank{'s' if comm.size > 1 else ''}, {ex.mode} exchange"
-    if converged:
-        message = f"MacQueen bounds: error bound {bound:.3g} <= tol={tol:g} ({where})"
-    else:
-        why = f"max_iter={max_iter}" if k >= max_iter else "the callback"
-        message = f"stopped by {why}; error bound {bound:.3g} > tol={tol:g} ({where})"
-        if comm.rank == 0:
-            warn_not_converged(method, message, stacklevel=5)
+    message = f"{out.message('MacQueen bounds')} ({where})"
+    if not out.converged and comm.rank == 0:
+        warn_not_converged(method, message, stacklevel=5)
     return BlockSolution(
         V=V_out,
         Q=Q,
@@ -201,7 +208,7 @@ def _loop(
         seconds=float(red[1]),
         residual=float(red[0]),
         error_bound=float(bound),
-        converged=converged,
+        converged=out.converged,
         method=method,
         message=message,
         exchange=ex.mode,

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import functools
+import math
 import time
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
-from typing import TYPE_CHECKING, Any, TypeVar
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar
 
 import numba
 import numpy as np
@@ -30,6 +32,10 @@ __all__ = [
     "direct",
     "check_finite",
     "kernel_threads",
+    "MESSAGES",
+    "Outcome",
+    "Step",
+    "solver_loop",
     "numba_threads",
     "threaded",
     "common_options",
@@ -149,44 +155,132 @@ def common_options(
     return m, positive(tol, "tol"), integer(max_iter, "max_iter", minimum=1)
 
 
-def finish(
-    mdp: MDP,
-    V: FloatArray,
-    *,
-    tol: float,
-    iterations: int,
-    max_iter: int,
-    start: float,
-    converged: bool,
-    method: str,
-    bound: float,
-    sweeps: int,
-    what: str,
-) -> Solution:
-    """Build the :class:`Solution` of ``V``.
+class Step(NamedTuple):
+    """What one iteration of a planner hands to :func:`solver_loop`.
 
-    Warns once (``warn_not_converged``) if not converged.
+    ``residual`` and ``error_bound`` go into the :class:`~mdpkit.Progress` record (units
+    there), ``done`` is the method's tolerance test, ``value`` and ``policy`` the read-only
+    iterate. ``halt`` ends the loop at once, unreported (a non-finite iterate that every MPI
+    rank saw; the caller raises after the loop).
+    """
+
+    residual: float
+    error_bound: float
+    done: bool
+    value: np.ndarray | None = None
+    policy: np.ndarray | None = None
+    halt: bool = False
+
+
+#: How a run ended -> its message (the one table, as SciPy's ``_status_message``).
+MESSAGES = {
+    "converged": "{rule}: error bound {bound:.3g} <= tol={tol:g}",
+    "max_iter": "stopped by max_iter={max_iter}; error bound {bound:.3g} > tol={tol:g}",
+    "callback": "stopped by the callback; error bound {bound:.3g} > tol={tol:g}",
+    "polish": "{rule}, but {max_iter} certifying sweeps left error bound {bound:.3g} > tol={tol:g}",
+    "halted": "stopped at a non-finite iterate (sweep {iterations})",
+}
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How :func:`solver_loop` ended: ``status`` is a key of :data:`MESSAGES`."""
+
+    method: str
+    tol: float
+    max_iter: int
+    start: float
+    iterations: int
+    error_bound: float
+    status: str
+
+    @property
+    def converged(self) -> bool:
+        """Whether the tolerance test passed."""
+        return self.status == "converged"
+
+    def message(self, rule: str) -> str:
+        """The run's message from :data:`MESSAGES` (``rule`` names the certificate)."""
+        return MESSAGES[self.status].format(
+            rule=rule,
+            bound=self.error_bound,
+            tol=self.tol,
+            max_iter=self.max_iter,
+            iterations=self.iterations,
+        )
+
+
+def solver_loop(
+    step: Callable[[int], Step],
+    *,
+    method: str,
+    tol: float,
+    max_iter: int,
+    callback: Callable[[Progress], Any] | None,
+    start: float,
+    tell: Callable[[Callable[[Progress], Any] | None, Progress], bool] = notify,
+) -> Outcome:
+    """The one iteration loop: ``step(k)`` -> :class:`Progress` -> callback -> tolerance test.
+
+    Runs ``step(1), step(2), ...`` (each does the method's work for iteration ``k``: its
+    sweep and bounds) until a step's tolerance test passes (``"converged"``), the callback
+    returns ``True`` (``"callback"``), ``max_iter`` steps are done (``"max_iter"``) or a step
+    halts (``"halted"``). ``tell(callback, info)`` delivers each record (the distributed
+    solver passes one that calls rank 0's callback and broadcasts its answer).
+    """
+    k = 0
+    bound = math.inf
+    status = "max_iter"
+    while k < max_iter:
+        k += 1
+        s = step(k)
+        if s.halt:
+            status = "halted"
+            break
+        bound = s.error_bound
+        info = Progress(
+            method=method,
+            iteration=k,
+            total=max_iter,
+            residual=s.residual,
+            error_bound=bound,
+            seconds=time.perf_counter() - start,
+            value=s.value,
+            policy=s.policy,
+        )
+        stop = tell(callback, info)
+        if s.done:
+            status = "converged"
+            break
+        if stop:
+            status = "callback"
+            break
+    return Outcome(method, tol, max_iter, start, k, float(bound), status)
+
+
+def finish(mdp: MDP, V: FloatArray, out: Outcome, *, rule: str, sweeps: int = 0) -> Solution:
+    """Build the :class:`Solution` of ``V`` after the loop ``out``.
+
+    ``rule`` names the certificate in the message; warns once (``warn_not_converged``) if
+    the run did not converge.
     """
     from mdpkit.planning.kernels import q_values
     from mdpkit.planning.result import Solution
 
     Q = q_values(mdp, V)
-    seconds = time.perf_counter() - start
-    if converged:
-        message = f"{what}: error bound {bound:.3g} <= tol={tol:g}"
-    else:
-        why = f"max_iter={max_iter}" if iterations >= max_iter else "the callback"
-        message = f"stopped by {why}; error bound {bound:.3g} > tol={tol:g}"
-        warn_not_converged(method, message, stacklevel=4)
+    seconds = time.perf_counter() - out.start
+    message = out.message(rule)
+    if not out.converged:
+        warn_not_converged(out.method, message, stacklevel=4)
     return Solution.from_values(
         V,
         Q,
-        tol=tol,
-        iterations=iterations,
+        tol=out.tol,
+        iterations=out.iterations,
         seconds=seconds,
-        converged=converged,
-        method=method,
-        error_bound=bound,
+        converged=out.converged,
+        method=out.method,
+        error_bound=out.error_bound,
         message=message,
         sweeps=sweeps,
     )
@@ -249,39 +343,25 @@ def span_loop(
     method: str,
     callback: Callable[[Progress], Any] | None,
     start: float,
-) -> tuple[FloatArray, IntArray, float, int, bool]:
+) -> tuple[FloatArray, IntArray, Outcome]:
     """Jacobi Bellman sweeps from ``V`` until the MacQueen bound is ``<= tol``.
 
-    Returns ``(V_corrected, policy, error_bound, sweeps, converged)``; ``V`` is overwritten.
+    Returns ``(V_corrected, policy, outcome)``; ``V`` is overwritten.
     """
-    ip, ix, dt, r = csr(mdp)
+    arrays = csr(mdp)
     g, A = mdp.gamma, mdp.n_actions
-    W = np.empty_like(V)
+    it = [V, np.empty_like(V)]  # the iterate and the buffer the next sweep writes
     pol = np.empty(mdp.n_states, dtype=np.int64)
-    bound = np.inf
-    lo = hi = 0.0
-    k = 0
-    converged = False
+    lo_hi = [0.0, 0.0]
     run = ThreadChooser(mdp.n_states)
-    while k < max_iter:
-        k += 1
-        dmin, dmax, lo, hi, bound = certified_sweep(
-            (ip, ix, dt, r), g, A, V, W, pol, method, k, run
-        )
-        V, W = W, V
-        info = Progress(
-            method,
-            k,
-            max_iter,
-            max(abs(dmin), abs(dmax)),
-            bound,
-            time.perf_counter() - start,
-            readonly(V),
-        )
-        stop = notify(callback, info)
-        if bound <= tol:
-            converged = True
-            break
-        if stop:
-            break
-    return bound_corrected(V, lo, hi), pol, bound, k, converged
+
+    def sweep(k: int) -> Step:
+        dmin, dmax, lo, hi, bound = certified_sweep(arrays, g, A, it[0], it[1], pol, method, k, run)
+        it.reverse()
+        lo_hi[:] = lo, hi
+        return Step(max(abs(dmin), abs(dmax)), bound, bound <= tol, readonly(it[0]))
+
+    out = solver_loop(
+        sweep, method=method, tol=tol, max_iter=max_iter, callback=callback, start=start
+    )
+    return bound_corrected(it[0], *lo_hi), pol, out

@@ -8,11 +8,19 @@ from typing import Any
 
 import numpy as np
 
-from mdpkit._result import Progress, notify, warn_not_converged
+from mdpkit._result import Progress, warn_not_converged
 from mdpkit._validate import callback as check_callback
 from mdpkit._validate import integer, positive, real, require_mdp
 from mdpkit.model import MDP
-from mdpkit.planning._loops import check_finite, csr, readonly, start_values, threaded
+from mdpkit.planning._loops import (
+    Step,
+    check_finite,
+    csr,
+    readonly,
+    solver_loop,
+    start_values,
+    threaded,
+)
 from mdpkit.planning._numba import bellman_sweep_stats
 from mdpkit.planning.result import AverageRewardSolution
 
@@ -98,51 +106,37 @@ def relative_value_iteration(
     w = np.empty_like(h)
     pol = np.empty(m.n_states, dtype=np.int64)
     start = time.perf_counter()
-    lo, hi = -np.inf, np.inf
-    converged = False
-    k = 0
-    while k < max_iter:
+    lo_hi = [-np.inf, np.inf]
+
+    def sweep(k: int) -> Step:
         bellman_sweep_stats(ip, ix, dt, r, 1.0, h, A, w, pol)
-        k += 1
         if tau != 1.0:
-            w *= tau
-            w += (1.0 - tau) * h
+            np.multiply(w, tau, out=w)
+            np.add(w, (1.0 - tau) * h, out=w)
         d = w - h
         check_finite(int(np.count_nonzero(~np.isfinite(d))), method, k)
         lo, hi = float(d.min()) / tau, float(d.max()) / tau
+        lo_hi[:] = lo, hi
         np.subtract(w, w[ref], out=h)
-        info = Progress(
-            method,
-            k,
-            max_iter,
-            hi - lo,
-            0.5 * (hi - lo),
-            time.perf_counter() - start,
-            readonly(h),
-            readonly(pol),
-        )
-        stop = notify(callback, info)
-        if 0.5 * (hi - lo) <= tol:
-            converged = True
-            break
-        if stop:
-            break
-    bound = 0.5 * (hi - lo)
-    if converged:
-        message = f"Odoni bounds: gain within {bound:.3g} <= tol={tol:g}"
-    else:
-        why = f"max_iter={max_iter}" if k >= max_iter else "the callback"
-        message = f"stopped by {why}; gain bounds [{lo:.6g}, {hi:.6g}] wider than 2*tol"
+        bound = 0.5 * (hi - lo)
+        return Step(hi - lo, bound, bound <= tol, readonly(h), readonly(pol))
+
+    out = solver_loop(
+        sweep, method=method, tol=tol, max_iter=max_iter, callback=callback, start=start
+    )
+    lo, hi = lo_hi
+    message = out.message("Odoni bounds")
+    if not out.converged:
         warn_not_converged(method, message)
     return AverageRewardSolution(
         gain=0.5 * (lo + hi),
         gain_bounds=(lo, hi),
         V=h,
         policy=pol,
-        error_bound=bound,
-        iterations=k,
+        error_bound=0.5 * (hi - lo),
+        iterations=out.iterations,
         seconds=time.perf_counter() - start,
-        converged=converged,
+        converged=out.converged,
         method=method,
         message=message,
     )

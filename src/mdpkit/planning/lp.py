@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -82,7 +83,7 @@ def linear_program(mdp: MDP, *, tol: float = 1e-8, max_iter: int = _POLISH_SWEEP
     )
     if res.status != 0 or res.x is None:
         raise SolverError(f"{method}: HiGHS did not find the optimum: {res.message}")
-    V, _, bound, k, converged = span_loop(
+    V, _, out = span_loop(
         m,
         np.array(res.x, dtype=np.float64),
         tol=tol,
@@ -91,16 +92,6 @@ def linear_program(mdp: MDP, *, tol: float = 1e-8, max_iter: int = _POLISH_SWEEP
         callback=None,
         start=start,
     )
-    return finish(
-        m,
-        V,
-        tol=tol,
-        iterations=1 + k,
-        max_iter=1 + max_iter,
-        start=start,
-        converged=converged,
-        method=method,
-        bound=bound,
-        sweeps=k,
-        what="HiGHS, then MacQueen bounds",
-    )
+    sweeps = out.iterations
+    out = replace(out, iterations=1 + sweeps, max_iter=1 + max_iter)
+    return finish(m, V, out, rule="HiGHS, then MacQueen bounds", sweeps=sweeps)

@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from mdpkit._result import Progress, notify
+from mdpkit._result import Progress
 from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import as_policy, choice, integer, nonnegative
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP
 from mdpkit.planning._loops import (
+    Step,
     ThreadChooser,
     certified_sweep,
     check_finite,
@@ -21,6 +23,7 @@ from mdpkit.planning._loops import (
     csr,
     finish,
     readonly,
+    solver_loop,
     span_loop,
     start_values,
     threaded,
@@ -129,41 +132,36 @@ def policy_iteration(
     """
     method = "policy_iteration"
     m, tol, max_iter = common_options(mdp, tol, max_iter, callback, method)
-    pol = _start_policy(m, policy0)
     S = m.n_states
+    st = _PolicyState(_start_policy(m, policy0), np.zeros(S), np.empty((S, m.n_actions)))
     start = time.perf_counter()
-    converged = False
-    k = 0
-    sweeps = 0
-    V: FloatArray | None = None
-    Q = np.empty((S, m.n_actions))
-    while k < max_iter:
-        V, n_mv = evaluate_deterministic(m, pol, V0=V, tol=tol)
-        sweeps += n_mv
-        check_finite(int(np.count_nonzero(~np.isfinite(V))), method, k + 1)
-        Q = q_values(m, V)
-        k += 1
-        current = Q[np.arange(S), pol]
-        better = row_max(Q) > current + tol
-        info = Progress(
-            method,
-            k,
-            max_iter,
-            float(np.count_nonzero(better)),
-            seconds=time.perf_counter() - start,
-            value=readonly(V),
-            policy=readonly(pol),
+
+    def step(k: int) -> Step:
+        if k > 1:  # improve: switch where another action beats the current one by > tol
+            st.pol = np.where(st.better, greedy(st.Q, 0.0), st.pol)
+        st.V, n_mv = evaluate_deterministic(m, st.pol, V0=None if k == 1 else st.V, tol=tol)
+        st.sweeps += n_mv
+        check_finite(int(np.count_nonzero(~np.isfinite(st.V))), method, k)
+        st.Q = q_values(m, st.V)
+        st.best = row_max(st.Q)
+        st.better = st.best > st.Q[np.arange(S), st.pol] + tol
+        residual = float(np.max(np.abs(st.best - st.V)))
+        return Step(
+            residual,
+            residual / (1.0 - m.gamma),
+            not st.better.any(),
+            readonly(st.V),
+            readonly(st.pol),
         )
-        stable = not better.any()
-        if notify(callback, info) or stable:
-            converged = stable
-            break
-        pol = np.where(better, greedy(Q, 0.0), pol)
-    assert V is not None
-    d = row_max(Q) - V
-    bound = float(np.max(np.abs(d))) / (1.0 - m.gamma)
-    if converged and bound > tol:
-        V, _, bound, n, converged = span_loop(
+
+    out = solver_loop(
+        step, method=method, tol=tol, max_iter=max_iter, callback=callback, start=start
+    )
+    V, sweeps = st.V, st.sweeps
+    bound = float(np.max(np.abs(st.best - V))) / (1.0 - m.gamma)
+    out = replace(out, error_bound=bound)
+    if out.converged and bound > tol:
+        V, _, polish = span_loop(
             m,
             V.copy(),
             tol=tol,
@@ -172,20 +170,22 @@ def policy_iteration(
             callback=None,
             start=start,
         )
-        sweeps += n
-    return finish(
-        m,
-        V,
-        tol=tol,
-        iterations=k,
-        max_iter=max_iter,
-        start=start,
-        converged=converged,
-        method=method,
-        bound=bound,
-        sweeps=sweeps,
-        what="stable policy",
-    )
+        sweeps += polish.iterations
+        status = "converged" if polish.converged else "polish"
+        out = replace(out, error_bound=polish.error_bound, status=status, max_iter=_POLISH_SWEEPS)
+    return finish(m, V, out, rule="stable policy", sweeps=sweeps)
+
+
+@dataclass
+class _PolicyState:
+    """The policy, its values and its ``Q`` as :func:`policy_iteration` goes."""
+
+    pol: IntArray
+    V: FloatArray
+    Q: FloatArray
+    best: FloatArray = field(default_factory=lambda: np.empty(0))
+    better: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    sweeps: int = 0
 
 
 @threaded
@@ -277,80 +277,82 @@ def modified_policy_iteration(
     n_eval = integer(n_eval, "n_eval", minimum=0)
     eval_ratio = nonnegative(eval_ratio, "eval_ratio")
     evaluation = choice(evaluation, "evaluation", ("auto", "jacobi", "gauss_seidel"))
-    in_place = evaluation == "gauss_seidel"
     V = start_values(m, V0)
     ip, ix, dt, r = csr(m)
-    g, A = m.gamma, m.n_actions
-    W = np.empty_like(V)
-    pol = np.empty(m.n_states, dtype=np.int64)
-    start = time.perf_counter()
-    converged = False
-    bound = np.inf
-    lo = hi = 0.0
-    k = sweeps = 0
-    run = ThreadChooser(m.n_states)
-    S = m.n_states
+    g, A, S = m.gamma, m.n_actions, m.n_states
+    run = ThreadChooser(S)
     rows = np.zeros(S, dtype=np.int64)  # row x of the compact P_pi is its policy row
-    compact = policy_buffers(ip, ix, A, in_place) if n_eval else None  # the policy's rows
-    X = np.empty(2 * S if evaluation != "jacobi" and n_eval else 0)  # V and its old copy
-    while k < max_iter:
-        k += 1
-        sweeps += 1
-        dmin, dmax, lo, hi, bound = certified_sweep(
-            (ip, ix, dt, r), g, A, V, W, pol, method, k, run
-        )
-        V, W = W, V
-        info = Progress(
-            method,
-            k,
-            max_iter,
-            max(abs(dmin), abs(dmax)),
-            bound,
-            time.perf_counter() - start,
-            readonly(V),
-            readonly(pol),
-        )
-        stop = notify(callback, info)
-        if bound <= tol:
-            converged = True
-            break
-        if stop or k >= max_iter:
-            break
+    in_place = evaluation == "gauss_seidel"
+    st = _MPIState(
+        V=V,
+        W=np.empty_like(V),
+        pol=np.empty(S, dtype=np.int64),
+        in_place=in_place,
+        compact=policy_buffers(ip, ix, A, in_place) if n_eval else None,  # the policy's rows
+        X=np.empty(2 * S if evaluation != "jacobi" and n_eval else 0),  # V and its old copy
+    )
+
+    def evaluate() -> None:
+        """Up to ``n_eval`` sweeps toward the values of the current greedy policy."""
         spans = []
         if n_eval:
-            assert compact is not None
-            run(policy_rows, ip, ix, dt, r, A, pol, in_place, g, compact)
-            pp, px, pd, pr, pl = compact
-            if in_place:
-                X[:S] = V
+            assert st.compact is not None
+            run(policy_rows, ip, ix, dt, r, A, st.pol, st.in_place, g, st.compact)
+            pp, px, pd, pr, pl = st.compact
+            if st.in_place:
+                st.X[:S] = st.V
         for j in range(n_eval):
-            if in_place:
+            if st.in_place:
                 emin, emax, bad = run(
-                    block_gauss_seidel_sweep, pp, px, pd, pr, g, X, pl, j % 2 == 1
+                    block_gauss_seidel_sweep, pp, px, pd, pr, g, st.X, pl, j % 2 == 1
                 )
             else:
-                emin, emax, bad = run(policy_sweep_stats, pp, px, pd, pr, g, V, 1, rows, W)
-                V, W = W, V
-            sweeps += 1
-            check_finite(bad, method, k)
+                emin, emax, bad = run(policy_sweep_stats, pp, px, pd, pr, g, st.V, 1, rows, st.W)
+                st.V, st.W = st.W, st.V
+            st.sweeps += 1
+            check_finite(bad, method, st.k)
             spans.append(emax - emin)
-            if evaluation_done(emax - emin, dmax - dmin, g, tol, eval_ratio):
+            if evaluation_done(emax - emin, st.dmax - st.dmin, g, tol, eval_ratio):
                 break
-        if in_place and n_eval:
-            V[:] = X[:S]
-        if evaluation == "auto" and not in_place and mixes_slowly(spans):
-            in_place = True
-            compact = policy_buffers(ip, ix, A, True)
-    return finish(
-        m,
-        bound_corrected(V, lo, hi),
-        tol=tol,
-        iterations=k,
-        max_iter=max_iter,
-        start=start,
-        converged=converged,
-        method=method,
-        bound=bound,
-        sweeps=sweeps,
-        what="MacQueen bounds",
+        if st.in_place and n_eval:
+            st.V[:] = st.X[:S]
+        if evaluation == "auto" and not st.in_place and mixes_slowly(spans):
+            st.in_place = True
+            st.compact = policy_buffers(ip, ix, A, True)
+
+    def step(k: int) -> Step:
+        if k > 1:
+            evaluate()
+        st.k = k
+        st.sweeps += 1
+        st.dmin, st.dmax, st.lo, st.hi, bound = certified_sweep(
+            (ip, ix, dt, r), g, A, st.V, st.W, st.pol, method, k, run
+        )
+        st.V, st.W = st.W, st.V
+        residual = max(abs(st.dmin), abs(st.dmax))
+        return Step(residual, bound, bound <= tol, readonly(st.V), readonly(st.pol))
+
+    start = time.perf_counter()
+    out = solver_loop(
+        step, method=method, tol=tol, max_iter=max_iter, callback=callback, start=start
     )
+    V = bound_corrected(st.V, st.lo, st.hi)
+    return finish(m, V, out, rule="MacQueen bounds", sweeps=st.sweeps)
+
+
+@dataclass
+class _MPIState:
+    """The iterate, the greedy policy and the evaluation buffers of modified PI."""
+
+    V: FloatArray
+    W: FloatArray
+    pol: IntArray
+    in_place: bool
+    compact: Any
+    X: FloatArray
+    k: int = 0
+    sweeps: int = 0
+    dmin: float = 0.0
+    dmax: float = 0.0
+    lo: float = 0.0
+    hi: float = 0.0

@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from mdpkit._result import Progress, notify
+from mdpkit._result import Progress
+from mdpkit._typing import FloatArray
 from mdpkit._validate import choice
 from mdpkit.model import MDP
 from mdpkit.planning._loops import (
+    Step,
     ThreadChooser,
     certified_sweep,
     check_finite,
@@ -19,6 +22,7 @@ from mdpkit.planning._loops import (
     csr,
     finish,
     readonly,
+    solver_loop,
     span_loop,
     start_values,
     threaded,
@@ -110,57 +114,27 @@ def value_iteration(
     V = start_values(m, V0)
     start = time.perf_counter()
     if rule == "span":
-        V, _, bound, k, converged = span_loop(
+        V, _, out = span_loop(
             m, V, tol=tol, max_iter=max_iter, method=method, callback=callback, start=start
         )
-        return finish(
-            m,
-            V,
-            tol=tol,
-            iterations=k,
-            max_iter=max_iter,
-            start=start,
-            converged=converged,
-            method=method,
-            bound=bound,
-            sweeps=k,
-            what="MacQueen bounds",
-        )
+        return finish(m, V, out, rule="MacQueen bounds")
     ip, ix, dt, r = csr(m)
     g, A = m.gamma, m.n_actions
-    W = np.empty_like(V)
+    it = [V, np.empty_like(V)]  # the iterate and the buffer the next sweep writes
     pol = np.empty(m.n_states, dtype=np.int64)
-    converged = False
-    bound = np.inf
-    k = 0
     run = ThreadChooser(m.n_states)
-    while k < max_iter:
-        dmin, dmax, bad = run(bellman_sweep_stats, ip, ix, dt, r, g, V, A, W, pol)
-        k += 1
+
+    def sweep(k: int) -> Step:
+        dmin, dmax, bad = run(bellman_sweep_stats, ip, ix, dt, r, g, it[0], A, it[1], pol)
         check_finite(bad, method, k)
-        V, W = W, V
-        delta = max(abs(dmin), abs(dmax))
+        it.reverse()
         bound = supnorm_bound(dmin, dmax, g)
-        info = Progress(method, k, max_iter, delta, bound, time.perf_counter() - start, readonly(V))
-        stop = notify(callback, info)
-        if bound < tol:
-            converged = True
-            break
-        if stop:
-            break
-    return finish(
-        m,
-        V,
-        tol=tol,
-        iterations=k,
-        max_iter=max_iter,
-        start=start,
-        converged=converged,
-        method=method,
-        bound=bound,
-        sweeps=k,
-        what="sup-norm rule",
+        return Step(max(abs(dmin), abs(dmax)), bound, bound < tol, readonly(it[0]))
+
+    out = solver_loop(
+        sweep, method=method, tol=tol, max_iter=max_iter, callback=callback, start=start
     )
+    return finish(m, it[0], out, rule="sup-norm rule")
 
 
 @threaded
@@ -233,49 +207,37 @@ def gauss_seidel(
     self_loops(ip, ix, A, dt, loops)
     run = ThreadChooser(m.n_states)
     start = time.perf_counter()
-    bound = np.inf
-    k = 0
-    gap, next_check = 1, 0
-    check = False
-    converged = False
-    while k < max_iter:
-        if check or k + 1 == max_iter:
-            k += 1
-            dmin, dmax, lo, hi, bound = certified_sweep(
-                (ip, ix, dt, r), g, A, V, W, pol, method, k, run
+    st = _GaussSeidelState(V)
+
+    def sweep(k: int) -> Step:
+        done = False
+        if st.check or k == max_iter:
+            dmin, dmax, lo, hi, st.bound = certified_sweep(
+                (ip, ix, dt, r), g, A, st.V, W, pol, method, k, run
             )
-            if bound <= tol:
-                V = bound_corrected(W, lo, hi)
-                converged = True
-                break
-            next_check, gap, check = k + gap, 2 * gap, False
+            if st.bound <= tol:
+                st.V = bound_corrected(W, lo, hi)
+                done = True
+            st.next_check, st.gap, st.check = k + st.gap, 2 * st.gap, False
         else:
-            dmin, dmax, bad = gauss_seidel_sweep(ip, ix, dt, r, g, V, A, pol, k % 2 == 1, loops)
-            k += 1
+            dmin, dmax, bad = gauss_seidel_sweep(ip, ix, dt, r, g, st.V, A, pol, k % 2 == 0, loops)
             check_finite(bad, method, k)
             guess = error_bound(*macqueen_bounds(dmin, dmax, g))
-            check = (guess <= tol and k >= next_check) or k % _CHECK_EVERY == 0
-        info = Progress(
-            method,
-            k,
-            max_iter,
-            max(abs(dmin), abs(dmax)),
-            bound,
-            time.perf_counter() - start,
-            readonly(V),
-        )
-        if notify(callback, info):
-            break
-    return finish(
-        m,
-        V,
-        tol=tol,
-        iterations=k,
-        max_iter=max_iter,
-        start=start,
-        converged=converged,
-        method=method,
-        bound=bound,
-        sweeps=k,
-        what="MacQueen bounds",
+            st.check = (guess <= tol and k >= st.next_check) or k % _CHECK_EVERY == 0
+        return Step(max(abs(dmin), abs(dmax)), st.bound, done, readonly(st.V))
+
+    out = solver_loop(
+        sweep, method=method, tol=tol, max_iter=max_iter, callback=callback, start=start
     )
+    return finish(m, st.V, out, rule="MacQueen bounds")
+
+
+@dataclass
+class _GaussSeidelState:
+    """The iterate of :func:`gauss_seidel` and when its next certifying sweep comes."""
+
+    V: FloatArray
+    bound: float = np.inf
+    gap: int = 1
+    next_check: int = 0
+    check: bool = False
