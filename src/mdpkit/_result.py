@@ -36,30 +36,48 @@ class Result(Protocol):
     seconds: float
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Progress:
-    """One progress record, passed as ``callback(info)`` by every iterative method.
+    r"""One progress record, passed as ``callback(info)`` by every iterative method.
+
+    Built by keyword only. Each field means one thing for every method; a method fills the
+    fields it has and leaves the others at their defaults.
 
     Attributes
     ----------
     method : str
-        The method reporting, e.g. ``"value_iteration"``.
+        The method reporting: the same string as its result's ``method`` (e.g.
+        ``"value_iteration"``, ``"hsvi"``).
     iteration : int
-        Sweeps, improvement steps, backups or samples done so far.
+        Iterations done so far, counted in the unit of the result's ``iterations`` (sweeps,
+        improvement steps, samples, trials, backward steps): the last record of a run that
+        reports every iteration has ``iteration == result.iterations``.
     total : int
-        The budget for ``iteration`` (``max_iter``, ``n_steps``), or 0 where there is none.
+        The budget of ``iteration`` in the same unit (``max_iter``, ``n_steps``, the
+        horizon), or 0 where the method has none in that unit.
     residual : float
-        The quantity the stopping rule compares with its tolerance (a Bellman residual,
-        a span, a bound gap), or NaN where the method has none.
+        The change the method's last step made, in value units (reward per step divided by
+        ``1 - gamma``): the Bellman residual :math:`\|T U - U\|_\infty` of the values
+        ``U`` the step started from (a sweep's sup-norm change; for policy iteration, of the
+        evaluated :math:`v_\pi`), its span for relative value iteration, the soft Bellman
+        residual for the soft value iteration; NaN where the method has no value iterate.
     error_bound : float
-        The current certified bound on the error, or NaN where none is known.
+        A certified bound, in value units, on the error of the current answer: on
+        :math:`\max |V - V^*|` for a planner, on the gap ``upper - lower`` of a POMDP
+        bracket at the start belief; NaN where none is known.
     seconds : float
-        Wall-clock time since the method started.
+        Wall-clock seconds since the method started.
     value : ndarray or None
-        The current iterate (``V`` of a planner, ``V`` or ``Q`` of a learner), read-only; copy
-        it to keep it.
+        The current value iterate of an MDP method, ``(S,)`` ``V`` or ``(S, A)`` ``Q``,
+        read-only; copy it to keep it. ``None`` otherwise.
     policy : (S,) int array or None
-        The current policy where the method keeps one (policy iteration), read-only.
+        The current greedy (or evaluated) policy where the method keeps one, read-only.
+    alphas : (K, S) float array or None
+        The current alpha vectors of a POMDP method.
+    theta : ndarray or None
+        The current parameters of an inverse-RL fit (the reward estimate).
+    objective : float
+        The objective an optimiser minimises (inverse RL's negative log-likelihood), or NaN.
     """
 
     method: str
@@ -70,6 +88,9 @@ class Progress:
     seconds: float = 0.0
     value: np.ndarray | None = None
     policy: np.ndarray | None = None
+    alphas: np.ndarray | None = None
+    theta: np.ndarray | None = None
+    objective: float = math.nan
 
 
 def notify(callback: Callable[[Progress], Any] | None, info: Progress) -> bool:

@@ -238,9 +238,9 @@ def scaling_study(
             iterations.append(sol.iterations)
             seconds.append(sol.seconds)
             info = Progress(
-                "scaling_study",
-                (length - 1) * R + rep + 1,
-                K * R,
+                method="scaling_study",
+                iteration=(length - 1) * R + rep + 1,
+                total=K * R,
                 seconds=time.perf_counter() - begin,
                 value=sol.V,
                 policy=sol.policy,

@@ -1,5 +1,9 @@
 """Tools for testing code built on mdpkit: random sparse MDPs and model conformance checks.
 
+:func:`check_solver` checks that a solver or learner keeps the result contract (the
+``Result`` fields, read-only arrays, the ``Progress`` records, the callback stop and its one
+``ConvergenceWarning``, a certified ``error_bound``).
+
 :func:`check_mdp` and :func:`check_pomdp` check a model's invariants; :func:`check_sampling`
 and :func:`check_determinism` check its behaviour as a simulator, in the manner of
 Gymnasium's environment checker; :func:`builtin_models` yields every kind of model the
@@ -8,13 +12,18 @@ package builds (no data files needed), and :func:`check_all` runs every check ov
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import dataclasses
+import inspect
+import warnings
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
+from mdpkit._result import Progress, Result
 from mdpkit._validate import as_generator, integer, positive, require_mdp, require_pomdp
+from mdpkit.errors import ConvergenceWarning
 from mdpkit.model import MDP, POMDP, ROW_SUM_TOL
 
 __all__ = [
@@ -24,6 +33,7 @@ __all__ = [
     "check_mdp",
     "check_pomdp",
     "check_sampling",
+    "check_solver",
     "random_mdp",
 ]
 
@@ -375,3 +385,86 @@ def check_all(model: MDP | POMDP, rng: Any = 0) -> None:
         mdp = model
     check_sampling(mdp, rng)
     check_determinism(mdp)
+
+
+def _check_result(res: Any) -> None:
+    """The :class:`~mdpkit.Result` fields, with their types, and read-only arrays."""
+    _require(isinstance(res, Result), f"result {type(res).__name__} lacks the Result fields")
+    _require(isinstance(res.method, str) and res.method, f"method {res.method!r}")
+    _require(isinstance(res.converged, bool), f"converged {res.converged!r} is not a bool")
+    _require(isinstance(res.message, str) and res.message, f"message {res.message!r}")
+    _require(isinstance(res.iterations, int) and res.iterations >= 0, "iterations")
+    _require(isinstance(res.seconds, float) and res.seconds >= 0, f"seconds {res.seconds!r}")
+    for f in dataclasses.fields(res):
+        value = getattr(res, f.name)
+        if isinstance(value, np.ndarray):
+            _require(not value.flags.writeable, f"result.{f.name} is writeable")
+
+
+def _check_records(records: list[Any], res: Any) -> None:
+    """Every :class:`~mdpkit.Progress` record names the result's method and counts within."""
+    last = 0
+    for info in records:
+        _require(isinstance(info, Progress), f"callback got {type(info).__name__}")
+        _require(info.method == res.method, f"Progress.method {info.method!r} != {res.method!r}")
+        _require(info.iteration >= last, f"iteration went back from {last} to {info.iteration}")
+        _require(info.total == 0 or info.iteration <= info.total, "iteration > total")
+        _require(info.iteration <= res.iterations, "Progress.iteration > result.iterations")
+        for name in ("value", "policy"):
+            a = getattr(info, name)
+            _require(a is None or not a.flags.writeable, f"Progress.{name} is writeable")
+        last = info.iteration
+
+
+def _run(fn: Callable[..., Any], args: tuple[Any, ...], options: dict[str, Any]) -> Any:
+    """``fn(*args, **options)`` and the :class:`~mdpkit.ConvergenceWarning` s it issued."""
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        res = fn(*args, **options)
+    n = sum(issubclass(w.category, ConvergenceWarning) for w in seen)
+    _require(
+        n == (0 if res.converged else 1), f"{n} ConvergenceWarnings, converged={res.converged}"
+    )
+    return res
+
+
+def check_solver(fn: Callable[..., Any], *args: Any, V_star: Any = None, **options: Any) -> Any:
+    """Check that the solver or learner ``fn`` keeps mdpkit's result contract.
+
+    Runs ``fn(*args, **options)`` (with a recording ``callback`` if ``fn`` takes one) and
+    asserts: the result has the :class:`~mdpkit.Result` fields with their types and only
+    read-only arrays; each :class:`~mdpkit.Progress` record has the result's ``method``,
+    ``iteration <= total`` (where ``total > 0``) and ``<= result.iterations``, and read-only
+    arrays; one :class:`~mdpkit.ConvergenceWarning` exactly when ``converged`` is False; with
+    ``V_star``, ``max |V - V*| <= error_bound``. Then, if ``fn`` takes a callback, a run
+    whose callback returns ``True`` must end with ``converged=False`` and exactly one
+    warning. Raises ``AssertionError`` naming the broken rule; returns the first result.
+
+    Examples
+    --------
+    >>> import mdpkit
+    >>> from mdpkit import worlds
+    >>> check_solver(mdpkit.value_iteration, worlds.lab("stochastic")).method
+    'value_iteration'
+    """
+    takes_callback = "callback" in inspect.signature(fn).parameters
+    records: list[Any] = []
+    first = dict(options, callback=records.append) if takes_callback else options
+    res = _run(fn, args, first)
+    _check_result(res)
+    _check_records(records, res)
+    if V_star is not None:
+        err = float(np.max(np.abs(np.asarray(res.V) - np.asarray(V_star))))
+        _require(err <= res.error_bound + 1e-12, f"|V - V*| = {err} > error_bound")
+    if takes_callback:
+        calls: list[Any] = []
+
+        def stop(info: Any) -> bool:
+            calls.append(info)
+            return True
+
+        stopped = _run(fn, args, dict(options, callback=stop))
+        _require(calls, "the callback was never called")
+        _require(not stopped.converged, "a callback returning True left converged=True")
+        _check_records(calls, stopped)
+    return res

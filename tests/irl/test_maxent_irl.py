@@ -211,7 +211,7 @@ def test_maxent_callback_sees_every_iteration_and_can_stop(solved):
     seen = []
     res = maxent_irl_result(mdp, demos, 10.0, callback=seen.append)
     assert [info.iteration for info in seen] == list(range(1, res.iterations + 1))
-    assert all(info.value.shape == (16,) and info.total == 500 for info in seen)
+    assert all(info.theta.shape == (16,) and info.total == 500 for info in seen)
     with pytest.warns(ConvergenceWarning, match="maxent_irl"):
         stopped = maxent_irl_result(mdp, demos, 10.0, callback=lambda info: info.iteration == 2)
     assert not stopped.converged and stopped.iterations == 2

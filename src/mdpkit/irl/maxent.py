@@ -156,7 +156,12 @@ def _solve_soft(
             converged = True
             break
         info = Progress(
-            "soft_bellman", k, max_iter, residual, seconds=time.perf_counter() - begin, value=V_new
+            method="soft_bellman",
+            iteration=k,
+            total=max_iter,
+            residual=residual,
+            seconds=time.perf_counter() - begin,
+            value=V_new,
         )
         if notify(callback, info):
             break
@@ -389,12 +394,12 @@ def maxent_irl_result(
     def progress(intermediate_result: OptimizeResult) -> None:
         state["iterations"] += 1
         info = Progress(
-            "maxent_irl",
-            state["iterations"],
-            steps,
-            float(intermediate_result.fun),
+            method="maxent_irl",
+            iteration=state["iterations"],
+            total=steps,
+            objective=float(intermediate_result.fun),
             seconds=time.perf_counter() - start,
-            value=np.asarray(intermediate_result.x),
+            theta=np.asarray(intermediate_result.x),
         )
         if notify(callback, info):
             raise StopIteration

@@ -311,7 +311,9 @@ def run_blocks(
                 record(k)
                 k += 1
         done += c
-        info = Progress(run.method, done, n_steps, seconds=time.perf_counter() - begin)
+        info = Progress(
+            method=run.method, iteration=done, total=n_steps, seconds=time.perf_counter() - begin
+        )
         if notify(callback, info):
             break
     return time.perf_counter() - begin, done

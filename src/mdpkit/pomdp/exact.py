@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
-from mdpkit._result import Progress, freeze, notify
+from mdpkit._result import Progress, freeze, notify, warn_not_converged
 from mdpkit._typing import FloatArray, IntArray
 from mdpkit._validate import callback as check_callback
 from mdpkit._validate import choice, integer, nonnegative, require_discounted, require_pomdp
@@ -63,7 +63,8 @@ class ExactSolution:
     iterations : int
         Backups done (``= horizon``).
     converged : bool
-        Always True: the ``H`` backups are exact (up to ``prune_error``).
+        True when all ``H`` backups asked for were done (they are exact up to
+        ``prune_error``); False when the callback stopped the run earlier.
     message : str
     method : str
         ``"exact"``.
@@ -410,20 +411,23 @@ def solve_pomdp_exact(
         alphas, acts = exact_backup(pomdp, alphas, tol=tol)
         counts.append(int(alphas.shape[0]))
         info = Progress(
-            method="solve_pomdp_exact",
+            method="exact",
             iteration=len(counts),
             total=H,
             seconds=time.perf_counter() - t0,
-            value=alphas,
+            alphas=alphas,
         )
         if alphas.shape[0] > max_vectors:
             raise SolverError(
                 f"exact value iteration produced {alphas.shape[0]} vectors at step "
                 f"{len(counts)} (max_vectors={max_vectors}); use solve_pomdp for this model"
             )
-        if notify(callback, info):
+        if notify(callback, info) and len(counts) < H:
             message = f"stopped by the callback after {len(counts)} of {H} backups"
             break
+    converged = len(counts) == H
+    if not converged:
+        warn_not_converged("exact", message)
     H = len(counts)
     tail = g**H * span if g < 1 else np.inf
     prune_error = 2 * Z * tol * (H if g >= 1 else (1 - g**H) / (1 - g))
@@ -439,5 +443,6 @@ def solve_pomdp_exact(
         seconds=time.perf_counter() - t0,
         rule=AlphaVectorPolicy(alphas, acts),
         iterations=H,
+        converged=converged,
         message=message,
     )

@@ -474,10 +474,8 @@ def solve_pomdp(
             next_prune = max(PRUNE_AT, 2 * lo.k)
         low, high = bracket()
         info = Progress(
-            method="solve_pomdp",
+            method="hsvi",
             iteration=trials,
-            total=max_backups or 0,
-            residual=high - low,
             error_bound=high - low,
             seconds=time.perf_counter() - t0,
         )
