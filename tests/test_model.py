@@ -145,7 +145,7 @@ def test_label_length_errors():
 
 def test_transition_rejects_bad_action():
     P, r = two_state()
-    with pytest.raises(MDPKitError, match=r"action 2 out of range 0..1"):
+    with pytest.raises(MDPKitError, match=r"action = 2 is not an action \(valid 0..1\)"):
         MDP(P, r, 0.9).transition(2)
 
 

@@ -37,6 +37,21 @@ GARBAGE: dict[str, Any] = {
 #: Public names that take no user input worth walking: result records, protocols, errors.
 NOT_WALKED = {
     "Progress": "a record the library builds",
+    "Method": "a registry entry (tests/planning/test_methods.py)",
+    **dict.fromkeys(
+        (
+            "bellman_residual",
+            "greedy",
+            "optimal_actions",
+            "policy_model",
+            "policy_optimal",
+            "q_values",
+            "row_max",
+        ),
+        "a Bellman kernel on arrays its callers validated (checks would cost each sweep)",
+    ),
+    "ScalingResult": "a result scaling_study builds",
+    "ScalingRow": "a row scaling_study builds",
     "Result": "a protocol",
     "Estimate": "a result the learners build",
     "Solution": "a result the planners build",
@@ -107,6 +122,24 @@ RECIPES: dict[str, Recipe] = {
     "solve": Recipe(lambda: ((_world(),), {})),
     "relative_value_iteration": Recipe(lambda: ((_world(),), {})),
     "finite_horizon": Recipe(lambda: ((_world(), 3), {})),
+    "modified_policy_iteration": Recipe(lambda: ((_world(),), {})),
+    "gauss_seidel": Recipe(lambda: ((_world(),), {})),
+    "linear_program": Recipe(lambda: ((_world(),), {})),
+    "as_policy": Recipe(lambda: ((_world(), _policy()), {})),
+    "auto_method": Recipe(lambda: ((_world(),), {})),
+    "method_options": Recipe(lambda: (("vi",), {}), model="key"),
+    "method_table": Recipe(lambda: ((), {})),
+    # scaling and testing
+    "planners": Recipe(lambda: ((), {})),
+    "scaling_study": Recipe(lambda: ((_world(),), {"max_goals": 1, "repeats": 1})),
+    "builtin_models": Recipe(lambda: ((), {})),
+    "check_all": Recipe(lambda: ((_world(),), {})),
+    "check_determinism": Recipe(lambda: ((_world(),), {})),
+    "check_mdp": Recipe(lambda: ((_world(),), {})),
+    "check_pomdp": Recipe(lambda: ((_pomdp(),), {})),
+    "check_sampling": Recipe(lambda: ((_world(),), {})),
+    "check_solver": Recipe(lambda: ((mdpkit.value_iteration, _world()), {}), model="fn"),
+    "random_mdp": Recipe(lambda: ((8, 2, 2, 0), {}), model="n_states"),
     # learning
     "td0": Recipe(lambda: ((_world(), _policy()), {"n_steps": 100, "rng": 0})),
     "td_lambda": Recipe(lambda: ((_world(), _policy()), {"lam": 0.5, "n_steps": 100, "rng": 0})),
@@ -205,10 +238,33 @@ def _belief_trace() -> Any:
     return simulate_episode(pomdp, mdpkit.qmdp_policy(pomdp), horizon=3, rng=0)
 
 
+def _namespaces() -> dict[str, Any]:
+    import mdpkit.irl
+    import mdpkit.learning
+    import mdpkit.planning
+    import mdpkit.pomdp
+    import mdpkit.scaling
+    import mdpkit.testing
+
+    return {
+        "mdpkit": mdpkit,
+        "worlds": worlds,
+        "io": io,
+        "plot": plot,
+        "planning": mdpkit.planning,
+        "scaling": mdpkit.scaling,
+        "testing": mdpkit.testing,
+    }
+
+
+#: The public namespaces walked (distributed needs MPI blocks: tests/distributed does it).
+NAMESPACES = _namespaces()
+
+
 def _public() -> list[tuple[str, str, Any]]:
     """``(namespace, name, object)`` for every public callable walked."""
     out = []
-    for ns, module in (("mdpkit", mdpkit), ("worlds", worlds), ("io", io), ("plot", plot)):
+    for ns, module in NAMESPACES.items():
         for name in module.__all__:
             obj = getattr(module, name)
             if callable(obj) and not inspect.ismodule(obj):

@@ -3,8 +3,10 @@
 Every public function turns its arguments into canonical values through these helpers, in
 the manner of scikit-learn's parameter constraints: each check names the argument and quotes
 the value it got, and raises :class:`~mdpkit.errors.ValidationError` (an
-:class:`~mdpkit.errors.MDPKitError`, itself a ``ValueError``). Model invariants (``P``, ``r``,
-``O``, ``gamma``) are checked once by the model constructors in :mod:`mdpkit.model`.
+:class:`~mdpkit.errors.MDPKitError`, itself a ``ValueError``, and a ``TypeError`` too).
+Model invariants (``P``, ``r``, ``O``, ``gamma``) are checked once by the model
+constructors in :mod:`mdpkit.model`, which builds on this module (never the other way:
+:func:`require_mdp` knows the model classes through :func:`register_model`).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ if TYPE_CHECKING:
     from mdpkit.model import MDP, POMDP
 
 __all__ = [
+    "BELIEF_SUM_TOL",
     "POLICY_SUM_TOL",
     "PROBABILITY_SUM_TOL",
     "as_generator",
@@ -33,6 +36,8 @@ __all__ = [
     "choice",
     "finite_array",
     "format_string",
+    "index",
+    "index_array",
     "instance",
     "integer",
     "nonnegative",
@@ -42,6 +47,8 @@ __all__ = [
     "probability",
     "probability_vector",
     "real",
+    "real_array",
+    "register_model",
     "require_discounted",
     "require_mdp",
     "require_pomdp",
@@ -49,8 +56,11 @@ __all__ = [
 
 #: Tolerance on the row sums of a stochastic policy.
 POLICY_SUM_TOL = 1e-9
-#: Tolerance on the sum of a probability vector (start distributions, beliefs).
+#: Tolerance on the sum of a probability vector (start distributions).
 PROBABILITY_SUM_TOL = 1e-9
+#: Tolerance on the sum of a belief: looser, since beliefs come out of long chains of
+#: Bayes updates and from files written with few digits.
+BELIEF_SUM_TOL = 1e-6
 
 
 def _shown(value: Any) -> str:
@@ -84,11 +94,55 @@ def integer(value: Any, name: str, *, minimum: int = 1, maximum: int | None = No
     Booleans and floats (even integral ones such as ``2.0``) are refused; numpy integers are
     accepted.
     """
-    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-    if not ok or value < minimum or (maximum is not None and value > maximum):
+    if not _is_int(value) or value < minimum or (maximum is not None and value > maximum):
         rng = f">= {minimum}" if maximum is None else f"in {minimum}..{maximum}"
         raise ValidationError(f"{name} must be an integer {rng}, got {_shown(value)}")
     return int(value)
+
+
+def _is_int(value: Any) -> bool:
+    """Whether ``value`` is a Python or numpy integer (booleans are not)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def index(value: Any, name: str, n: int, *, what: str = "state") -> int:
+    """``value`` as an int index in ``0..n-1`` (a state or an action), else a ValidationError.
+
+    Booleans, floats (even ``2.0``) and strings are refused; numpy integers are accepted.
+
+    Examples
+    --------
+    >>> index(3, "goals[0]", 16)
+    3
+    >>> index(True, "stop_action", 5, what="action")
+    Traceback (most recent call last):
+    ...
+    mdpkit.errors.ValidationError: stop_action = True is not an action index (an integer in 0..4)
+    """
+    a = "an" if what[:1] in "aeiou" else "a"
+    if not _is_int(value):
+        raise ValidationError(
+            f"{name} = {_shown(value)} is not {a} {what} index (an integer in 0..{n - 1})"
+        )
+    if not 0 <= value < n:
+        raise ValidationError(f"{name} = {int(value)} is not {a} {what} (valid 0..{n - 1})")
+    return int(value)
+
+
+def index_array(value: Any, name: str, n: int) -> IntArray:
+    """``value`` as an int64 array (any shape) of indices in ``0..n-1``, else a ValidationError.
+
+    Bool, float and object arrays are refused, except an empty float array (``[]``).
+    """
+    arr = np.asarray(value)
+    if arr.dtype == bool or not np.issubdtype(arr.dtype, np.integer):
+        if arr.size or arr.dtype != np.float64:
+            raise ValidationError(f"{name} must hold integers in 0..{n - 1}, got {arr.dtype}")
+        return arr.astype(np.int64)
+    if arr.size and (arr.min() < 0 or arr.max() >= n):
+        bad = arr[(arr < 0) | (arr >= n)]
+        raise ValidationError(f"{name} must hold integers in 0..{n - 1}, got {bad[:1].tolist()}")
+    return arr.astype(np.int64, copy=False)
 
 
 def real(
@@ -185,7 +239,7 @@ def format_string(value: Any, name: str = "fmt") -> str:
     return value
 
 
-def _real_array(value: Any, name: str) -> np.ndarray:
+def real_array(value: Any, name: str) -> np.ndarray:
     """``value`` as a numpy array of a real numeric dtype (no bool, complex, object)."""
     try:
         arr = np.asarray(value)
@@ -200,7 +254,7 @@ def _real_array(value: Any, name: str) -> np.ndarray:
 
 def finite_array(value: Any, name: str, shape: tuple[int, ...] | None = None) -> FloatArray:
     """``value`` as a new float64 array of ``shape`` whose entries are all finite."""
-    arr = _real_array(value, name)
+    arr = real_array(value, name)
     if shape is not None and arr.shape != shape:
         raise ValidationError(f"{name} must have shape {shape}, got {arr.shape}")
     out = np.array(arr, dtype=np.float64)
@@ -245,20 +299,31 @@ def text(value: Any, name: str = "text") -> str:
     return value
 
 
+#: The model classes, registered by :mod:`mdpkit.model` when it is imported.
+_MODELS: dict[str, type] = {}
+
+
+def register_model(cls: type) -> type:
+    """Make ``cls`` (``MDP`` or ``POMDP``) known to :func:`require_mdp` / :func:`require_pomdp`."""
+    _MODELS[cls.__name__] = cls
+    return cls
+
+
+def _is_model(value: Any, kind: str) -> bool:
+    cls = _MODELS.get(kind)
+    return cls is not None and isinstance(value, cls)
+
+
 def require_mdp(value: Any, name: str = "mdp") -> MDP:
     """``value`` if it is an :class:`~mdpkit.MDP`, else an error naming the type it got."""
-    from mdpkit.model import MDP
-
-    if not isinstance(value, MDP):
+    if not _is_model(value, "MDP"):
         raise ValidationError(f"{name} must be an mdpkit.MDP, got {type(value).__name__}")
     return value
 
 
 def require_pomdp(value: Any, name: str = "pomdp") -> POMDP:
     """``value`` if it is an :class:`~mdpkit.POMDP`, else an error naming the type it got."""
-    from mdpkit.model import POMDP
-
-    if not isinstance(value, POMDP):
+    if not _is_model(value, "POMDP"):
         raise ValidationError(f"{name} must be an mdpkit.POMDP, got {type(value).__name__}")
     return value
 
@@ -275,8 +340,9 @@ def require_discounted(mdp: MDP, method: str) -> None:
 
 def as_policy(mdp: MDP, policy: Any, name: str = "policy") -> FloatArray | IntArray:
     """Validate a policy: an int array ``(S,)`` of actions or a row-stochastic array ``(S, A)``."""
+    mdp = require_mdp(mdp)
     S, A = mdp.n_states, mdp.n_actions
-    arr = _real_array(policy, name)
+    arr = real_array(policy, name)
     if arr.shape == (S,):
         if not np.issubdtype(arr.dtype, np.integer):
             if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)):

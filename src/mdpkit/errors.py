@@ -13,8 +13,13 @@ class MDPKitError(ValueError):
     """
 
 
-class ValidationError(MDPKitError):
-    """A model, policy or parameter does not satisfy its contract."""
+class ValidationError(MDPKitError, TypeError):
+    """A model, policy or parameter does not satisfy its contract.
+
+    Both a ``ValueError`` (through :class:`MDPKitError`) and a ``TypeError``, so that code
+    catching either for a wrong value or a wrong type sees it (as scikit-learn's
+    ``InvalidParameterError``).
+    """
 
 
 class ParseError(MDPKitError):

@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import as_generator
+from mdpkit._validate import as_generator, index, index_array, register_model
 from mdpkit.errors import ValidationError
 
 __all__ = [
@@ -632,9 +632,7 @@ class MDP:
         return new
 
     def _check_action(self, a: Any) -> int:
-        if not isinstance(a, (int, np.integer)) or not 0 <= a < self.n_actions:
-            raise ValidationError(f"action {a!r} out of range 0..{self.n_actions - 1}")
-        return int(a)
+        return index(a, "action", self.n_actions, what="action")
 
     # --------------------------------------------------------------- sampling
     @cached_property
@@ -672,17 +670,8 @@ class MDP:
                 f"{x_arr.shape} and {a_arr.shape}"
             )
         shape = x_arr.shape
-        xs, acts = x_arr.reshape(-1), a_arr.reshape(-1)
-        for name, v, n in (("x", xs, self.n_states), ("a", acts, self.n_actions)):
-            if v.dtype == bool or not np.issubdtype(v.dtype, np.integer):
-                if v.size or v.dtype != np.float64:
-                    raise ValidationError(f"{name} must hold integers in 0..{n - 1}, got {v.dtype}")
-                v = v.astype(np.int64)
-            elif v.size and (v.min() < 0 or v.max() >= n):
-                bad = v[(v < 0) | (v >= n)]
-                raise ValidationError(
-                    f"{name} must hold integers in 0..{n - 1}, got {bad[:1].tolist()}"
-                )
+        xs = index_array(x_arr.reshape(-1), "x", self.n_states)
+        acts = index_array(a_arr.reshape(-1), "a", self.n_actions)
         rows = xs.astype(np.int64) * self.n_actions + acts.astype(np.int64)
         y = _sample_rows(
             self.P.indptr, self.P.indices, self._search_key, rows, gen.random(rows.size)
@@ -820,3 +809,7 @@ class POMDP:
             f"POMDP(n_states={self.n_states}, n_actions={self.n_actions}, "
             f"n_observations={self.n_observations}, gamma={self.gamma})"
         )
+
+
+register_model(MDP)
+register_model(POMDP)

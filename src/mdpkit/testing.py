@@ -23,7 +23,7 @@ import scipy.sparse as sp
 
 from mdpkit._result import Progress, Result
 from mdpkit._validate import as_generator, integer, positive, require_mdp, require_pomdp
-from mdpkit.errors import ConvergenceWarning
+from mdpkit.errors import ConvergenceWarning, ValidationError
 from mdpkit.model import MDP, POMDP, ROW_SUM_TOL
 
 __all__ = [
@@ -447,6 +447,8 @@ def check_solver(fn: Callable[..., Any], *args: Any, V_star: Any = None, **optio
     >>> check_solver(mdpkit.value_iteration, worlds.lab("stochastic")).method
     'value_iteration'
     """
+    if not callable(fn):
+        raise ValidationError(f"fn must be a solver function, got {type(fn).__name__}")
     takes_callback = "callback" in inspect.signature(fn).parameters
     records: list[Any] = []
     first = dict(options, callback=records.append) if takes_callback else options

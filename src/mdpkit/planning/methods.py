@@ -179,6 +179,10 @@ def auto_method(mdp: Any, *, distributed: bool = False) -> str:
     """
     from mdpkit.planning.evaluation import LU_MAX_STATES
 
+    if not (hasattr(mdp, "n_states") and hasattr(mdp, "gamma")):
+        raise ValidationError(
+            f"mdp must be an mdpkit.MDP (or a distributed Block), got {type(mdp).__name__}"
+        )
     key = "pi" if mdp.n_states <= LU_MAX_STATES and mdp.gamma >= 0.999 else "mpi"
     if distributed and METHODS[key].distributed is None:
         return "mpi"
@@ -209,7 +213,10 @@ def resolve(method: Any, *, distributed: bool = False) -> str:
 
 
 def method_options(key: str) -> tuple[str, ...]:
-    """Return the keyword options the solver ``METHODS[key]`` accepts, from its signature."""
+    """Return the keyword options the solver of method ``key`` accepts, from its signature."""
+    key = resolve(key)
+    if key == AUTO:
+        raise ValidationError("method 'auto' has no options of its own: name a method")
     return METHODS[key].options
 
 

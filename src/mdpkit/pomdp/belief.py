@@ -7,15 +7,16 @@ from typing import Any
 import numpy as np
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import require_pomdp
+from mdpkit._validate import BELIEF_SUM_TOL, require_pomdp
 from mdpkit.errors import MDPKitError, ValidationError
 from mdpkit.model import POMDP
 from mdpkit.pomdp._arrays import sparse_transitions
 
 __all__ = ["BELIEF_TOL", "belief_update", "check_beliefs", "observation_probabilities"]
 
-#: Absolute tolerance on the sum of a belief: ``|sum(b) - 1| <= BELIEF_TOL``.
-BELIEF_TOL = 1e-6
+#: Absolute tolerance on the sum of a belief: ``|sum(b) - 1| <= BELIEF_TOL`` (declared in
+#: :mod:`mdpkit._validate`).
+BELIEF_TOL = BELIEF_SUM_TOL
 
 
 def check_beliefs(pomdp: POMDP, b: Any, name: str = "b") -> FloatArray:

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import real
+from mdpkit._validate import index, real
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, Grid
 
@@ -114,13 +114,7 @@ def _check_goals(goals: Any, S: int) -> IntArray:
         raise ValidationError("goals is empty: give at least one goal state")
     out = np.empty(len(goals), dtype=np.int64)
     for n, x in enumerate(goals):
-        if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, np.integer)):
-            raise ValidationError(
-                f"goals[{n}] = {x!r} is not a state index (an integer in 0..{S - 1})"
-            )
-        if not 0 <= x < S:
-            raise ValidationError(f"goals[{n}] = {x} is not a state (valid 0..{S - 1})")
-        out[n] = x
+        out[n] = index(x, f"goals[{n}]", S)
     return out
 
 
@@ -133,11 +127,7 @@ def _stop_action(world: MDP, stop_action: int | None) -> int:
                 "pass stop_action="
             )
         return world.action_labels.index("NoOp")
-    if isinstance(stop_action, (bool, np.bool_)) or not isinstance(stop_action, (int, np.integer)):
-        raise ValidationError(f"stop_action = {stop_action!r} is not an action index")
-    if not 0 <= stop_action < A:
-        raise ValidationError(f"stop_action = {stop_action} is not an action (valid 0..{A - 1})")
-    return int(stop_action)
+    return index(stop_action, "stop_action", A, what="action")
 
 
 def _cell_reward(world: MDP, cell_reward: Any) -> FloatArray:
