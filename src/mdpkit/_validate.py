@@ -15,7 +15,7 @@ import numbers
 import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -318,14 +318,14 @@ def require_mdp(value: Any, name: str = "mdp") -> MDP:
     """``value`` if it is an :class:`~mdpkit.MDP`, else an error naming the type it got."""
     if not _is_model(value, "MDP"):
         raise ValidationError(f"{name} must be an mdpkit.MDP, got {type(value).__name__}")
-    return value
+    return cast("MDP", value)
 
 
 def require_pomdp(value: Any, name: str = "pomdp") -> POMDP:
     """``value`` if it is an :class:`~mdpkit.POMDP`, else an error naming the type it got."""
     if not _is_model(value, "POMDP"):
         raise ValidationError(f"{name} must be an mdpkit.POMDP, got {type(value).__name__}")
-    return value
+    return cast("POMDP", value)
 
 
 def require_discounted(mdp: MDP, method: str) -> None:
