@@ -52,6 +52,7 @@ __all__ = [
     "require_discounted",
     "require_mdp",
     "require_pomdp",
+    "reward_array",
 ]
 
 #: Tolerance on the row sums of a stochastic policy.
@@ -249,6 +250,28 @@ def real_array(value: Any, name: str) -> np.ndarray:
         np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
     ):
         raise ValidationError(f"{name} must be a real numeric array, got dtype {arr.dtype}")
+    return arr
+
+
+def reward_array(value: Any, name: str, S: int, A: int, *, copy: bool = True) -> FloatArray:
+    """``value`` as a finite float64 ``(S, A)`` reward array; ``(S,)`` is repeated over actions.
+
+    A copy, or ``value`` itself where ``copy=False`` allows (already float64 ``(S, A)``).
+    """
+    arr = np.asarray(value)
+    if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.complexfloating):
+        raise ValidationError(f"{name} must be a real numeric array, got dtype {arr.dtype}")
+    arr = np.array(arr, dtype=np.float64, copy=copy or None)
+    if arr.shape == (S,):
+        arr = np.repeat(arr[:, None], A, axis=1)
+    if arr.shape != (S, A):
+        raise ValidationError(
+            f"{name} must have shape (S, A) = ({S}, {A}) or (S,), got {arr.shape}"
+        )
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        i, j = (int(v) for v in np.argwhere(bad)[0])
+        raise ValidationError(f"{name}[{i}, {j}] is {arr[i, j]}, expected a finite number")
     return arr
 
 

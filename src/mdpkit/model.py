@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import as_generator, index, index_array, register_model
+from mdpkit._validate import as_generator, index, index_array, register_model, reward_array
 from mdpkit.errors import ValidationError
 
 __all__ = [
@@ -694,19 +694,7 @@ def _sample_rows(
 
 def _canonical_r(r: Any, S: int, A: int, *, copy: bool = True) -> FloatArray:
     """``r`` as a float64 ``(S, A)`` array: a copy, or ``r`` itself if ``copy=False`` allows."""
-    arr = np.asarray(r)
-    if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.complexfloating):
-        raise ValidationError(f"r must be a real numeric array, got dtype {arr.dtype}")
-    arr = np.array(arr, dtype=np.float64, copy=copy or None)
-    if arr.shape == (S,):
-        arr = np.repeat(arr[:, None], A, axis=1)
-    if arr.shape != (S, A):
-        raise ValidationError(f"r must have shape (S, A) = ({S}, {A}) or (S,), got {arr.shape}")
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        i, j = (int(v) for v in np.argwhere(bad)[0])
-        raise ValidationError(f"r[{i}, {j}] is {arr[i, j]}, expected a finite number")
-    return arr
+    return reward_array(r, "r", S, A, copy=copy)
 
 
 def _canonical_gamma(gamma: Any) -> float:

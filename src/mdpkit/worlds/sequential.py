@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import index, real
+from mdpkit._validate import index, real, reward_array
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, Grid
 
@@ -141,21 +141,7 @@ def _cell_reward(world: MDP, cell_reward: Any) -> FloatArray:
                 if x is not None:
                     out[x] = world.r[x]
         return out
-    arr = np.asarray(cell_reward)
-    if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.complexfloating):
-        raise ValidationError(f"cell_reward must be a real numeric array, got dtype {arr.dtype}")
-    arr = np.array(arr, dtype=np.float64)
-    if arr.shape == (S,):
-        arr = np.repeat(arr[:, None], A, axis=1)
-    if arr.shape != (S, A):
-        raise ValidationError(
-            f"cell_reward must have shape (S, A) = ({S}, {A}) or (S,), got {arr.shape}"
-        )
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        x, a = (int(v) for v in np.argwhere(bad)[0])
-        raise ValidationError(f"cell_reward[{x}, {a}] is {arr[x, a]}, expected a finite number")
-    return arr
+    return reward_array(cell_reward, "cell_reward", S, A)
 
 
 def _augmented_P(P: sp.csr_array, goals: IntArray, S: int) -> sp.csr_array:
