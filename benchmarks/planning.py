@@ -50,7 +50,7 @@ import mdpkit
 from mdpkit import MDP, worlds
 from mdpkit.planning import METHODS, auto_method
 from mdpkit.planning._loops import csr
-from mdpkit.planning._numba import bellman_sweep_stats, row_sums
+from mdpkit.planning._numba import _row_dot, bellman_sweep_stats
 from mdpkit.testing import random_mdp
 
 TARGET = 1e-6
@@ -165,6 +165,16 @@ def median_time(fn: Callable[[], Any], repeats: int) -> float:
     return statistics.median(times)
 
 
+@numba.njit(cache=True)
+def row_sums(indptr, indices, data, V, out):  # type: ignore[no-untyped-def]
+    """The unavoidable kernel on one thread: ``out[j] = sum_k data[k] V[indices[k]]`` per row.
+
+    Unsigned gathers, as in the sweeps, so the yardstick is as fast as the loop can be.
+    """
+    for j in range(out.shape[0]):
+        out[j] = _row_dot(indptr, indices, data, V, np.uint64(j))
+
+
 def kernel_figures(m: MDP, repeats: int) -> dict[str, float]:
     """The unavoidable kernel (one thread) and mdpkit's Bellman sweep on 1 and 2 threads."""
     ip, ix, dt, r = csr(m)
@@ -175,6 +185,7 @@ def kernel_figures(m: MDP, repeats: int) -> dict[str, float]:
     pol = np.empty(S, dtype=np.int64)
     saved = numba.get_num_threads()
     row_sums(ip, ix, dt, V, out)
+    np.testing.assert_allclose(out, m.P @ V, rtol=1e-12)  # the yardstick computes P V
     numba_loop = median_time(lambda: row_sums(ip, ix, dt, V, out), repeats)
     scipy_mv = median_time(lambda: m.P @ V, repeats)
     fig = {"kernel_numba_s": numba_loop, "kernel_scipy_s": scipy_mv}

@@ -1,7 +1,8 @@
 """Cassandra reader: runs of simple lines read in bulk agree with the token-by-token reader.
 
 Every file is read twice, with runs converted in bulk (``_MIN_RUN = 1``, so that even a
-single simple line is a run) and with the bulk path switched off (``_FAST = False``): the
+single simple line is a run) and with the bulk path switched off (``_MIN_RUN`` above every
+run's length): the
 models must be identical array for array, and an error must be the same message, naming the
 same line and column.
 """
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 import tempfile
 import threading
 import tracemalloc
@@ -28,12 +30,12 @@ from mdpkit.io._lexer import stretches
 
 @contextlib.contextmanager
 def reader(fast: bool, min_run: int = 1) -> Iterator[None]:
-    saved = cassandra._FAST, cassandra._MIN_RUN
-    cassandra._FAST, cassandra._MIN_RUN = fast, min_run
+    saved = cassandra._MIN_RUN
+    cassandra._MIN_RUN = min_run if fast else sys.maxsize
     try:
         yield
     finally:
-        cassandra._FAST, cassandra._MIN_RUN = saved
+        cassandra._MIN_RUN = saved
 
 
 def outcome(text: str, pomdp: bool):

@@ -18,7 +18,6 @@ from mdpkit.planning._numba import (
     policy_buffers,
     policy_rows,
     policy_sweep_stats,
-    row_sums,
     self_loops,
 )
 from mdpkit.planning.evaluation import solve_linear
@@ -43,9 +42,6 @@ def test_sweeps_match_numpy(rng):
     dmin, dmax, bad = policy_sweep_stats(ip, ix, dt, r, 0.9, V, 4, act, W)
     np.testing.assert_allclose(W, Q[np.arange(300), act], rtol=1e-13)
     assert bad == 0 and dmin == np.min(W - V) and dmax == np.max(W - V)
-    out = np.empty(1200)
-    row_sums(ip, ix, dt, V, out)
-    np.testing.assert_allclose(out, m.P @ V, rtol=1e-13)
 
 
 def test_lowest_maximising_action_and_non_finite_count():

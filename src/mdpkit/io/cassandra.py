@@ -103,10 +103,8 @@ _NUMBER = ("int", "float")
 _IDENT = re.compile(r"[A-Za-z][A-Za-z0-9_\-]*\Z")
 
 
-#: Whether runs of simple entries are converted in bulk (``False``: every line token by token,
-#: which tests use as the reference the bulk path must agree with).
-_FAST = True
-#: Fewest lines that make a run (see :mod:`mdpkit.io._lexer`).
+#: Fewest lines that make a run converted in bulk (see :mod:`mdpkit.io._lexer`); a count
+#: above every run's reads each line token by token.
 _MIN_RUN = _lexer.MIN_RUN
 #: Characters of a file read (and of a run converted) at a time: the fields of a block's
 #: lines become Python objects for a moment (several bytes per character), so blocks are
@@ -531,7 +529,7 @@ class _Parser:
         line = 1
         pos = 0
         self.t_run_lines = 0  # lines of 'T' runs: room reserved for their entries
-        for kind, start, end, lines in src.stretches(_MIN_RUN if _FAST else src.size + 1):
+        for kind, start, end, lines in src.stretches(_MIN_RUN):
             if start > pos:
                 line = self._add_text(pos, start, line)
             self.pieces.append(_Piece(len(self.kinds), kind, start, end, line))

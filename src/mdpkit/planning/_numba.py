@@ -24,7 +24,6 @@ __all__ = [
     "policy_rows",
     "policy_sweep_stats",
     "q_rows",
-    "row_sums",
     "self_loops",
 ]
 
@@ -323,14 +322,3 @@ def q_rows(indptr, indices, data, r_flat, gamma, V, out):  # type: ignore[no-unt
     """``out[j] = r[j] + gamma * sum_k data[k] V[indices[k]]`` for every CSR row ``j`` (Q)."""
     for j in prange(out.shape[0]):
         out[j] = r_flat[j] + gamma * _row_dot(indptr, indices, data, V, uint64(j))
-
-
-@njit(cache=True)
-def row_sums(indptr, indices, data, V, out):  # type: ignore[no-untyped-def]
-    """Compute the unavoidable kernel on one thread.
-
-    ``out[j] = sum_k data[k] V[indices[k]]`` per CSR row ``j`` (unsigned gathers, as in the
-    sweeps, so the yardstick is as fast as the loop can be).
-    """
-    for j in range(out.shape[0]):
-        out[j] = _row_dot(indptr, indices, data, V, uint64(j))
