@@ -351,7 +351,7 @@ def maxent_irl_result(
         inner soft Bellman solve stops at its own step limit (100 steps) unconverged.
     callback : callable, keyword-only
         ``callback(info)`` with a :class:`mdpkit.Progress` after each L-BFGS iteration
-        (``info.value`` is the current ``theta``, ``info.residual`` the objective
+        (``info.theta`` is the current ``theta``, ``info.objective`` the objective
         :math:`-L(\theta)`); returning ``True`` stops the fit (``converged=False``).
 
     Returns

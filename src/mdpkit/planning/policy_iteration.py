@@ -104,7 +104,8 @@ def policy_iteration(
     callback : callable, optional
         ``callback(info)`` with a :class:`~mdpkit.Progress` after each evaluation
         (``info.value`` is :math:`v_\pi`, ``info.policy`` is :math:`\pi`, ``info.residual``
-        the number of improvable states); ``True`` stops.
+        the Bellman residual :math:`\|T v_\pi - v_\pi\|_\infty` and ``info.error_bound``
+        that divided by :math:`1 - \gamma`); ``True`` stops.
 
     Returns
     -------

@@ -339,8 +339,9 @@ def solve_pomdp_exact(
         Stop with :class:`~mdpkit.errors.SolverError` if a backup yields more vectors.
     callback : callable, optional
         ``callback(info)`` with a :class:`~mdpkit.Progress` after each backup
-        (``iteration = t``, ``total = horizon``, ``value`` the vectors ``(K, S)``); returning
-        True stops the run (the result then holds the ``t`` backups done).
+        (``iteration = t``, ``total = horizon``, ``alphas`` the vectors ``(K, S)``);
+        returning True stops the run (the result then holds the ``t`` backups done, with
+        ``converged=False`` if ``t < horizon``).
 
     Returns
     -------

@@ -363,8 +363,9 @@ def solve_pomdp(
         Deterministic budget: stop after this many belief backups. With it (and a
         ``max_seconds`` that does not bind), the result is identical on every run.
     callback : callable, optional
-        ``callback(info)`` with a :class:`~mdpkit.Progress` after each trial (``residual`` and
-        ``error_bound`` are the gap at ``b0``); returning True stops the run.
+        ``callback(info)`` with a :class:`~mdpkit.Progress` after each trial
+        (``info.error_bound`` is the gap at ``b0``, ``info.method`` is ``"hsvi"``); returning
+        True stops the run.
     rng : numpy.random.Generator or int
         Accepted for a uniform interface; the search itself is deterministic.
 
