@@ -39,29 +39,23 @@ def test_the_readme_example_runs(tmp_path, monkeypatch, pomdp_data):
     assert (tmp_path / "policy.png").stat().st_size > 0
 
 
-#: The files that hold the method table, between these two markers.
-METHOD_TABLE_FILES = ("README.md", "docs/guide/planning-at-scale.md")
-TABLE_START = (
-    "<!-- methods: generated from mdpkit.planning.METHODS; tests/test_docs.py checks it -->"
-)
-TABLE_END = "<!-- /methods -->"
+def _methods_script():
+    """``docs/_methods.py``, which writes and checks the method tables."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "_methods.py"
+    spec = importlib.util.spec_from_file_location("_methods", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def stale_method_tables() -> list[str]:
     """The files whose method table differs from :func:`mdpkit.planning.method_table`."""
-    from pathlib import Path
-
-    from mdpkit.planning import method_table
-
-    root = Path(__file__).resolve().parents[1]
-    stale = []
-    for name in METHOD_TABLE_FILES:
-        text = (root / name).read_text(encoding="utf-8")
-        start = text.index(TABLE_START) + len(TABLE_START)
-        if text[start : text.index(TABLE_END, start)].strip() != method_table():
-            stale.append(name)
-    return stale
+    return list(_methods_script().stale())
 
 
 def test_the_method_tables_match_the_registry():
-    assert stale_method_tables() == []
+    assert stale_method_tables() == [], "run: python docs/_methods.py"
