@@ -13,7 +13,16 @@ import numpy as np
 
 from mdpkit._result import freeze
 from mdpkit._typing import FloatArray
-from mdpkit._validate import choice, integer, require_mdp
+from mdpkit._validate import (
+    as_generator,
+    choice,
+    finite_array,
+    integer,
+    nonnegative,
+    positive,
+    require_mdp,
+)
+from mdpkit.errors import ValidationError
 from mdpkit.irl.demonstrations import sample_demonstrations
 from mdpkit.irl.lp import DEFAULT_L1, lp_irl_result
 from mdpkit.irl.maxent import maxent_irl_result
@@ -74,9 +83,13 @@ def match_policies(
     >>> match_policies([[1.0, 1.0], [1.0, 0.0]], [0, 0], [1, 1])
     ['tie', 'no']
     """
+    Q = finite_array(Q_true, "Q_true")
+    if Q.ndim != 2:
+        raise ValidationError(f"Q_true must have shape (S, A), got {Q.shape}")
+    tol = nonnegative(tol, "tol")
     orig = np.asarray(original)
     rec = np.asarray(recovered)
-    optimal = policy_optimal(np.asarray(Q_true, dtype=np.float64), rec, tol)
+    optimal = policy_optimal(Q, rec, tol)
     return [
         "yes" if rec[x] == orig[x] else "tie" if optimal[x] else "no" for x in range(rec.shape[0])
     ]
@@ -220,6 +233,10 @@ def compare_irl(
     start = time.perf_counter()
     require_mdp(mdp)
     choice(method, "method", IRL_METHODS)
+    positive(eta, "eta")
+    as_generator(rng)
+    if n_demos is not None:
+        integer(n_demos, "n_demos")
     true = solve(mdp)
     options = {"l1": l1, "r_max": r_max, "r_min": r_min, "eta": eta, "n_demos": n_demos, "rng": rng}
     r, details = _recover(mdp, method, true, options)

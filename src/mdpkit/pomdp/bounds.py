@@ -33,7 +33,7 @@ def qmdp_upper_bound(pomdp: POMDP, *, tol: float = 1e-9) -> FloatArray:
     is added so that the bound holds despite that error. Cost: one value iteration,
     ``O(nnz(P) + S*A)`` per sweep (Littman, Cassandra & Kaelbling 1995).
     """
-    require_discounted(pomdp.mdp, "qmdp_upper_bound")
+    require_discounted(require_pomdp(pomdp).mdp, "qmdp_upper_bound")
     sol = value_iteration(pomdp.mdp, tol=tol)
     return np.ascontiguousarray(sol.Q.T + tol)
 

@@ -121,7 +121,7 @@ def default_goal_states(pomdp: POMDP) -> tuple[int, ...]:
     A model counts as a grid world when it carries grid geometry and a ``NoOp`` action
     (:func:`mdpkit.worlds.grid`); any other model (e.g. a Cassandra file) has no goal.
     """
-    mdp = pomdp.mdp
+    mdp = require_pomdp(pomdp).mdp
     if mdp.geometry is None or "NoOp" not in mdp.action_labels:
         return ()
     noop = mdp.action_labels.index("NoOp")
@@ -361,6 +361,7 @@ def simulate_episode(
     The start state is drawn from ``pomdp.start`` unless ``start_state`` is given; the
     belief starts at ``pomdp.start`` either way. Cost ``O(H (S + nnz(P)/S))``.
     """
+    require_pomdp(pomdp)
     H = integer(horizon, "horizon")
     _check_rule(rule)
     gen = as_generator(rng)
