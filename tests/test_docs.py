@@ -37,3 +37,25 @@ def test_the_readme_example_runs(tmp_path, monkeypatch, pomdp_data):
     monkeypatch.chdir(tmp_path)
     exec(compile(code, "README.md", "exec"), {"__name__": "readme"})
     assert (tmp_path / "policy.png").stat().st_size > 0
+
+
+def _methods_script():
+    """``docs/_methods.py``, which writes and checks the method tables."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "_methods.py"
+    spec = importlib.util.spec_from_file_location("_methods", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def stale_method_tables() -> list[str]:
+    """The files whose method table differs from :func:`mdpkit.planning.method_table`."""
+    return list(_methods_script().stale())
+
+
+def test_the_method_tables_match_the_registry():
+    assert stale_method_tables() == [], "run: python docs/_methods.py"

@@ -37,6 +37,33 @@ GARBAGE: dict[str, Any] = {
 #: Public names that take no user input worth walking: result records, protocols, errors.
 NOT_WALKED = {
     "Progress": "a record the library builds",
+    "Method": "a registry entry (tests/planning/test_methods.py)",
+    **dict.fromkeys(
+        (
+            "bellman_residual",
+            "greedy",
+            "optimal_actions",
+            "policy_model",
+            "policy_optimal",
+            "q_values",
+            "row_max",
+        ),
+        "a Bellman kernel on arrays its callers validated (checks would cost each sweep)",
+    ),
+    "exact_backup": "a kernel of solve_pomdp_exact on vectors it built",
+    "prune": "a kernel of solve_pomdp_exact on vectors it built",
+    "ScalingResult": "a result scaling_study builds",
+    "ScalingRow": "a row scaling_study builds",
+    "History": "a record the learners build",
+    "LearningComparison": "a result compare_with_exact builds",
+    "StepSize": "a schedule built by constant, harmonic, polynomial, rescaled_linear",
+    "Transitions": "a record sample_transitions builds",
+    "BeliefRule": "a protocol",
+    "EpisodeStats": "a record evaluate_pomdp_policy builds",
+    "EpisodeTrace": "a record simulate_episode builds",
+    "MLSPolicy": "a rule mls_policy builds",
+    "IRLComparison": "a result compare_irl builds",
+    "ZeroRewardWarning": "a warning",
     "Result": "a protocol",
     "Estimate": "a result the learners build",
     "Solution": "a result the planners build",
@@ -107,6 +134,50 @@ RECIPES: dict[str, Recipe] = {
     "solve": Recipe(lambda: ((_world(),), {})),
     "relative_value_iteration": Recipe(lambda: ((_world(),), {})),
     "finite_horizon": Recipe(lambda: ((_world(), 3), {})),
+    "modified_policy_iteration": Recipe(lambda: ((_world(),), {})),
+    "gauss_seidel": Recipe(lambda: ((_world(),), {})),
+    "linear_program": Recipe(lambda: ((_world(),), {})),
+    "as_policy": Recipe(lambda: ((_world(), _policy()), {})),
+    "auto_method": Recipe(lambda: ((_world(),), {})),
+    "method_options": Recipe(lambda: (("vi",), {}), model="key"),
+    "method_table": Recipe(lambda: ((), {})),
+    # learning, POMDP and inverse-RL building blocks
+    "compare_with_exact": Recipe(lambda: ((_world(), "td0"), {"n_steps": 100, "rng": 0})),
+    "constant": Recipe(lambda: ((0.1,), {}), model="alpha"),
+    "harmonic": Recipe(lambda: ((), {})),
+    "polynomial": Recipe(lambda: ((0.7,), {}), model="omega"),
+    "rescaled_linear": Recipe(lambda: ((0.9,), {}), model="gamma"),
+    "sample_transitions": Recipe(lambda: ((_world(),), {"n_steps": 10, "rng": 0})),
+    "blind_lower_bound": Recipe(lambda: ((_pomdp(),), {})),
+    "default_goal_states": Recipe(lambda: ((_pomdp(),), {})),
+    "fib_upper_bound": Recipe(lambda: ((_pomdp(),), {})),
+    "qmdp_upper_bound": Recipe(lambda: ((_pomdp(),), {})),
+    "observation_probabilities": Recipe(lambda: ((_pomdp(), _pomdp().start, 0), {})),
+    "point_backup": Recipe(lambda: ((_pomdp(), np.zeros((1, 16)), _pomdp().start[None]), {})),
+    "simulate_episode": Recipe(
+        lambda: ((_pomdp(), mdpkit.qmdp_policy(_pomdp())), {"horizon": 3, "rng": 0})
+    ),
+    "as_demonstrations": Recipe(lambda: ((_world(), _demos()), {})),
+    "boltzmann_policy": Recipe(lambda: ((np.zeros((16, 5)), 10.0), {}), model="Q"),
+    "compare_irl": Recipe(lambda: ((_world(),), {})),
+    "demo_counts": Recipe(lambda: ((_world(), _demos()), {})),
+    "goal_states": Recipe(lambda: ((_world(),), {})),
+    "match_policies": Recipe(
+        lambda: ((np.zeros((16, 5)), _policy(), _policy()), {}), model="Q_true"
+    ),
+    "ml_q": Recipe(lambda: ((_world(), _demos(), 10.0), {})),
+    "soft_bellman": Recipe(lambda: ((_world(), _world().r, 10.0), {})),
+    # scaling and testing
+    "planners": Recipe(lambda: ((), {})),
+    "scaling_study": Recipe(lambda: ((_world(),), {"max_goals": 1, "repeats": 1})),
+    "builtin_models": Recipe(lambda: ((), {})),
+    "check_all": Recipe(lambda: ((_world(),), {})),
+    "check_determinism": Recipe(lambda: ((_world(),), {})),
+    "check_mdp": Recipe(lambda: ((_world(),), {})),
+    "check_pomdp": Recipe(lambda: ((_pomdp(),), {})),
+    "check_sampling": Recipe(lambda: ((_world(),), {})),
+    "check_solver": Recipe(lambda: ((mdpkit.value_iteration, _world()), {}), model="fn"),
+    "random_mdp": Recipe(lambda: ((8, 2, 2, 0), {}), model="n_states"),
     # learning
     "td0": Recipe(lambda: ((_world(), _policy()), {"n_steps": 100, "rng": 0})),
     "td_lambda": Recipe(lambda: ((_world(), _policy()), {"lam": 0.5, "n_steps": 100, "rng": 0})),
@@ -123,6 +194,7 @@ RECIPES: dict[str, Recipe] = {
     "belief_update": Recipe(lambda: ((_pomdp(), _pomdp().start, 0, 0), {}), numeric=("a", "z")),
     "mls_policy": Recipe(lambda: ((_pomdp(),), {})),
     "qmdp_policy": Recipe(lambda: ((_pomdp(),), {})),
+    "observed_partition": Recipe(lambda: ((_pomdp(),), {})),
     "evaluate_pomdp_policy": Recipe(
         lambda: (
             (_pomdp(), mdpkit.qmdp_policy(_pomdp())),
@@ -212,10 +284,36 @@ def _belief_trace() -> Any:
     return simulate_episode(pomdp, mdpkit.qmdp_policy(pomdp), horizon=3, rng=0)
 
 
+def _namespaces() -> dict[str, Any]:
+    import mdpkit.irl
+    import mdpkit.learning
+    import mdpkit.planning
+    import mdpkit.pomdp
+    import mdpkit.scaling
+    import mdpkit.testing
+
+    return {
+        "mdpkit": mdpkit,
+        "worlds": worlds,
+        "io": io,
+        "plot": plot,
+        "planning": mdpkit.planning,
+        "learning": mdpkit.learning,
+        "pomdp": mdpkit.pomdp,
+        "irl": mdpkit.irl,
+        "scaling": mdpkit.scaling,
+        "testing": mdpkit.testing,
+    }
+
+
+#: The public namespaces walked (distributed needs MPI blocks: tests/distributed does it).
+NAMESPACES = _namespaces()
+
+
 def _public() -> list[tuple[str, str, Any]]:
     """``(namespace, name, object)`` for every public callable walked."""
     out = []
-    for ns, module in (("mdpkit", mdpkit), ("worlds", worlds), ("io", io), ("plot", plot)):
+    for ns, module in NAMESPACES.items():
         for name in module.__all__:
             obj = getattr(module, name)
             if callable(obj) and not inspect.ismodule(obj):

@@ -20,7 +20,7 @@ __all__ = ["COMMANDS", "build_parser", "main", "requested_command"]
 #: Subcommand modules under ``mdpkit.commands``, in the order ``mdpkit --help`` lists them,
 #: with their one-line summaries (``mdpkit --help`` prints them without importing a module).
 COMMANDS: dict[str, str] = {
-    "solve": "solve a lab world or model file (any planner: vi, gs, pi, mpi, lp, auto)",
+    "solve": "solve a lab world or model file with any planner (--method)",
     "scaling": "time sequential tasks of length 1..K (assignment 1.3 f)",
     "irl": "recover a reward from a policy (LP) or from demonstrations (ML, MaxEnt)",
     "learn": "learn values or a policy from samples (TD(0), TD(λ), Q-learning, RTDP)",

@@ -95,7 +95,7 @@ def test_plot(tmp_path, capsys):
         (["irl", "deterministic", "--method", "ml", "--demos", "5"], "n is 5, expected n >= S"),
         (
             ["irl", "deterministic", "--method", "ml", "--eta", "-1"],
-            "eta must be a finite number >= 0, got -1.0",
+            "eta must be a finite number > 0, got -1.0",
         ),
         (["irl", "deterministic", "--method", "ml", "--seed", "-1"], "rng seed must be >= 0"),
         (["irl", "nowhere"], "unknown world 'nowhere'"),

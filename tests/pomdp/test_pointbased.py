@@ -208,7 +208,7 @@ def test_the_callback_gets_the_gap_and_can_stop(data):
     with pytest.warns(ConvergenceWarning, match="stopped by the callback"):
         sol = solve_pomdp(data("hallway.POMDP"), callback=cb)
     assert [i.iteration for i in seen] == [1, 2, 3] and sol.iterations == 3
-    assert seen[-1].residual == pytest.approx(sol.gap) and seen[-1].error_bound == seen[-1].residual
+    assert seen[-1].error_bound == pytest.approx(sol.gap) and seen[-1].method == sol.method
 
 
 def test_tag_policy_earns_its_lower_bound():

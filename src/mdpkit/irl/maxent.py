@@ -156,7 +156,12 @@ def _solve_soft(
             converged = True
             break
         info = Progress(
-            "soft_bellman", k, max_iter, residual, seconds=time.perf_counter() - begin, value=V_new
+            method="soft_bellman",
+            iteration=k,
+            total=max_iter,
+            residual=residual,
+            seconds=time.perf_counter() - begin,
+            value=V_new,
         )
         if notify(callback, info):
             break
@@ -346,7 +351,7 @@ def maxent_irl_result(
         inner soft Bellman solve stops at its own step limit (100 steps) unconverged.
     callback : callable, keyword-only
         ``callback(info)`` with a :class:`mdpkit.Progress` after each L-BFGS iteration
-        (``info.value`` is the current ``theta``, ``info.residual`` the objective
+        (``info.theta`` is the current ``theta``, ``info.objective`` the objective
         :math:`-L(\theta)`); returning ``True`` stops the fit (``converged=False``).
 
     Returns
@@ -389,12 +394,12 @@ def maxent_irl_result(
     def progress(intermediate_result: OptimizeResult) -> None:
         state["iterations"] += 1
         info = Progress(
-            "maxent_irl",
-            state["iterations"],
-            steps,
-            float(intermediate_result.fun),
+            method="maxent_irl",
+            iteration=state["iterations"],
+            total=steps,
+            objective=float(intermediate_result.fun),
             seconds=time.perf_counter() - start,
-            value=np.asarray(intermediate_result.x),
+            theta=np.asarray(intermediate_result.x),
         )
         if notify(callback, info):
             raise StopIteration

@@ -27,9 +27,17 @@ if TYPE_CHECKING:
         row_max,
     )
     from mdpkit.planning.lp import linear_program
+    from mdpkit.planning.methods import (
+        ALIASES,
+        METHODS,
+        Method,
+        auto_method,
+        method_options,
+        method_table,
+    )
     from mdpkit.planning.policy_iteration import modified_policy_iteration, policy_iteration
     from mdpkit.planning.result import AverageRewardSolution, FiniteHorizonSolution, Solution
-    from mdpkit.planning.solve import ALIASES, METHODS, auto_method, method_options, solve
+    from mdpkit.planning.solve import solve
     from mdpkit.planning.value_iteration import gauss_seidel, value_iteration
 
 __getattr__, __dir__ = attach(__name__, __file__)
@@ -40,6 +48,7 @@ __all__ = [
     "METHODS",
     "TIE_TOL",
     "AverageRewardSolution",
+    "Method",
     "FiniteHorizonSolution",
     "Solution",
     "as_policy",
@@ -51,6 +60,7 @@ __all__ = [
     "greedy",
     "linear_program",
     "method_options",
+    "method_table",
     "modified_policy_iteration",
     "optimal_actions",
     "policy_iteration",

@@ -23,6 +23,7 @@ import scipy.sparse as sp
 from numba import njit
 
 from mdpkit._typing import FloatArray, IntArray
+from mdpkit._validate import require_pomdp
 from mdpkit.model import POMDP, Factor
 from mdpkit.pomdp._kernels import _lower, _saw, dominator_kernel, sawtooth_batch
 from mdpkit.pomdp._search import DOMINANCE_BLOCK, DOMINANCE_LIMIT, GROW_ENTRIES, _grow
@@ -599,7 +600,7 @@ def observed_partition(pomdp: POMDP) -> IntArray | None:
     """
     from scipy.sparse import csgraph
 
-    S, A, Z = pomdp.O.shape
+    S, A, Z = require_pomdp(pomdp).O.shape
     rows, cols = np.nonzero(pomdp.O.reshape(S, A * Z) > 0)
     n = S + A * Z
     graph = sp.coo_array((np.ones(rows.size), (rows, S + cols)), shape=(n, n))

@@ -73,7 +73,7 @@ def qmdp_upper_bound(pomdp: POMDP, *, tol: float = 1e-9) -> FloatArray:
     Cost: one value iteration, ``O(nnz(P) + S*A)`` per sweep (Littman, Cassandra &
     Kaelbling 1995).
     """
-    require_discounted(pomdp.mdp, "qmdp_upper_bound")
+    require_discounted(require_pomdp(pomdp).mdp, "qmdp_upper_bound")
     Q, _ = qmdp_iterate(pomdp, tol=tol, deadline=math.inf)
     return Q
 

@@ -463,8 +463,9 @@ def solve_pomdp(
         ``max_seconds`` does, the result is identical to the run without ``max_seconds``;
         whichever budget binds first stops the run, and ``message`` says which.
     callback : callable, optional
-        ``callback(info)`` with a :class:`~mdpkit.Progress` after each trial (``residual`` and
-        ``error_bound`` are the gap at ``b0``); returning True stops the run.
+        ``callback(info)`` with a :class:`~mdpkit.Progress` after each trial
+        (``info.error_bound`` is the gap at ``b0``, ``info.method`` is the result's method);
+        returning True stops the run.
     rng : numpy.random.Generator or int
         Accepted for a uniform interface; the search itself is deterministic.
     method : {'auto', 'flat', 'momdp'}
@@ -537,6 +538,7 @@ def solve_pomdp(
     budget = _Budget(deadline=t0 + max_seconds, max_backups=max_backups)
     b0 = check_beliefs(pomdp, pomdp.start, "start")
     fac = _factor_of(pomdp, b0, method)
+    name = "momdp" if fac is not None else "hsvi"
     start = _start_bounds(pomdp, b0, rtol, atol, budget.deadline, fac is not None)
     qmdp, fib = start.qmdp, start.fib
     m: Any = None
@@ -591,10 +593,8 @@ def solve_pomdp(
             next_prune = max(PRUNE_AT, 2 * lo.k)
         low, high = bracket()
         info = Progress(
-            method="solve_pomdp",
+            method=name,
             iteration=trials,
-            total=max_backups or 0,
-            residual=high - low,
             error_bound=high - low,
             seconds=time.perf_counter() - t0,
         )
@@ -633,5 +633,5 @@ def solve_pomdp(
         seconds=time.perf_counter() - t0,
         converged=converged,
         message=message,
-        method="momdp" if fac is not None else "hsvi",
+        method=name,
     )

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mdpkit._typing import FloatArray, IntArray
-from mdpkit._validate import real
+from mdpkit._validate import index, real, reward_array
 from mdpkit.errors import ValidationError
 from mdpkit.model import MDP, Grid
 
@@ -114,13 +114,7 @@ def _check_goals(goals: Any, S: int) -> IntArray:
         raise ValidationError("goals is empty: give at least one goal state")
     out = np.empty(len(goals), dtype=np.int64)
     for n, x in enumerate(goals):
-        if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, np.integer)):
-            raise ValidationError(
-                f"goals[{n}] = {x!r} is not a state index (an integer in 0..{S - 1})"
-            )
-        if not 0 <= x < S:
-            raise ValidationError(f"goals[{n}] = {x} is not a state (valid 0..{S - 1})")
-        out[n] = x
+        out[n] = index(x, f"goals[{n}]", S)
     return out
 
 
@@ -133,11 +127,7 @@ def _stop_action(world: MDP, stop_action: int | None) -> int:
                 "pass stop_action="
             )
         return world.action_labels.index("NoOp")
-    if isinstance(stop_action, (bool, np.bool_)) or not isinstance(stop_action, (int, np.integer)):
-        raise ValidationError(f"stop_action = {stop_action!r} is not an action index")
-    if not 0 <= stop_action < A:
-        raise ValidationError(f"stop_action = {stop_action} is not an action (valid 0..{A - 1})")
-    return int(stop_action)
+    return index(stop_action, "stop_action", A, what="action")
 
 
 def _cell_reward(world: MDP, cell_reward: Any) -> FloatArray:
@@ -151,21 +141,7 @@ def _cell_reward(world: MDP, cell_reward: Any) -> FloatArray:
                 if x is not None:
                     out[x] = world.r[x]
         return out
-    arr = np.asarray(cell_reward)
-    if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.complexfloating):
-        raise ValidationError(f"cell_reward must be a real numeric array, got dtype {arr.dtype}")
-    arr = np.array(arr, dtype=np.float64)
-    if arr.shape == (S,):
-        arr = np.repeat(arr[:, None], A, axis=1)
-    if arr.shape != (S, A):
-        raise ValidationError(
-            f"cell_reward must have shape (S, A) = ({S}, {A}) or (S,), got {arr.shape}"
-        )
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        x, a = (int(v) for v in np.argwhere(bad)[0])
-        raise ValidationError(f"cell_reward[{x}, {a}] is {arr[x, a]}, expected a finite number")
-    return arr
+    return reward_array(cell_reward, "cell_reward", S, A)
 
 
 def _augmented_P(P: sp.csr_array, goals: IntArray, S: int) -> sp.csr_array:
