@@ -22,7 +22,6 @@ __all__ = [
     "EpisodeStats",
     "EpisodeTrace",
     "POMDPEvaluation",
-    "POMDPEvaluation",
     "default_goal_states",
     "evaluate_pomdp_policy",
     "simulate_episode",
@@ -38,6 +37,8 @@ class EpisodeStats:
     mean, std : float
         Mean and sample standard deviation (``ddof=1``) of the total discounted reward
         :math:`\sum_{t=0}^{H-1} \gamma^t r(x_t, a_t)`.
+    sem : float
+        Standard error of the mean, ``std / sqrt(N)``.
     success_rate : float or None
         Fraction of episodes whose hidden state is a goal state at some time ``0..H``;
         ``None`` when the model has no goal.
@@ -52,6 +53,7 @@ class EpisodeStats:
     success_rate: float | None
     returns: FloatArray
     reached: BoolArray | None
+    sem: float = 0.0
 
     def line(self) -> str:
         """The handout's line: mean +- std and the fraction of successful trials."""
@@ -64,55 +66,76 @@ class EpisodeStats:
 
 @dataclass(frozen=True)
 class POMDPEvaluation:
-    """Result of :func:`evaluate_pomdp_policy`: the rule and the fully observed MDP policy.
+    """Result of :func:`evaluate_pomdp_policy` and :func:`~mdpkit.run_online`.
+
+    The statistics of the evaluated policy are fields of their own; the fully observed
+    MDP policy's, where computed, are in :attr:`full_observation`.
 
     Attributes
     ----------
-    rule : EpisodeStats
-        The belief rule, acting on beliefs only.
-    mdp : EpisodeStats
-        The MDP policy acting on the true state (same start states and transition noise).
+    mean, std, sem : float
+        Mean, sample standard deviation and standard error of the policy's discounted return.
+    success_rate : float or None
+        Fraction of episodes reaching a goal (``None`` when the model has no goal).
+    returns : (N,) float array
+    reached : (N,) bool array or None
     n_episodes, horizon : int
     goal_states : tuple of int
-        The states counted as success (empty when the model has no goal).
+        The states counted as success (empty when the model has no goal or is generative).
     seconds : float
     method : str
-        ``"monte_carlo"``.
+        ``"monte_carlo"`` (belief tracking by eq. 1), or the online planner's name
+        (``"pomcp"``, ``"despot"``).
+    full_observation : EpisodeStats or None
+        The optimal MDP policy acting on the true state (offline evaluation only).
+    seconds_per_step : float or None
+        Mean wall time of a planning step (online planners).
+    simulations_per_step : float or None
+        Mean simulations (POMCP) or trials (DESPOT) per step (online planners).
     """
 
-    rule: EpisodeStats
-    mdp: EpisodeStats
+    mean: float
+    std: float
+    sem: float
+    success_rate: float | None
+    returns: FloatArray
+    reached: BoolArray | None
     n_episodes: int
     horizon: int
     goal_states: tuple[int, ...]
     seconds: float
     method: str = "monte_carlo"
+    full_observation: EpisodeStats | None = None
+    seconds_per_step: float | None = None
+    simulations_per_step: float | None = None
 
     def __post_init__(self) -> None:
         """Make the arrays of the result read-only."""
         freeze(self)
 
     @property
-    def mean(self) -> float:
-        """Mean discounted return of the rule."""
-        return self.rule.mean
+    def stats(self) -> EpisodeStats:
+        """The evaluated policy's statistics as one :class:`EpisodeStats`."""
+        return EpisodeStats(
+            self.mean, self.std, self.success_rate, self.returns, self.reached, self.sem
+        )
 
     @property
-    def std(self) -> float:
-        """Standard deviation of the rule's discounted return."""
-        return self.rule.std
+    def rule(self) -> EpisodeStats:
+        """Former name of :attr:`stats` (the evaluated policy's statistics)."""
+        return self.stats
 
     @property
-    def success_rate(self) -> float | None:
-        """The rule's fraction of episodes reaching a goal (``None`` without a goal)."""
-        return self.rule.success_rate
+    def mdp(self) -> EpisodeStats | None:
+        """Former name of :attr:`full_observation`."""
+        return self.full_observation
 
     def summary(self, name: str = "RULE") -> str:
-        """The handout's report: the rule, then the optimal MDP policy with full observation."""
-        return (
-            f"POMDP {name} EVALUATION:\n{self.rule.line()}\n"
-            f"MDP OPTIMAL POLICY EVALUATION:\n{self.mdp.line()}"
-        )
+        """The handout's report: the policy, then the optimal MDP policy with full observation."""
+        text = f"POMDP {name} EVALUATION:\n{self.stats.line()}"
+        if self.full_observation is not None:
+            text += f"\nMDP OPTIMAL POLICY EVALUATION:\n{self.full_observation.line()}"
+        return text
 
 
 def default_goal_states(pomdp: POMDP) -> tuple[int, ...]:
@@ -183,12 +206,14 @@ def _actions(rule: Callable[[FloatArray], Any], B: FloatArray, A: int) -> IntArr
 
 def _stats(returns: FloatArray, reached: BoolArray, has_goal: bool) -> EpisodeStats:
     n = returns.shape[0]
+    std = float(returns.std(ddof=1)) if n > 1 else 0.0
     return EpisodeStats(
         mean=float(returns.mean()),
-        std=float(returns.std(ddof=1)) if n > 1 else 0.0,
+        std=std,
         success_rate=float(reached.mean()) if has_goal else None,
         returns=returns,
         reached=reached if has_goal else None,
+        sem=std / float(np.sqrt(n)),
     )
 
 
@@ -228,8 +253,12 @@ def evaluate_pomdp_policy(
     Parameters
     ----------
     pomdp : POMDP
-    rule : callable
-        ``rule(B)`` maps beliefs ``(N, S)`` to ``N`` actions (every mdpkit rule does).
+    rule : callable, OnlinePlanner, "pomcp" or "despot"
+        ``rule(B)`` maps beliefs ``(N, S)`` to ``N`` actions (every offline mdpkit policy
+        does). An online planner (:class:`~mdpkit.online.POMCP`,
+        :class:`~mdpkit.online.DESPOT` or their names) is run by
+        :func:`~mdpkit.run_online` with its own budget; ``goal_states`` and
+        ``mdp_policy`` then do not apply (no ``full_observation`` statistics).
     n_episodes, horizon : int
     rng : numpy.random.Generator or int
     goal_states : "auto", None, sequence of int or (S,) bool array
@@ -244,18 +273,23 @@ def evaluate_pomdp_policy(
     Returns
     -------
     POMDPEvaluation
-        ``.mean``, ``.std``, ``.success_rate`` of the rule; ``.mdp`` for the MDP policy.
+        ``.mean``, ``.std``, ``.sem``, ``.success_rate`` of the policy;
+        ``.full_observation`` for the MDP policy.
 
     Examples
     --------
     >>> import mdpkit
     >>> p = mdpkit.worlds.lab_pomdp()
     >>> ev = evaluate_pomdp_policy(p, mdpkit.mls_policy(p), n_episodes=200, rng=1)
-    >>> ev.mean < ev.mdp.mean
+    >>> ev.mean < ev.full_observation.mean
     True
     """
     require_pomdp(pomdp)
     N, H = integer(n_episodes, "n_episodes"), integer(horizon, "horizon")
+    from mdpkit.online import OnlinePlanner, run_online
+
+    if isinstance(rule, OnlinePlanner) or rule in ("pomcp", "despot"):
+        return run_online(pomdp, rule, n_episodes=N, horizon=H, rng=rng)
     _check_rule(rule)
     gen = as_generator(rng)
     mdp = pomdp.mdp
@@ -311,16 +345,18 @@ def evaluate_pomdp_policy(
         reached |= goal[x]
     mdp_stats = _stats(ret, reached, has_goal)
     return POMDPEvaluation(
-        rule=rule_stats,
-        mdp=mdp_stats,
+        mean=rule_stats.mean,
+        std=rule_stats.std,
+        sem=rule_stats.sem,
+        success_rate=rule_stats.success_rate,
+        returns=rule_stats.returns,
+        reached=rule_stats.reached,
+        full_observation=mdp_stats,
         n_episodes=N,
         horizon=H,
         goal_states=tuple(int(s) for s in np.flatnonzero(goal)),
         seconds=time.perf_counter() - t0,
     )
-
-
-#: Former name, kept importable.
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,8 @@ def rocksample(
     half_efficiency: float = 20.0,
     gamma: float = 0.95,
     rng: Any = 0,
-) -> POMDP:
+    generative: bool = False,
+) -> Any:
     r"""The RockSample[n, k] POMDP of Smith & Simmons (2004): ``n^2 2^k + 1`` states.
 
     A robot on an ``n x n`` grid knows its position and the positions of ``k`` rocks,
@@ -65,10 +66,13 @@ def rocksample(
         Discount (0.95 in the paper).
     rng : numpy.random.Generator or int
         Only for the default rock positions of sizes outside :data:`ROCK_LAYOUTS`.
+    generative : bool
+        Return the compiled simulator of the same model instead
+        (:class:`~mdpkit.online.CompiledSimulator`; no flat state space, so any size).
 
     Returns
     -------
-    POMDP
+    POMDP or CompiledSimulator
 
     Raises
     ------
@@ -88,6 +92,12 @@ def rocksample(
     >>> float(p.mdp.r[(3 + 4 * 1) * 16 + 0b0001, 4])   # sample rock 0 at (3, 1), good
     10.0
     """
+    if generative:
+        from mdpkit.worlds._rocksample_sim import rocksample_simulator
+
+        return rocksample_simulator(
+            n, k, rocks=rocks, start=start, half_efficiency=half_efficiency, gamma=gamma, rng=rng
+        )
     n = integer(n, "n", minimum=1)
     k = integer(k, "k", minimum=0, maximum=16)
     d0 = positive(half_efficiency, "half_efficiency")

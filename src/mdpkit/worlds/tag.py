@@ -12,6 +12,8 @@ The map has 29 cells: two full rows of 10 and a 3-by-3 block above columns 5 to 
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -56,7 +58,7 @@ def _opponent(robot: int, opp: int) -> dict[int, float]:
     return out
 
 
-def tag(gamma: float = 0.95) -> POMDP:
+def tag(gamma: float = 0.95, *, generative: bool = False) -> Any:
     """The Tag POMDP of Pineau, Gordon & Thrun (2003): 870 states, 5 actions, 30 observations.
 
     The robot and the opponent each occupy one of the 29 cells (:data:`TAG_CELLS`); state
@@ -74,10 +76,13 @@ def tag(gamma: float = 0.95) -> POMDP:
     ----------
     gamma : float
         Discount (0.95 in the paper).
+    generative : bool
+        Return the compiled simulator of the same model instead
+        (:class:`~mdpkit.online.CompiledSimulator`).
 
     Returns
     -------
-    POMDP
+    POMDP or CompiledSimulator
 
     References
     ----------
@@ -92,6 +97,10 @@ def tag(gamma: float = 0.95) -> POMDP:
     >>> float(p.mdp.r[29 * 3 + 3, 4]), float(p.mdp.r[29 * 3 + 4, 4])   # tag: same cell or not
     (10.0, -10.0)
     """
+    if generative:
+        from mdpkit.worlds._tag_sim import tag_simulator
+
+        return tag_simulator(gamma)
     C = len(TAG_CELLS)
     S, A = C * C + C, len(TAG_ACTIONS)
     rows: list[int] = []

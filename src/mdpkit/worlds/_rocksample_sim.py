@@ -1,0 +1,188 @@
+"""The compiled generative RockSample[n, k]: no flat state space, states as integers.
+
+State ``(x + n y) 2^k + m`` (bit ``i`` of ``m``: rock ``i`` is good), the same numbering
+as the explicit :func:`~mdpkit.worlds.rocksample`; the exit is ``n^2 2^k`` and ends the
+episode (``done``). Observations ``0`` good, ``1`` bad, ``2`` none.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from mdpkit._validate import as_generator, integer, positive
+from mdpkit.errors import ValidationError
+
+__all__ = ["rock_layout", "rocksample_simulator"]
+
+_NORTH, _SOUTH, _EAST, _WEST, _SAMPLE = 0, 1, 2, 3, 4
+
+
+def rock_layout(
+    n: int, k: int, rocks: Any, start: Any, rng: Any
+) -> tuple[tuple[tuple[int, int], ...], tuple[int, int]]:
+    """Checked rock cells and start cell: :data:`~mdpkit.worlds.rocksample.ROCK_LAYOUTS` for
+    the benchmark sizes, else ``k`` distinct cells drawn with ``rng`` (the explicit model's rule).
+    """
+    from mdpkit.worlds.rocksample import ROCK_LAYOUTS
+
+    if k > n * n:
+        raise ValidationError(f"k must be at most n^2 = {n * n} rocks, got {k}")
+    if rocks is None:
+        if (n, k) in ROCK_LAYOUTS:
+            rocks = ROCK_LAYOUTS[(n, k)]
+        else:
+            cells = as_generator(rng).choice(n * n, size=k, replace=False)
+            rocks = tuple((int(c) % n, int(c) // n) for c in cells)
+    pos = tuple(tuple(int(v) for v in rc) for rc in rocks)
+    if len(pos) != k or any(len(p) != 2 for p in pos):
+        raise ValidationError(f"rocks must hold k = {k} pairs (x, y), got {rocks!r}")
+    for i, (x, y) in enumerate(pos):
+        if not (0 <= x < n and 0 <= y < n):
+            raise ValidationError(f"rocks[{i}] = {(x, y)} is outside the {n} x {n} grid")
+    if len(set(pos)) != k:
+        raise ValidationError(f"rocks must be distinct cells, got {pos}")
+    sx, sy = start if start is not None else (0, n // 2)
+    if not (0 <= sx < n and 0 <= sy < n):
+        raise ValidationError(f"start = {(sx, sy)} is outside the {n} x {n} grid")
+    return pos, (int(sx), int(sy))  # type: ignore[return-value]
+
+
+@njit(cache=True)
+def _step(params: Any, s: int, a: int, u: float) -> tuple[int, int, float, bool]:
+    dims, rock_at, right = params[0], params[1], params[5]
+    n, k = dims[0], dims[1]
+    exit_state = (n * n) << k
+    if s >= exit_state:
+        return exit_state, 2, 0.0, True
+    cell = s >> k
+    m = s & ((1 << k) - 1)
+    x, y = cell % n, cell // n
+    if a == _EAST:
+        if x == n - 1:
+            return exit_state, 2, 10.0, True
+        return s + (1 << k), 2, 0.0, False
+    if a == _NORTH:
+        return (s + (n << k) if y < n - 1 else s), 2, 0.0, False
+    if a == _SOUTH:
+        return (s - (n << k) if y > 0 else s), 2, 0.0, False
+    if a == _WEST:
+        return (s - (1 << k) if x > 0 else s), 2, 0.0, False
+    if a == _SAMPLE:
+        rock = rock_at[cell]
+        if rock >= 0 and (m >> rock) & 1:
+            return s & ~(1 << rock), 2, 10.0, False
+        return s, 2, -10.0, False
+    i = a - 5
+    good = (m >> i) & 1
+    correct = u < right[cell * k + i]
+    z = 0 if (good == 1) == correct else 1
+    return s, z, 0.0, False
+
+
+@njit(cache=True)
+def _initial(params: Any, u: float) -> int:
+    dims = params[0]
+    n, k, sx, sy = dims[0], dims[1], dims[2], dims[3]
+    m = min(int(u * (1 << k)), (1 << k) - 1)
+    return ((sx + n * sy) << k) + m
+
+
+@njit(cache=True)
+def _default(params: Any, s: int, u: float) -> int:
+    """The exit policy: move east (a lower bound of ``10 gamma^(n - 1 - x)``)."""
+    return _EAST
+
+
+@njit(cache=True)
+def _upper(params: Any, s: int) -> float:
+    r"""Each good rock at its own Manhattan distance, and the exit at its own:
+    :math:`\sum_i 10\gamma^{d_i} + 10\gamma^{n-1-x}` (optimistic: every reward at its
+    earliest possible step)."""
+    dims, rocks = params[0], params[2]
+    n, k = dims[0], dims[1]
+    gamma = params[6][0]
+    if s >= (n * n) << k:
+        return 0.0
+    cell = s >> k
+    m = s & ((1 << k) - 1)
+    x, y = cell % n, cell // n
+    total = 10.0 * gamma ** (n - 1 - x)
+    for i in range(k):
+        if (m >> i) & 1:
+            d = abs(x - rocks[2 * i]) + abs(y - rocks[2 * i + 1])
+            total += 10.0 * gamma**d
+    return total
+
+
+@njit(cache=True)
+def _obs_prob(params: Any, s: int, a: int, y: int, z: int) -> float:
+    dims, right = params[0], params[5]
+    k = dims[1]
+    if a < 5 or s >= (dims[0] * dims[0]) << k:
+        return 1.0 if z == 2 else 0.0
+    if z == 2:
+        return 0.0
+    i = a - 5
+    good = (s >> i) & 1
+    p = right[(s >> k) * k + i]
+    return p if (z == 0) == (good == 1) else 1.0 - p
+
+
+def rocksample_simulator(
+    n: int,
+    k: int,
+    *,
+    rocks: Any = None,
+    start: tuple[int, int] | None = None,
+    half_efficiency: float = 20.0,
+    gamma: float = 0.95,
+    rng: Any = 0,
+) -> Any:
+    """The compiled simulator of :func:`mdpkit.worlds.rocksample` (``generative=True``).
+
+    Same dynamics, rewards and state numbering as the explicit model, but only ``n^2 k``
+    numbers are stored (the check accuracies), so any ``n, k <= 30`` fits.
+    """
+    from mdpkit.online.generative import ROCKSAMPLE, CompiledSimulator, pack
+
+    n = integer(n, "n", minimum=1)
+    k = integer(k, "k", minimum=0, maximum=30)
+    d0 = positive(half_efficiency, "half_efficiency")
+    g = positive(gamma, "gamma")
+    if g > 1:
+        raise ValidationError(f"gamma must be in (0, 1], got {gamma!r}")
+    pos, (sx, sy) = rock_layout(n, k, rocks, start, rng)
+    rock_at = np.full(n * n, -1, dtype=np.int64)
+    right = np.empty((n * n, k))
+    for i, (rx, ry) in enumerate(pos):
+        rock_at[rx + n * ry] = i
+        for cell in range(n * n):
+            x, y = cell % n, cell // n
+            right[cell, i] = (1.0 + 2.0 ** (-math.hypot(x - rx, y - ry) / d0)) / 2.0
+    table = np.array(pos, dtype=np.int64).reshape(-1)
+    params = pack(
+        (np.array([n, k, sx, sy], dtype=np.int64), rock_at, table),
+        (right.reshape(-1), np.array([g])),
+    )
+    exit_state = (n * n) << k
+    return CompiledSimulator(
+        name=f"rocksample[{n},{k}]",
+        kind=ROCKSAMPLE,
+        n_actions=5 + k,
+        n_observations=3,
+        discount=g,
+        params=params,
+        step=_step,
+        initial=_initial,
+        default_action=_default,
+        upper=_upper,
+        observation_probability=_obs_prob,
+        reward_range=(-10.0, 10.0),
+        action_labels=("North", "South", "East", "West", "Sample")
+        + tuple(f"Check{i}" for i in range(k)),
+        goal=lambda s: s == exit_state,
+    )
