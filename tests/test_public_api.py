@@ -131,6 +131,12 @@ RECIPES: dict[str, Recipe] = {
     ),
     "solve_pomdp": Recipe(lambda: ((_pomdp(),), {"max_seconds": 2.0, "max_backups": 20, "rng": 0})),
     "solve_pomdp_exact": Recipe(lambda: ((_pomdp(),), {"horizon": 2})),
+    "run_online": Recipe(
+        lambda: (
+            (_pomdp(), mdpkit.online.POMCP(n_particles=20)),
+            {"n_episodes": 1, "horizon": 2, "n_simulations": 5, "rng": 0},
+        )
+    ),
     # worlds
     "lab": Recipe(lambda: (("stochastic",), {}), model="name"),
     "lab_pomdp": Recipe(lambda: (("stochastic",), {}), model="name"),

@@ -43,6 +43,7 @@ from mdpkit.pomdp import (
     solve_pomdp,
     solve_pomdp_exact,
 )
+from mdpkit.online import run_online
 
 if TYPE_CHECKING:
     from types import ModuleType
@@ -109,6 +110,7 @@ __all__ = [
     "POMDPSolution",
     "belief_update",
     "evaluate_pomdp_policy",
+    "run_online",
     "mls_policy",
     "qmdp_policy",
     "solve_pomdp",

@@ -24,6 +24,7 @@ __all__ = [
     "check_mdp",
     "check_pomdp",
     "check_sampling",
+    "check_simulator",
     "random_mdp",
 ]
 
@@ -257,6 +258,65 @@ def check_sampling(
             raise AssertionError(
                 f"step({x}, {a}) sampled state {z} with frequency {got[z]:.4f} over {n} draws; "
                 f"P[{x}, {a}, {z}] = {p[z]:.4f} (tolerance {bound[z]:.4f})"
+            )
+
+
+def check_simulator(
+    pomdp: POMDP,
+    simulator: Any,
+    rng: Any = 0,
+    *,
+    n_samples: int = 4000,
+    max_pairs: int = 32,
+    sigmas: float = SAMPLING_SIGMAS,
+) -> None:
+    r"""Raise ``AssertionError`` unless a generative model samples the explicit ``pomdp``.
+
+    The sibling of :func:`check_sampling` for simulators
+    (:class:`~mdpkit.online.GenerativePOMDP` or :class:`~mdpkit.online.CompiledSimulator`,
+    e.g. ``worlds.rocksample(4, 4, generative=True)`` against ``worlds.rocksample(4, 4)``):
+    states must be numbered alike. For every pair (or ``max_pairs`` pairs drawn at random)
+    it draws ``n`` = ``n_samples`` steps and checks that every reward equals ``r[x, a]``
+    and that each joint frequency of ``(y, z)`` is within
+    :math:`k \sqrt{p (1 - p) / n} + 1/n` of :math:`p = P[x, a, y]\, O[y, a, z]`
+    (``k = sigmas``, default 6). Cost ``O(pairs * n_samples)`` simulator steps.
+
+    Raises
+    ------
+    AssertionError
+        Naming the first pair and outcome that fails.
+    """
+    from mdpkit.online import as_simulator
+
+    require_pomdp(pomdp)
+    sim = as_simulator(simulator)
+    n = integer(n_samples, "n_samples")
+    k = positive(sigmas, "sigmas")
+    gen = as_generator(rng)
+    S, A, Z = pomdp.n_states, pomdp.n_actions, pomdp.n_observations
+    _require(sim.n_actions == A, f"simulator has {sim.n_actions} actions, the model {A}")
+    P, O, r = pomdp.mdp.P, pomdp.O, pomdp.mdp.r
+    for row in _pairs(pomdp.mdp, integer(max_pairs, "max_pairs"), gen):
+        x, a = divmod(int(row), A)
+        counts = np.zeros((S, Z))
+        for _ in range(n):
+            y, z, reward, _ = sim.sample(x, a, gen)
+            _require(0 <= y < S and 0 <= z < Z, f"step({x}, {a}) returned ({y}, {z}) out of range")
+            _require(reward == r[x, a], f"step({x}, {a}) returned reward {reward}, r = {r[x, a]}")
+            counts[y, z] += 1
+        p = np.zeros(S)
+        lo, hi = P.indptr[row], P.indptr[row + 1]
+        np.add.at(p, P.indices[lo:hi], P.data[lo:hi])
+        joint = p[:, None] * O[:, a, :]
+        got = counts / n
+        bound = k * np.sqrt(joint * (1 - joint) / n) + 1.0 / n
+        bad = np.argwhere((np.abs(got - joint) > bound) | ((joint == 0) & (got > 0)))
+        if bad.size:
+            y, z = (int(v) for v in bad[0])
+            raise AssertionError(
+                f"step({x}, {a}) gave (y, z) = ({y}, {z}) with frequency {got[y, z]:.4f} over "
+                f"{n} draws; P[x, a, y] O[y, a, z] = {joint[y, z]:.4f} (tolerance "
+                f"{bound[y, z]:.4f})"
             )
 
 

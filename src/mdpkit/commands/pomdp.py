@@ -28,8 +28,9 @@ from mdpkit.worlds.lab_pomdp import lab_pomdp
 from mdpkit.worlds.rocksample import rocksample
 from mdpkit.worlds.tag import tag
 
-RULES = ("mls", "qmdp", "pbvi")
-TITLES = {"mls": "MLS", "qmdp": "QMDP", "pbvi": "PBVI"}
+RULES = ("mls", "qmdp", "pbvi", "pomcp", "despot")
+ONLINE = ("pomcp", "despot")
+TITLES = {"mls": "MLS", "qmdp": "QMDP", "pbvi": "PBVI", "pomcp": "POMCP", "despot": "DESPOT"}
 DEFAULT_EPISODES = 1000
 DEFAULT_HORIZON = 50
 DEFAULT_MAX_SECONDS = 60.0
@@ -64,7 +65,23 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         choices=RULES,
         default="mls",
         help="mls: most likely state; qmdp; pbvi: the point-based solver's alpha "
-        "vectors (prints its bounds at the start belief). Default mls",
+        "vectors (prints its bounds at the start belief); pomcp, despot: online planning "
+        "(tag and rocksample-N-K run their compiled simulators). Default mls",
+    )
+    p.add_argument(
+        "--seconds-per-step",
+        type=float,
+        default=None,
+        metavar="S",
+        help="pomcp/despot: planning time per step (default: --simulations)",
+    )
+    p.add_argument(
+        "--simulations",
+        type=count(),
+        default=None,
+        metavar="N",
+        help="pomcp/despot: simulations (DESPOT: trials) per step (default 1000; "
+        "deterministic for a given --seed)",
     )
     p.add_argument(
         "--episodes",
@@ -111,17 +128,18 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.set_defaults(run=_run)
 
 
-def _load(name: str) -> tuple[POMDP, str]:
+def _load(name: str, generative: bool = False) -> tuple[Any, str]:
     if name == "lab":
         return lab_pomdp(), "goal-sensor POMDP on the stochastic world"
     if name in LAB_WORLDS:
         return lab_pomdp(name), f"goal-sensor POMDP on the {name} world"
     if name == "tag":
-        return tag(), "Tag (Pineau, Gordon & Thrun 2003)"
+        return tag(generative=generative), "Tag (Pineau, Gordon & Thrun 2003)"
     sizes = _ROCKSAMPLE.match(name)
     if sizes:
         n, k = int(sizes[1]), int(sizes[2])
-        return rocksample(n, k), f"RockSample[{n},{k}] (Smith & Simmons 2004)"
+        model = rocksample(n, k, generative=generative)
+        return model, f"RockSample[{n},{k}] (Smith & Simmons 2004)"
     path = Path(name)
     if path.suffix.lower() == ".pomdp":
         if not path.is_file():
@@ -148,6 +166,8 @@ def _run(args: argparse.Namespace) -> int:
             raise ValidationError(f"{flag} is {n}, expected at least 1")
     if args.seed < 0:
         raise ValidationError(f"--seed is {args.seed}, expected >= 0")
+    if args.rule in ONLINE:
+        return _run_online(args)
     pomdp, description = _load(args.model)
     if plot_path is not None and pomdp.mdp.geometry is None:
         raise ValidationError(
@@ -167,7 +187,7 @@ def _run(args: argparse.Namespace) -> int:
             max_backups=args.max_backups,
             rng=args.seed,
         )
-        rule = solution.rule
+        rule = solution.policy
     ev = evaluate_pomdp_policy(
         pomdp, rule, n_episodes=args.episodes, horizon=args.horizon, rng=args.seed
     )
@@ -197,8 +217,8 @@ def _run(args: argparse.Namespace) -> int:
             "n_states": pomdp.n_states,
             "n_actions": pomdp.n_actions,
             "n_observations": pomdp.n_observations,
-            **_stats(ev.rule),
-            "mdp": _stats(ev.mdp),
+            **_stats(ev),
+            "mdp": _stats(ev.full_observation),
             "goal_states": list(ev.goal_states),
             "seconds": ev.seconds,
         }
@@ -236,10 +256,61 @@ def _run(args: argparse.Namespace) -> int:
     names = (f"POMDP {TITLES[args.rule]}", "MDP optimal (full observation)")
     width = max(len(n) for n in names)
     print(f"{'':<{width}}  {'discounted return':>21}  {'success':>8}")
-    print(_row(names[0], ev.rule, width))
-    print(_row(names[1], ev.mdp, width))
+    print(_row(names[0], ev, width))
+    print(_row(names[1], ev.full_observation, width))
     if not ev.goal_states:
         print("success: n/a (the model has no goal states)")
     if plot_path is not None:
         print(f"wrote {plot_path}")
+    return 0
+
+
+def _run_online(args: argparse.Namespace) -> int:
+    from mdpkit.online import run_online
+
+    if args.plot is not None:
+        raise ValidationError(f"--plot is not available with --rule {args.rule}")
+    seconds = args.seconds_per_step
+    if seconds is not None and not seconds > 0:
+        raise ValidationError(f"--seconds-per-step is {seconds}, expected > 0")
+    sims = args.simulations if args.simulations is not None or seconds is not None else 1000
+    model, description = _load(args.model, generative=True)
+    ev = run_online(
+        model,
+        args.rule,
+        n_episodes=args.episodes,
+        horizon=args.horizon,
+        seconds_per_step=seconds,
+        n_simulations=sims,
+        rng=args.seed,
+    )
+    if args.json:
+        emit_json(
+            {
+                "model": args.model,
+                "rule": args.rule,
+                "episodes": ev.n_episodes,
+                "horizon": ev.horizon,
+                "seed": args.seed,
+                **_stats(ev),
+                "sem": ev.sem,
+                "seconds_per_step": ev.seconds_per_step,
+                "simulations_per_step": ev.simulations_per_step,
+                "seconds": ev.seconds,
+            }
+        )
+        return 0
+    print(f"{args.model}: {description}; online planning with {TITLES[args.rule]}")
+    budget = f"{seconds:g} s" if seconds is not None else f"{sims} simulations"
+    print(
+        f"Evaluation: {ev.n_episodes} episodes of at most {ev.horizon} steps, seed "
+        f"{args.seed}, {budget} per step"
+    )
+    width = len(f"POMDP {TITLES[args.rule]}")
+    print(f"{'':<{width}}  {'discounted return':>21}  {'success':>8}")
+    print(_row(f"POMDP {TITLES[args.rule]}", ev, width))
+    print(
+        f"standard error {ev.sem:.3f}; {ev.seconds_per_step:.4f} s and "
+        f"{ev.simulations_per_step:.0f} simulations per step"
+    )
     return 0

@@ -187,8 +187,7 @@ def _explicit_initial(params: Any, u: float) -> int:
 
 @njit(cache=True)
 def _explicit_default(params: Any, s: int, u: float) -> int:
-    A = params[2][0]
-    return min(int(u * A), A - 1)
+    return params[4][0]
 
 
 @njit(cache=True)
@@ -210,8 +209,12 @@ def _explicit_obs_prob(params: Any, s: int, a: int, y: int, z: int) -> float:
 
 
 def _explicit(pomdp: POMDP) -> CompiledSimulator:
-    """The compiled sampler of an explicit POMDP: inverse CDF over ``P`` rows, then ``O``."""
-    from mdpkit.planning import value_iteration
+    """The compiled sampler of an explicit POMDP: inverse CDF over ``P`` rows, then ``O``.
+
+    Its default policy repeats the best blind action (the constant action of highest value
+    at the start belief: a lower bound that needs no belief); its upper bound is ``V*``.
+    """
+    from mdpkit.planning import evaluate_policy, value_iteration
 
     mdp = pomdp.mdp
     S, A, Z = pomdp.n_states, pomdp.n_actions, pomdp.n_observations
@@ -226,14 +229,17 @@ def _explicit(pomdp: POMDP) -> CompiledSimulator:
     n_obs = Z * (int(obsx.max()) + 1) if obsx.size else Z
     if mdp.gamma < 1:
         V = np.asarray(value_iteration(mdp).V, dtype=np.float64)
+        blind = [float(pomdp.start @ evaluate_policy(mdp, np.full(S, a))) for a in range(A)]
     else:
         V = np.full(S, np.inf)
+        blind = [float(pomdp.start @ mdp.r[:, a]) for a in range(A)]
     params = pack(
         (
             np.asarray(P.indptr, dtype=np.int64),
             np.asarray(P.indices, dtype=np.int64),
             np.array([A, Z], dtype=np.int64),
             obsx,
+            np.array([int(np.argmax(blind))]),
         ),
         (tcdf, np.asarray(mdp.r, dtype=np.float64).reshape(-1), ocdf.reshape(-1), scdf, V),
     )

@@ -85,9 +85,9 @@ class POMDPSolution:
         The sawtooth points of the upper bound (sparse beliefs).
     upper_values : (N,) float array
         Upper-bound values at ``beliefs``.
-    rule : AlphaVectorPolicy
-        Greedy rule of the alpha vectors, usable in
-        :func:`~mdpkit.pomdp.evaluate_pomdp_policy`.
+    policy : AlphaVectorPolicy
+        The greedy policy of the alpha vectors (``action(b)``, ``value(b)``), usable in
+        :func:`~mdpkit.pomdp.evaluate_pomdp_policy`; ``rule`` is the same object.
     iterations : int
         Trials (search passes from ``b0``).
     backups : int
@@ -109,7 +109,7 @@ class POMDPSolution:
     actions: IntArray
     beliefs: sp.csr_array
     upper_values: FloatArray
-    rule: AlphaVectorPolicy
+    policy: AlphaVectorPolicy
     iterations: int
     backups: int
     seconds: float
@@ -120,6 +120,11 @@ class POMDPSolution:
     def __post_init__(self) -> None:
         """Make the arrays read-only."""
         freeze(self)
+
+    @property
+    def rule(self) -> AlphaVectorPolicy:
+        """The same as :attr:`policy` (its former name)."""
+        return self.policy
 
     @property
     def gap(self) -> float:
@@ -505,7 +510,7 @@ def solve_pomdp(
         actions=acts,
         beliefs=pts,
         upper_values=up.v[:n].copy(),
-        rule=AlphaVectorPolicy(alphas, acts),
+        policy=AlphaVectorPolicy(alphas, acts),
         iterations=trials,
         backups=budget.backups,
         seconds=time.perf_counter() - t0,
