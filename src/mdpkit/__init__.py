@@ -19,6 +19,7 @@ from mdpkit.irl import (
 )
 from mdpkit.learning import EpsilonGreedy, Estimate, q_learning, rtdp, td0, td_lambda
 from mdpkit.model import MDP, POMDP, Grid
+from mdpkit.online import run_online
 from mdpkit.planning import (
     AverageRewardSolution,
     FiniteHorizonSolution,
@@ -43,7 +44,6 @@ from mdpkit.pomdp import (
     solve_pomdp,
     solve_pomdp_exact,
 )
-from mdpkit.online import run_online
 
 if TYPE_CHECKING:
     from types import ModuleType

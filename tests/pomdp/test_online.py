@@ -40,9 +40,13 @@ def test_explicit_adapter_samples_its_model():
 
 def test_check_simulator_catches_a_wrong_simulator():
     with pytest.raises(AssertionError, match="frequency"):
-        check_simulator(worlds.rocksample(4, 4, half_efficiency=5.0),
-                        worlds.rocksample(4, 4, generative=True), rng=0, max_pairs=300,
-                        n_samples=2000)
+        check_simulator(
+            worlds.rocksample(4, 4, half_efficiency=5.0),
+            worlds.rocksample(4, 4, generative=True),
+            rng=0,
+            max_pairs=300,
+            n_samples=2000,
+        )
 
 
 def test_large_rocksample_simulator_never_enumerates():
@@ -166,7 +170,9 @@ def test_same_seed_same_episodes(planner):
 @pytest.mark.parametrize("planner", ["pomcp", "despot"])
 def test_seconds_per_step_is_honoured(planner):
     sim = worlds.tag(generative=True)
-    plan = POMCP(n_particles=200) if planner == "pomcp" else DESPOT(n_scenarios=100, n_particles=200)
+    plan = (
+        POMCP(n_particles=200) if planner == "pomcp" else DESPOT(n_scenarios=100, n_particles=200)
+    )
     run_online(sim, plan, n_episodes=1, horizon=1, n_simulations=5, rng=0)  # compile
     ev = run_online(sim, plan, n_episodes=1, horizon=6, seconds_per_step=0.05, rng=0)
     assert ev.seconds_per_step <= 1.1 * 0.05 + 0.02
@@ -175,10 +181,12 @@ def test_seconds_per_step_is_honoured(planner):
 
 def test_run_online_record_matches_offline_fields():
     tiger = make_tiger()
-    ev = run_online(tiger, POMCP(n_particles=200), n_episodes=4, horizon=10, n_simulations=300,
-                    rng=0)
-    off = mdpkit.evaluate_pomdp_policy(tiger, mdpkit.qmdp_policy(tiger), n_episodes=4, horizon=10,
-                                       rng=0)
+    ev = run_online(
+        tiger, POMCP(n_particles=200), n_episodes=4, horizon=10, n_simulations=300, rng=0
+    )
+    off = mdpkit.evaluate_pomdp_policy(
+        tiger, mdpkit.qmdp_policy(tiger), n_episodes=4, horizon=10, rng=0
+    )
     assert type(ev) is type(off)
     for ev_ in (ev, off):
         assert math.isclose(ev_.sem, ev_.std / 2.0)
@@ -190,8 +198,9 @@ def test_run_online_record_matches_offline_fields():
 
 def test_evaluate_pomdp_policy_takes_an_online_planner():
     tiger = make_tiger()
-    ev = mdpkit.evaluate_pomdp_policy(tiger, POMCP(n_simulations=200, n_particles=200),
-                                      n_episodes=3, horizon=8, rng=0)
+    ev = mdpkit.evaluate_pomdp_policy(
+        tiger, POMCP(n_simulations=200, n_particles=200), n_episodes=3, horizon=8, rng=0
+    )
     assert ev.method == "pomcp" and ev.n_episodes == 3 and ev.full_observation is None
 
 
@@ -229,13 +238,32 @@ def test_python_simulator_runs_to_the_horizon():
 @pytest.mark.parametrize("planner", ["pomcp", "despot"])
 def test_bad_simulator_output_names_the_step(bad, planner):
     plan = POMCP(n_particles=20) if planner == "pomcp" else DESPOT(n_scenarios=10, n_particles=20)
-    with pytest.raises(MDPKitError, match=r"step\(state=\d+, action=\d\) returned " + {"state": "next_state"}.get(bad, bad)):
+    with pytest.raises(
+        MDPKitError,
+        match=r"step\(state=\d+, action=\d\) returned " + {"state": "next_state"}.get(bad, bad),
+    ):
         run_online(_Counter(bad), plan, n_episodes=1, horizon=5, n_simulations=10, rng=0)
 
 
 def test_cli_online_rule(capsys):
-    assert main(["pomdp", "rocksample-4-4", "--rule", "pomcp", "--simulations", "50",
-                 "--episodes", "2", "--horizon", "10", "--json"]) == 0
+    assert (
+        main(
+            [
+                "pomdp",
+                "rocksample-4-4",
+                "--rule",
+                "pomcp",
+                "--simulations",
+                "50",
+                "--episodes",
+                "2",
+                "--horizon",
+                "10",
+                "--json",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["rule"] == "pomcp" and out["simulations_per_step"] == 50
     assert {"mean", "sem", "seconds_per_step"} <= set(out)

@@ -14,7 +14,6 @@ from typing import Any
 
 from mdpkit.commands._common import check_plot_path, count, emit_json
 from mdpkit.errors import ValidationError
-from mdpkit.model import POMDP
 from mdpkit.pomdp import (
     BeliefRule,
     evaluate_pomdp_policy,

@@ -21,7 +21,7 @@ _ROCKSAMPLE, _TAG = ex.ROCKSAMPLE, ex.TAG
 
 
 @njit(cache=True)
-def sim_step(kind: int, params: Any, s: int, a: int, u: float) -> tuple[int, int, float, bool]:
+def sim_step(kind: int, params: Any, s: int, a: int, u: float) -> Any:
     """``step(params, s, a, u)`` of the built-in simulator ``kind``."""
     if kind == _ROCKSAMPLE:
         return rs._step(params, s, a, u)
@@ -31,7 +31,7 @@ def sim_step(kind: int, params: Any, s: int, a: int, u: float) -> tuple[int, int
 
 
 @njit(cache=True)
-def sim_initial(kind: int, params: Any, u: float) -> int:
+def sim_initial(kind: int, params: Any, u: float) -> Any:
     """``initial(params, u)`` of the built-in simulator ``kind``."""
     if kind == _ROCKSAMPLE:
         return rs._initial(params, u)
@@ -41,7 +41,7 @@ def sim_initial(kind: int, params: Any, u: float) -> int:
 
 
 @njit(cache=True)
-def sim_default(kind: int, params: Any, s: int, u: float) -> int:
+def sim_default(kind: int, params: Any, s: int, u: float) -> Any:
     """``default_action(params, s, u)`` of the built-in simulator ``kind``."""
     if kind == _ROCKSAMPLE:
         return rs._default(params, s, u)
@@ -51,7 +51,7 @@ def sim_default(kind: int, params: Any, s: int, u: float) -> int:
 
 
 @njit(cache=True)
-def sim_upper(kind: int, params: Any, s: int) -> float:
+def sim_upper(kind: int, params: Any, s: int) -> Any:
     """``upper(params, s)`` of the built-in simulator ``kind``."""
     if kind == _ROCKSAMPLE:
         return rs._upper(params, s)
@@ -61,7 +61,7 @@ def sim_upper(kind: int, params: Any, s: int) -> float:
 
 
 @njit(cache=True)
-def sim_obs_prob(kind: int, params: Any, s: int, a: int, y: int, z: int) -> float:
+def sim_obs_prob(kind: int, params: Any, s: int, a: int, y: int, z: int) -> Any:
     """``observation_probability(params, s, a, y, z)`` of the built-in simulator ``kind``."""
     if kind == _ROCKSAMPLE:
         return rs._obs_prob(params, s, a, y, z)

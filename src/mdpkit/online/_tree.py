@@ -122,13 +122,13 @@ def _compiled_hooks(sim: Any) -> dict[str, Any]:
 
 @njit(cache=True)
 def _seed(seed: int) -> None:
-    np.random.seed(seed)
+    np.random.seed(seed)  # noqa: NPY002 - numba's own generator, seeded from the caller's rng
 
 
 @njit(cache=True)
 def rand() -> float:
     """A uniform in ``[0, 1)`` from numba's generator (seeded by :func:`seed_kernels`)."""
-    return np.random.random()
+    return np.random.random()  # noqa: NPY002 - numba's own generator (see seed_kernels)
 
 
 def seed_kernels(gen: np.random.Generator) -> None:

@@ -46,6 +46,7 @@ from numba import njit
 
 from mdpkit._validate import choice, integer, nonnegative, positive, probability
 from mdpkit.errors import ValidationError
+from mdpkit.online._builtin import sim_default, sim_step, sim_upper
 from mdpkit.online._tree import (
     BAD_STEP,
     FULL,
@@ -57,15 +58,23 @@ from mdpkit.online._tree import (
     raise_bad_step,
     variant,
 )
-from mdpkit.online._builtin import sim_default, sim_step, sim_upper
 
 __all__ = ["DESPOT"]
 
 
 @njit(cache=True)
 def _rollout(
-    kind: int, params: Any, s: int, phi: int, d: int, D: int, gamma: float,
-    U: Any, V: Any, n_obs: int, info: Any,
+    kind: int,
+    params: Any,
+    s: int,
+    phi: int,
+    d: int,
+    D: int,
+    gamma: float,
+    U: Any,
+    V: Any,
+    n_obs: int,
+    info: Any,
 ) -> tuple[float, int]:
     """Discounted value (from depth ``d``) of the default policy on scenario ``phi``."""
     total = 0.0
@@ -87,10 +96,26 @@ def _rollout(
 
 @njit(cache=True)
 def _init_node(
-    kind: int, params: Any, node: int, depth_: int,
-    pool_id: Any, pool_s: Any, start: int, count: int, dims: Any, fl: Any,
-    depth: Any, pstart: Any, pcount: Any, expanded: Any, l0: Any, lo: Any, mu: Any,
-    U: Any, V: Any, info: Any,
+    kind: int,
+    params: Any,
+    node: int,
+    depth_: int,
+    pool_id: Any,
+    pool_s: Any,
+    start: int,
+    count: int,
+    dims: Any,
+    fl: Any,
+    depth: Any,
+    pstart: Any,
+    pcount: Any,
+    expanded: Any,
+    l0: Any,
+    lo: Any,
+    mu: Any,
+    U: Any,
+    V: Any,
+    info: Any,
 ) -> int:
     """Set the bounds of a new node holding ``pool[start : start + count]``."""
     D, K, n_obs = dims[0], dims[1], dims[2]
@@ -123,10 +148,30 @@ def _init_node(
 
 @njit(cache=True)
 def _trials(
-    kind: int, params: Any, n_trials: int, dims: Any, fl: Any,
-    depth: Any, pstart: Any, pcount: Any, expanded: Any, l0: Any, lo: Any, mu: Any,
-    sibling: Any, node_obs: Any, rho: Any, lo_a: Any, mu_a: Any, first_child: Any,
-    pool_id: Any, pool_s: Any, counts: Any, U: Any, V: Any, info: Any,
+    kind: int,
+    params: Any,
+    n_trials: int,
+    dims: Any,
+    fl: Any,
+    depth: Any,
+    pstart: Any,
+    pcount: Any,
+    expanded: Any,
+    l0: Any,
+    lo: Any,
+    mu: Any,
+    sibling: Any,
+    node_obs: Any,
+    rho: Any,
+    lo_a: Any,
+    mu_a: Any,
+    first_child: Any,
+    pool_id: Any,
+    pool_s: Any,
+    counts: Any,
+    U: Any,
+    V: Any,
+    info: Any,
 ) -> tuple[int, int]:
     """Run up to ``n_trials`` trials; ``counts = [n_nodes, pool_used]``; ``(done, status)``."""
     D, K, n_obs, A = dims[0], dims[1], dims[2], dims[3]
@@ -155,7 +200,9 @@ def _trials(
                     total = 0.0
                     for j in range(pcount[b]):
                         p = pstart[b] + j
-                        s2, z, r, done = sim_step(kind, params, pool_s[p], a, U[pool_id[p], depth[b]])
+                        s2, z, r, done = sim_step(
+                            kind, params, pool_s[p], a, U[pool_id[p], depth[b]]
+                        )
                         if bad_step(s2, z, r, n_obs):
                             info[0], info[1], info[2], info[3], info[4] = pool_s[p], a, s2, z, r
                             return trial, BAD_STEP
@@ -185,9 +232,26 @@ def _trials(
                         sibling[node] = first_child[ha]
                         first_child[ha] = node
                         st = _init_node(
-                            kind, params, node, depth[b] + 1, pool_id,
-                            pool_s, start, counts[1] - start, dims, fl, depth, pstart, pcount,
-                            expanded, l0, lo, mu, U, V, info,
+                            kind,
+                            params,
+                            node,
+                            depth[b] + 1,
+                            pool_id,
+                            pool_s,
+                            start,
+                            counts[1] - start,
+                            dims,
+                            fl,
+                            depth,
+                            pstart,
+                            pcount,
+                            expanded,
+                            l0,
+                            lo,
+                            mu,
+                            U,
+                            V,
+                            info,
                         )
                         if st != OK:
                             return trial, st
@@ -341,8 +405,26 @@ class DESPOT(OnlinePlanner):
                     "(an explicit model needs gamma < 1)"
                 )
         st = init(
-            kind, sim.params, 0, 0, pool_id, pool_s, 0, K,
-            dims, fl, depth, pstart, pcount, expanded, l0, lo, mu, U, V, info,
+            kind,
+            sim.params,
+            0,
+            0,
+            pool_id,
+            pool_s,
+            0,
+            K,
+            dims,
+            fl,
+            depth,
+            pstart,
+            pcount,
+            expanded,
+            l0,
+            lo,
+            mu,
+            U,
+            V,
+            info,
         )
         if st == BAD_STEP:
             raise_bad_step(info, n_obs)
@@ -353,9 +435,30 @@ class DESPOT(OnlinePlanner):
             if want <= 0:
                 break
             ran, status = trials(
-                kind, sim.params, want, dims, fl,
-                depth, pstart, pcount, expanded, l0, lo, mu, sibling, node_obs,
-                rho, lo_a, mu_a, first_child, pool_id, pool_s, counts, U, V, info,
+                kind,
+                sim.params,
+                want,
+                dims,
+                fl,
+                depth,
+                pstart,
+                pcount,
+                expanded,
+                l0,
+                lo,
+                mu,
+                sibling,
+                node_obs,
+                rho,
+                lo_a,
+                mu_a,
+                first_child,
+                pool_id,
+                pool_s,
+                counts,
+                U,
+                V,
+                info,
             )
             done += ran
             if status == BAD_STEP:
@@ -363,13 +466,21 @@ class DESPOT(OnlinePlanner):
             if status == FULL:
                 grow_n = max(depth.shape[0], A * K)
                 grow_p = max(pool_id.shape[0], A * K)
-                depth, pstart, pcount = (np.concatenate([x, np.zeros(grow_n, np.int64)]) for x in (depth, pstart, pcount))
+                depth, pstart, pcount = (
+                    np.concatenate([x, np.zeros(grow_n, np.int64)]) for x in (depth, pstart, pcount)
+                )
                 expanded = np.concatenate([expanded, np.zeros(grow_n, np.bool_)])
                 l0, lo, mu = (np.concatenate([x, np.zeros(grow_n)]) for x in (l0, lo, mu))
-                sibling, node_obs = (np.concatenate([x, np.full(grow_n, -1, np.int64)]) for x in (sibling, node_obs))
-                rho, lo_a, mu_a = (np.concatenate([x, np.zeros(grow_n * A)]) for x in (rho, lo_a, mu_a))
+                sibling, node_obs = (
+                    np.concatenate([x, np.full(grow_n, -1, np.int64)]) for x in (sibling, node_obs)
+                )
+                rho, lo_a, mu_a = (
+                    np.concatenate([x, np.zeros(grow_n * A)]) for x in (rho, lo_a, mu_a)
+                )
                 first_child = np.concatenate([first_child, np.full(grow_n * A, -1, np.int64)])
-                pool_id, pool_s = (np.concatenate([x, np.zeros(grow_p, np.int64)]) for x in (pool_id, pool_s))
+                pool_id, pool_s = (
+                    np.concatenate([x, np.zeros(grow_p, np.int64)]) for x in (pool_id, pool_s)
+                )
             elif ran < want:
                 break  # the bounds met at the root
             if bud.seconds is not None:

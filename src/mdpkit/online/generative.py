@@ -68,7 +68,9 @@ class GenerativePOMDP(Protocol):
     n_actions: int
     discount: float
 
-    def step(self, state: int, action: int, rng: np.random.Generator) -> tuple[int, int, float, bool]:
+    def step(
+        self, state: int, action: int, rng: np.random.Generator
+    ) -> tuple[int, int, float, bool]:
         """Sample ``(next_state, observation, reward, done)`` after ``action`` in ``state``."""
 
     def initial_state(self, rng: np.random.Generator) -> int:
@@ -112,7 +114,9 @@ class CompiledSimulator:
     action_labels: tuple[str, ...] = ()
     goal: Callable[[int], bool] | None = field(default=None)
 
-    def sample(self, state: int, action: int, rng: np.random.Generator) -> tuple[int, int, float, bool]:
+    def sample(
+        self, state: int, action: int, rng: np.random.Generator
+    ) -> tuple[int, int, float, bool]:
         """One checked step with a uniform drawn from ``rng`` (:func:`check_step`)."""
         out = self.step(self.params, int(state), int(action), float(rng.random()))
         s2, z, r, done = out
@@ -147,7 +151,7 @@ def pack(ints: tuple[Any, ...], floats: tuple[Any, ...]) -> tuple[Any, ...]:
 
 
 @njit(cache=True)
-def _find(cdf: Any, lo: int, hi: int, u: float) -> int:
+def _find(cdf: Any, lo: int, hi: int, u: float) -> Any:
     """Smallest ``i`` in ``lo..hi-2`` with ``u < cdf[i]``, else ``hi - 1`` (inverse CDF)."""
     top = hi - 1
     while lo < top:
@@ -180,24 +184,24 @@ def _explicit_step(params: Any, s: int, a: int, u: float) -> tuple[int, int, flo
 
 
 @njit(cache=True)
-def _explicit_initial(params: Any, u: float) -> int:
+def _explicit_initial(params: Any, u: float) -> Any:
     scdf = params[8]
     return _find(scdf, 0, scdf.shape[0], u)
 
 
 @njit(cache=True)
-def _explicit_default(params: Any, s: int, u: float) -> int:
+def _explicit_default(params: Any, s: int, u: float) -> Any:
     return params[4][0]
 
 
 @njit(cache=True)
-def _explicit_upper(params: Any, s: int) -> float:
+def _explicit_upper(params: Any, s: int) -> Any:
     V = params[9]
     return V[s]
 
 
 @njit(cache=True)
-def _explicit_obs_prob(params: Any, s: int, a: int, y: int, z: int) -> float:
+def _explicit_obs_prob(params: Any, s: int, a: int, y: int, z: int) -> Any:
     ocdf, dims, obsx = params[7], params[2], params[3]
     A, Z = dims[0], dims[1]
     if obsx.shape[0] > 0:
@@ -225,7 +229,11 @@ def _explicit(pomdp: POMDP) -> CompiledSimulator:
         tcdf[lo:hi] = np.cumsum(P.data[lo:hi])
     ocdf = np.cumsum(pomdp.O, axis=2)
     scdf = np.cumsum(pomdp.start / pomdp.start.sum())
-    obsx = np.asarray(pomdp.observed, dtype=np.int64) if pomdp.observed is not None else np.zeros(0, np.int64)
+    obsx = (
+        np.asarray(pomdp.observed, dtype=np.int64)
+        if pomdp.observed is not None
+        else np.zeros(0, np.int64)
+    )
     n_obs = Z * (int(obsx.max()) + 1) if obsx.size else Z
     if mdp.gamma < 1:
         V = np.asarray(value_iteration(mdp).V, dtype=np.float64)
@@ -290,12 +298,16 @@ class PythonSimulator:
         """No parameters: the Python kernels close over :attr:`model`."""
         return ()
 
-    def checked_step(self, state: int, action: int, rng: np.random.Generator) -> tuple[int, int, float, bool]:
+    def checked_step(
+        self, state: int, action: int, rng: np.random.Generator
+    ) -> tuple[int, int, float, bool]:
         """Call ``model.step`` and check its outputs (:class:`~mdpkit.MDPKitError` naming them)."""
         out = self.model.step(state, action, rng)
         return check_step(out, state, action, self.n_observations)
 
-    def sample(self, state: int, action: int, rng: np.random.Generator) -> tuple[int, int, float, bool]:
+    def sample(
+        self, state: int, action: int, rng: np.random.Generator
+    ) -> tuple[int, int, float, bool]:
         """One checked step (the environment step of :func:`~mdpkit.run_online`)."""
         return self.checked_step(state, action, rng)
 
@@ -303,7 +315,9 @@ class PythonSimulator:
         """A checked draw from the model's initial distribution."""
         s = self.model.initial_state(rng)
         if not _is_index(s):
-            raise MDPKitError(f"simulator initial_state returned {s!r}, expected an integer state >= 0")
+            raise MDPKitError(
+                f"simulator initial_state returned {s!r}, expected an integer state >= 0"
+            )
         return int(s)
 
     # the kernels of the uncompiled search: same signatures as the compiled ones
@@ -351,10 +365,12 @@ class PythonSimulator:
 
 
 def _is_index(v: Any) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) and v >= 0
+    return bool(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) and v >= 0)
 
 
-def check_step(out: Any, state: int, action: int, n_observations: int | None) -> tuple[int, int, float, bool]:
+def check_step(
+    out: Any, state: int, action: int, n_observations: int | None
+) -> tuple[int, int, float, bool]:
     """Check one simulator output ``(next_state, observation, reward, done)``.
 
     Raises
@@ -364,7 +380,9 @@ def check_step(out: Any, state: int, action: int, n_observations: int | None) ->
     """
     where = f"simulator step(state={state}, action={action})"
     if not isinstance(out, tuple) or len(out) != 4:
-        raise MDPKitError(f"{where} returned {out!r}, expected (next_state, observation, reward, done)")
+        raise MDPKitError(
+            f"{where} returned {out!r}, expected (next_state, observation, reward, done)"
+        )
     s2, z, r, done = out
     if not _is_index(s2):
         raise MDPKitError(f"{where} returned next_state {s2!r}, expected an integer state >= 0")
@@ -430,4 +448,3 @@ def reward_span(sim: CompiledSimulator | PythonSimulator) -> float:
     if rr is None or not rr[1] > rr[0]:
         return 1.0
     return float(rr[1] - rr[0])
-

@@ -66,8 +66,8 @@ class ParticleBelief:
 
     def histogram(self, n_states: int) -> FloatArray:
         """The belief as a dense vector of length ``n_states`` (explicit models)."""
-        out: FloatArray = np.bincount(self.states, weights=self.weights, minlength=n_states)
-        return out
+        out = np.bincount(self.states, weights=self.weights, minlength=n_states)
+        return np.asarray(out, dtype=np.float64)
 
     def sample(self, n: int, rng: Any) -> IntArray:
         """``n`` states drawn with replacement in proportion to the weights."""
@@ -109,7 +109,9 @@ def _rejection(
     return out, kept
 
 
-def _importance(sim: Any, belief: ParticleBelief, a: int, z: int, gen: np.random.Generator) -> ParticleBelief:
+def _importance(
+    sim: Any, belief: ParticleBelief, a: int, z: int, gen: np.random.Generator
+) -> ParticleBelief:
     n = belief.n_particles
     u = gen.random(n)
     nxt = np.empty(n, dtype=np.int64)

@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit
 
 from mdpkit._validate import choice, integer, nonnegative, positive
+from mdpkit.online._builtin import sim_default, sim_step
 from mdpkit.online._tree import (
     BAD_STEP,
     FULL,
@@ -38,20 +39,27 @@ from mdpkit.online._tree import (
     PlanStep,
     bad_step,
     chunk_size,
-    rand,
     raise_bad_step,
+    rand,
     root_values,
     variant,
 )
-from mdpkit.online._builtin import sim_default, sim_step
 
 __all__ = ["POMCP"]
 
 
 @njit(cache=True)
 def _rollout(
-    kind: int, params: Any, s: int, depth: int, max_depth: int,
-    gamma: float, A: int, random_rollout: bool, n_obs: int, info: Any,
+    kind: int,
+    params: Any,
+    s: int,
+    depth: int,
+    max_depth: int,
+    gamma: float,
+    A: int,
+    random_rollout: bool,
+    n_obs: int,
+    info: Any,
 ) -> tuple[float, int]:
     """Discounted return of the default policy from ``s`` at ``depth`` (status second)."""
     total = 0.0
@@ -76,10 +84,25 @@ def _rollout(
 
 @njit(cache=True)
 def _search(
-    kind: int, params: Any, states: Any, cum: Any,
-    node_visits: Any, first_child: Any, sibling: Any, node_obs: Any, ha_visits: Any, q: Any,
-    n_nodes: int, n_sims: int, max_depth: int, gamma: float, c: float, A: int,
-    random_rollout: bool, n_obs: int, info: Any,
+    kind: int,
+    params: Any,
+    states: Any,
+    cum: Any,
+    node_visits: Any,
+    first_child: Any,
+    sibling: Any,
+    node_obs: Any,
+    ha_visits: Any,
+    q: Any,
+    n_nodes: int,
+    n_sims: int,
+    max_depth: int,
+    gamma: float,
+    c: float,
+    A: int,
+    random_rollout: bool,
+    n_obs: int,
+    info: Any,
 ) -> tuple[int, int, int]:
     """Run up to ``n_sims`` simulations on the tree; returns ``(n_nodes, done, status)``."""
     cap = node_visits.shape[0]
@@ -132,8 +155,16 @@ def _search(
                     ha_visits[child * A + b] = 0
                     q[child * A + b] = 0.0
                 tail, status = _rollout(
-                    kind, params, s2, d, max_depth, gamma, A, random_rollout,
-                    n_obs, info,
+                    kind,
+                    params,
+                    s2,
+                    d,
+                    max_depth,
+                    gamma,
+                    A,
+                    random_rollout,
+                    n_obs,
+                    info,
                 )
                 if status != OK:
                     return n_nodes, sim, status
@@ -243,10 +274,25 @@ class POMCP(OnlinePlanner):
             if want <= 0:
                 break
             n_nodes, ran, status = fn(
-                kind, sim.params, belief.states, cum,
-                node_visits, first_child, sibling, node_obs, ha_visits, q,
-                n_nodes, want, self.max_depth, sim.discount, c, A,
-                self.rollout == "random", n_obs, info,
+                kind,
+                sim.params,
+                belief.states,
+                cum,
+                node_visits,
+                first_child,
+                sibling,
+                node_obs,
+                ha_visits,
+                q,
+                n_nodes,
+                want,
+                self.max_depth,
+                sim.discount,
+                c,
+                A,
+                self.rollout == "random",
+                n_obs,
+                info,
             )
             done += ran
             if status == BAD_STEP:
@@ -271,4 +317,3 @@ class POMCP(OnlinePlanner):
         else:
             action = int(np.argmax(values))
         return PlanStep(action, done, time.perf_counter() - t0, values)
-

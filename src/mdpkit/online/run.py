@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -15,6 +15,9 @@ from mdpkit.online.despot import DESPOT
 from mdpkit.online.generative import as_simulator
 from mdpkit.online.particles import initial_particles, update_particles
 from mdpkit.online.pomcp import POMCP
+
+if TYPE_CHECKING:
+    from mdpkit.pomdp.evaluate import POMDPEvaluation
 
 __all__ = ["PLANNERS", "as_planner", "run_online"]
 
@@ -43,7 +46,7 @@ def run_online(
     n_simulations: int | None = None,
     rng: Any,
     progress_bar: bool | None = None,
-) -> Any:
+) -> POMDPEvaluation:
     r"""Run ``n_episodes`` episodes of an online planner and score them.
 
     Each episode draws a hidden state from the initial distribution and a particle belief

@@ -126,8 +126,16 @@ class POMDPEvaluation:
         return self.stats
 
     @property
-    def mdp(self) -> EpisodeStats | None:
-        """Former name of :attr:`full_observation`."""
+    def mdp(self) -> EpisodeStats:
+        """Former name of :attr:`full_observation` (offline evaluations only).
+
+        Raises
+        ------
+        ValidationError
+            For an online evaluation, which has no fully observed comparison.
+        """
+        if self.full_observation is None:
+            raise ValidationError(f"a {self.method} evaluation has no full_observation statistics")
         return self.full_observation
 
     def summary(self, name: str = "RULE") -> str:
@@ -226,7 +234,7 @@ def _check_rule(rule: Any) -> None:
 
 def evaluate_pomdp_policy(
     pomdp: POMDP,
-    rule: Callable[[FloatArray], Any],
+    rule: Any,
     *,
     n_episodes: int = 1000,
     horizon: int = 50,

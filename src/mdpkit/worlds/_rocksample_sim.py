@@ -24,8 +24,10 @@ _NORTH, _SOUTH, _EAST, _WEST, _SAMPLE = 0, 1, 2, 3, 4
 def rock_layout(
     n: int, k: int, rocks: Any, start: Any, rng: Any
 ) -> tuple[tuple[tuple[int, int], ...], tuple[int, int]]:
-    """Checked rock cells and start cell: :data:`~mdpkit.worlds.rocksample.ROCK_LAYOUTS` for
-    the benchmark sizes, else ``k`` distinct cells drawn with ``rng`` (the explicit model's rule).
+    """Checked rock cells and start cell of RockSample[n, k].
+
+    :data:`~mdpkit.worlds.rocksample.ROCK_LAYOUTS` for the benchmark sizes, else ``k``
+    distinct cells drawn with ``rng`` (the explicit model's rule).
     """
     from mdpkit.worlds.rocksample import ROCK_LAYOUTS
 
@@ -84,7 +86,7 @@ def _step(params: Any, s: int, a: int, u: float) -> tuple[int, int, float, bool]
 
 
 @njit(cache=True)
-def _initial(params: Any, u: float) -> int:
+def _initial(params: Any, u: float) -> Any:
     dims = params[0]
     n, k, sx, sy = dims[0], dims[1], dims[2], dims[3]
     m = min(int(u * (1 << k)), (1 << k) - 1)
@@ -92,16 +94,18 @@ def _initial(params: Any, u: float) -> int:
 
 
 @njit(cache=True)
-def _default(params: Any, s: int, u: float) -> int:
+def _default(params: Any, s: int, u: float) -> Any:
     """The exit policy: move east (a lower bound of ``10 gamma^(n - 1 - x)``)."""
     return _EAST
 
 
 @njit(cache=True)
-def _upper(params: Any, s: int) -> float:
-    r"""Each good rock at its own Manhattan distance, and the exit at its own:
+def _upper(params: Any, s: int) -> Any:
+    r"""Upper bound: each good rock and the exit reached at their own Manhattan distance.
+
     :math:`\sum_i 10\gamma^{d_i} + 10\gamma^{n-1-x}` (optimistic: every reward at its
-    earliest possible step)."""
+    earliest possible step).
+    """
     dims, rocks = params[0], params[2]
     n, k = dims[0], dims[1]
     gamma = params[6][0]
@@ -119,7 +123,7 @@ def _upper(params: Any, s: int) -> float:
 
 
 @njit(cache=True)
-def _obs_prob(params: Any, s: int, a: int, y: int, z: int) -> float:
+def _obs_prob(params: Any, s: int, a: int, y: int, z: int) -> Any:
     dims, right = params[0], params[5]
     k = dims[1]
     if a < 5 or s >= (dims[0] * dims[0]) << k:

@@ -21,7 +21,7 @@ _C = 29
 
 
 @njit(cache=True)
-def _away(moves: Any, xy: Any, robot: int, opp: int, u: float) -> int:
+def _away(moves: Any, xy: Any, robot: int, opp: int, u: float) -> Any:
     """The opponent's move from ``opp``: stay 0.2, away along x 0.4, away along y 0.4."""
     if u < 0.2:
         return opp
@@ -61,15 +61,18 @@ def _step(params: Any, s: int, a: int, u: float) -> tuple[int, int, float, bool]
 
 
 @njit(cache=True)
-def _initial(params: Any, u: float) -> int:
+def _initial(params: Any, u: float) -> Any:
     return min(int(u * _C * _C), _C * _C - 1)
 
 
 @njit(cache=True)
-def _default(params: Any, s: int, u: float) -> int:
-    """Chase: ``Tag`` on the opponent's cell, else a move that shortens the distance to it
-    (chosen with ``u`` among the improving ones), else a random move."""
-    moves, xy, dist = params[0], params[1], params[2]
+def _default(params: Any, s: int, u: float) -> Any:
+    """Chase the opponent (the state's own position: a hindsight rollout).
+
+    ``Tag`` on its cell, else a move that shortens the distance to it (chosen with ``u``
+    among the improving ones), else a random move.
+    """
+    moves, dist = params[0], params[2]
     if s >= _C * _C:
         return 4
     robot, opp = s // _C, s % _C
@@ -87,9 +90,11 @@ def _default(params: Any, s: int, u: float) -> int:
 
 
 @njit(cache=True)
-def _upper(params: Any, s: int) -> float:
-    r"""Tag after ``d`` moves at the earliest (``d``: shortest path to the opponent, which
-    never comes closer): :math:`-\sum_{t<d}\gamma^t + 10\gamma^d`."""
+def _upper(params: Any, s: int) -> Any:
+    r"""Upper bound: tag after ``d`` moves, ``d`` the shortest path to the opponent.
+
+    :math:`-\sum_{t<d}\gamma^t + 10\gamma^d` (the opponent never comes closer).
+    """
     dist, gamma = params[2], params[5][0]
     if s >= _C * _C:
         return 0.0
@@ -98,7 +103,7 @@ def _upper(params: Any, s: int) -> float:
 
 
 @njit(cache=True)
-def _obs_prob(params: Any, s: int, a: int, y: int, z: int) -> float:
+def _obs_prob(params: Any, s: int, a: int, y: int, z: int) -> Any:
     if y >= _C * _C or y // _C == y % _C:
         return 1.0 if z == _C else 0.0
     return 1.0 if z == y // _C else 0.0
