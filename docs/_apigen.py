@@ -23,6 +23,7 @@ NAMESPACES: tuple[tuple[str, str], ...] = (
     ("mdpkit.planning", "Planning building blocks"),
     ("mdpkit.learning", "Learning building blocks"),
     ("mdpkit.pomdp", "POMDP building blocks"),
+    ("mdpkit.online", "Online planning from a generative model"),
     ("mdpkit.irl", "Inverse RL building blocks"),
     ("mdpkit.envs", "Gymnasium environments"),
     ("mdpkit.scaling", "The sequential-task scaling study"),
