@@ -153,7 +153,7 @@ def test_the_result_follows_the_protocol(tiger):
     assert isinstance(sol, mdpkit.POMDPSolution) and not hasattr(mdpkit, "PomdpSolution")
     with pytest.raises(ValueError):
         sol.alphas[0, 0] = 1.0
-    assert not hasattr(sol, "policy") and sol.rule(tiger.start) in (0, 1, 2)
+    assert sol.policy is sol.rule and sol.policy(tiger.start) in (0, 1, 2)
 
 
 def test_the_deadline_is_honoured_on_hallway(data):
