@@ -112,10 +112,10 @@ def main() -> None:
     """Run the comparison and print one table."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--models", nargs="+", default=["rocksample-7-8", "tag"], choices=MODELS)
-    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--horizon", type=int, default=90)
     ap.add_argument("--n-simulations", type=int, default=1000)
-    ap.add_argument("--despot-trials", type=int, default=100)
+    ap.add_argument("--despot-trials", type=int, default=20)
     ap.add_argument("--seconds-per-step", type=float, default=None)
     ap.add_argument("--planners", nargs="+", default=["pomcp", "despot", "pomdp-py"])
     ap.add_argument("--seed", type=int, default=0)
