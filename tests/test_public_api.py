@@ -176,6 +176,9 @@ RECIPES: dict[str, Recipe] = {
     "check_mdp": Recipe(lambda: ((_world(),), {})),
     "check_pomdp": Recipe(lambda: ((_pomdp(),), {})),
     "check_sampling": Recipe(lambda: ((_world(),), {})),
+    "check_simulator": Recipe(
+        lambda: ((_pomdp(), _pomdp()), {"n_samples": 200, "max_pairs": 4}), model="pomdp"
+    ),
     "check_solver": Recipe(lambda: ((mdpkit.value_iteration, _world()), {}), model="fn"),
     "random_mdp": Recipe(lambda: ((8, 2, 2, 0), {}), model="n_states"),
     # learning
@@ -203,6 +206,12 @@ RECIPES: dict[str, Recipe] = {
     ),
     "solve_pomdp": Recipe(lambda: ((_pomdp(),), {"max_seconds": 2.0, "max_backups": 20, "rng": 0})),
     "solve_pomdp_exact": Recipe(lambda: ((_pomdp(),), {"horizon": 2})),
+    "run_online": Recipe(
+        lambda: (
+            (_pomdp(), mdpkit.online.POMCP(n_particles=20)),
+            {"n_episodes": 1, "horizon": 2, "n_simulations": 5, "rng": 0},
+        )
+    ),
     # worlds
     "lab": Recipe(lambda: (("stochastic",), {}), model="name"),
     "lab_pomdp": Recipe(lambda: (("stochastic",), {}), model="name"),

@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     )
     from mdpkit.learning import EpsilonGreedy, Estimate, q_learning, rtdp, td0, td_lambda
     from mdpkit.model import MDP, POMDP, Grid
+    from mdpkit.online import run_online
     from mdpkit.planning import (
         AverageRewardSolution,
         FiniteHorizonSolution,
@@ -117,6 +118,7 @@ __all__ = [
     "POMDPSolution",
     "belief_update",
     "evaluate_pomdp_policy",
+    "run_online",
     "mls_policy",
     "qmdp_policy",
     "solve_pomdp",
