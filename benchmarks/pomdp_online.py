@@ -24,7 +24,7 @@ import numpy as np
 
 import mdpkit
 from mdpkit.online import DESPOT, POMCP, run_online
-from mdpkit.worlds._rocksample_sim import rock_layout
+from mdpkit.worlds.rocksample import rock_layout
 
 MODELS = {
     "rocksample-7-8": (7, 8),

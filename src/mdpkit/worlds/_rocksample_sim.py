@@ -13,44 +13,12 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from mdpkit._validate import as_generator, integer, positive
+from mdpkit._validate import integer, positive
 from mdpkit.errors import ValidationError
 
-__all__ = ["rock_layout", "rocksample_simulator"]
+__all__ = ["rocksample_simulator"]
 
 _NORTH, _SOUTH, _EAST, _WEST, _SAMPLE = 0, 1, 2, 3, 4
-
-
-def rock_layout(
-    n: int, k: int, rocks: Any, start: Any, rng: Any
-) -> tuple[tuple[tuple[int, int], ...], tuple[int, int]]:
-    """Checked rock cells and start cell of RockSample[n, k].
-
-    :data:`~mdpkit.worlds.rocksample.ROCK_LAYOUTS` for the benchmark sizes, else ``k``
-    distinct cells drawn with ``rng`` (the explicit model's rule).
-    """
-    from mdpkit.worlds.rocksample import ROCK_LAYOUTS
-
-    if k > n * n:
-        raise ValidationError(f"k must be at most n^2 = {n * n} rocks, got {k}")
-    if rocks is None:
-        if (n, k) in ROCK_LAYOUTS:
-            rocks = ROCK_LAYOUTS[(n, k)]
-        else:
-            cells = as_generator(rng).choice(n * n, size=k, replace=False)
-            rocks = tuple((int(c) % n, int(c) // n) for c in cells)
-    pos = tuple(tuple(int(v) for v in rc) for rc in rocks)
-    if len(pos) != k or any(len(p) != 2 for p in pos):
-        raise ValidationError(f"rocks must hold k = {k} pairs (x, y), got {rocks!r}")
-    for i, (x, y) in enumerate(pos):
-        if not (0 <= x < n and 0 <= y < n):
-            raise ValidationError(f"rocks[{i}] = {(x, y)} is outside the {n} x {n} grid")
-    if len(set(pos)) != k:
-        raise ValidationError(f"rocks must be distinct cells, got {pos}")
-    sx, sy = start if start is not None else (0, n // 2)
-    if not (0 <= sx < n and 0 <= sy < n):
-        raise ValidationError(f"start = {(sx, sy)} is outside the {n} x {n} grid")
-    return pos, (int(sx), int(sy))  # type: ignore[return-value]
 
 
 @njit(cache=True)
@@ -159,6 +127,8 @@ def rocksample_simulator(
     g = positive(gamma, "gamma")
     if g > 1:
         raise ValidationError(f"gamma must be in (0, 1], got {gamma!r}")
+    from mdpkit.worlds.rocksample import rock_layout
+
     pos, (sx, sy) = rock_layout(n, k, rocks, start, rng)
     rock_at = np.full(n * n, -1, dtype=np.int64)
     right = np.empty((n * n, k))

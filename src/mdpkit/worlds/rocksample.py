@@ -41,6 +41,36 @@ MAX_BYTES = 6 * 2**30
 _MOVES = ((0, 1), (0, -1), (1, 0), (-1, 0))
 
 
+def rock_layout(
+    n: int, k: int, rocks: Any, start: Any, rng: Any
+) -> tuple[tuple[tuple[int, int], ...], tuple[int, int]]:
+    """Checked rock cells and start cell of RockSample[n, k].
+
+    :data:`~mdpkit.worlds.rocksample.ROCK_LAYOUTS` for the benchmark sizes, else ``k``
+    distinct cells drawn with ``rng`` (the explicit model's rule).
+    """
+    if k > n * n:
+        raise ValidationError(f"k must be at most n^2 = {n * n} rocks, got {k}")
+    if rocks is None:
+        if (n, k) in ROCK_LAYOUTS:
+            rocks = ROCK_LAYOUTS[(n, k)]
+        else:
+            cells = as_generator(rng).choice(n * n, size=k, replace=False)
+            rocks = tuple((int(c) % n, int(c) // n) for c in cells)
+    pos = tuple(tuple(int(v) for v in rc) for rc in rocks)
+    if len(pos) != k or any(len(p) != 2 for p in pos):
+        raise ValidationError(f"rocks must hold k = {k} pairs (x, y), got {rocks!r}")
+    for i, (x, y) in enumerate(pos):
+        if not (0 <= x < n and 0 <= y < n):
+            raise ValidationError(f"rocks[{i}] = {(x, y)} is outside the {n} x {n} grid")
+    if len(set(pos)) != k:
+        raise ValidationError(f"rocks must be distinct cells, got {pos}")
+    sx, sy = start if start is not None else (0, n // 2)
+    if not (0 <= sx < n and 0 <= sy < n):
+        raise ValidationError(f"start = {(sx, sy)} is outside the {n} x {n} grid")
+    return pos, (int(sx), int(sy))  # type: ignore[return-value]
+
+
 def rocksample(
     n: int,
     k: int,
@@ -121,25 +151,7 @@ def rocksample(
     n = integer(n, "n", minimum=1)
     k = integer(k, "k", minimum=0, maximum=16)
     d0 = positive(half_efficiency, "half_efficiency")
-    if k > n * n:
-        raise ValidationError(f"k must be at most n^2 = {n * n} rocks, got {k}")
-    if rocks is None:
-        if (n, k) in ROCK_LAYOUTS:
-            rocks = ROCK_LAYOUTS[(n, k)]
-        else:
-            cells = as_generator(rng).choice(n * n, size=k, replace=False)
-            rocks = tuple((int(c) % n, int(c) // n) for c in cells)
-    pos = [tuple(int(v) for v in rc) for rc in rocks]
-    if len(pos) != k or any(len(p) != 2 for p in pos):
-        raise ValidationError(f"rocks must hold k = {k} pairs (x, y), got {rocks!r}")
-    for i, (x, y) in enumerate(pos):
-        if not (0 <= x < n and 0 <= y < n):
-            raise ValidationError(f"rocks[{i}] = {(x, y)} is outside the {n} x {n} grid")
-    if len(set(pos)) != k:
-        raise ValidationError(f"rocks must be distinct cells, got {pos}")
-    sx, sy = start if start is not None else (0, n // 2)
-    if not (0 <= sx < n and 0 <= sy < n):
-        raise ValidationError(f"start = {(sx, sy)} is outside the {n} x {n} grid")
+    pos, (sx, sy) = rock_layout(n, k, rocks, start, rng)
     M = 1 << k
     S, A = n * n * M + 1, 5 + k
     need = S * A * (8 + 8 + 8 + 3 * 8 + 8) + 8 * S  # P (data, indices, rows), r, O; labels
