@@ -16,6 +16,7 @@ from mdpkit.lab.irl import shaping_fit
 from mdpkit.lab.learning import return_variance
 from mdpkit.lab.models import column_sensor_pomdp
 from mdpkit.planning import evaluate_policy, policy_iteration, value_iteration
+from mdpkit.planning._backend import backend_name
 from mdpkit.planning.kernels import optimal_actions
 from mdpkit.plot import policy as plot_policy
 from mdpkit.pomdp.rules import mls_policy, qmdp_policy
@@ -71,7 +72,8 @@ def test_printout_is_timed_after_compilation_and_agrees_with_the_table(quick_run
     assert table_total / 3 <= total <= 3 * table_total, (total, table_total)
     md = section_md(quick_run, "1.3")
     assert f"Total running time: {total:.4f} seconds." in md
-    assert "compilation of the numba kernels" in md
+    n = worlds.sequential(worlds.lab("deterministic"), [9, 15]).n_states
+    assert "leaves out any one-time cost" in md and f"runs the {backend_name(n)} kernels" in md
 
 
 def test_every_printout_shows_the_time_of_its_table(quick_run):
@@ -79,7 +81,8 @@ def test_every_printout_shows_the_time_of_its_table(quick_run):
     md = section_md(quick_run, "2.2")
     assert f"Total running time: {vi['seconds']:.4f} seconds." in md
     assert f"Total iterations: {vi['iterations']}." in md
-    assert "numpy/scipy call" not in md and "numba sweep kernel" in md
+    n = worlds.lab("stochastic").n_states
+    assert "numpy/scipy call" not in md and f"{backend_name(n)} sweep kernel" in md
 
 
 def test_printout_names_its_stopping_rule_and_its_count_agrees(quick_run):

@@ -25,6 +25,7 @@ from mdpkit.lab._core import (
 )
 from mdpkit.model import MDP, POMDP
 from mdpkit.planning import Solution, policy_iteration, value_iteration
+from mdpkit.planning._backend import COMPILE_MIN_STATES, backend_name
 from mdpkit.planning.kernels import optimal_actions
 from mdpkit.plot.grid import grid_axes
 from mdpkit.plot.text import policy_text
@@ -500,9 +501,11 @@ PRINTOUT_SOLVES = 101
 def printout_solution(task: MDP) -> tuple[Solution, list[float]]:
     """The handout's printout of value iteration on ``task``, timed after compilation.
 
-    One untimed solve compiles the numba kernels; then :data:`PRINTOUT_SOLVES` solves are
-    timed (:attr:`Solution.seconds`, as the scaling study records them). The returned
-    solution carries the median of those times, so that its ``summary()`` shows it.
+    One untimed solve pays any one-time cost (compiling the numba kernels, for models of
+    :data:`~mdpkit.planning._backend.COMPILE_MIN_STATES` states or more); then
+    :data:`PRINTOUT_SOLVES` solves are timed (:attr:`Solution.seconds`, as the scaling study
+    records them). The returned solution carries the median of those times, so that its
+    ``summary()`` shows it.
     """
     value_iteration(task)
     runs = [value_iteration(task) for _ in range(PRINTOUT_SOLVES)]
@@ -660,8 +663,10 @@ def sweep_seconds(row: Any) -> float:
 def _printout_text(sol: Solution, sup: Solution, solves: int) -> str:
     return (
         f"The printout is `Solution.summary()`; its time is the median of {solves} solves run "
-        "after one untimed warm-up solve, so it leaves out the compilation of the numba "
-        "kernels, and it is measured like the scaling table below. Its stopping rule is "
+        "after one untimed warm-up solve, so it leaves out any one-time cost (the "
+        f"{sol.V.shape[0]}-state task runs the {backend_name(sol.V.shape[0])} kernels; "
+        f"from {COMPILE_MIN_STATES:,} states on the numba kernels are compiled on first "
+        "use), and it is measured like the scaling table below. Its stopping rule is "
         "the span rule, the default of `mdpkit.value_iteration`: stop when the "
         "MacQueen–Porteus bounds on V* − V are narrower than 2·1e-8, which takes "
         f"{sol.iterations} sweeps here. The sup-norm rule of 2.2 (stop when "

@@ -35,6 +35,7 @@ from mdpkit.planning import (
     q_from_v,
     value_iteration,
 )
+from mdpkit.planning._backend import COMPILE_MIN_STATES, backend_name
 from mdpkit.planning.kernels import TIE_TOL, optimal_actions, policy_optimal
 
 __all__ = ["SPECS", "planner_timings", "policy_figure"]
@@ -367,7 +368,14 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             + load_text(ctx.cache["planner_load"]),
             align=("l",) + ("r",) * 6,
         ),
-        Text(_cost_text(out, "per sweep", {n: ctx.world(n).nnz for n in WORLDS})),
+        Text(
+            _cost_text(
+                out,
+                "per sweep",
+                {n: ctx.world(n).nnz for n in WORLDS},
+                max(ctx.world(n).n_states for n in WORLDS),
+            )
+        ),
         img,
         Text(
             _sweeps_text(out) + f" The four curves of the figure coincide: at every sweep the "
@@ -395,21 +403,30 @@ def build_2_2(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
     }
 
 
-#: What one step of each planner is, for the cost sentences of 2.2 and 2.3.
-STEP_CALLS = {
-    "per sweep": "a sweep is one call into the numba sweep kernel and the stopping test around it",
-    "per PI step": "a PI step is a scipy sparse LU solve and the numpy calls around it",
-}
+def _step_call(unit: str, n_states: int) -> str:
+    """What one step of each planner is, for the cost sentences of 2.2 and 2.3."""
+    if unit == "per PI step":
+        return "a PI step is a scipy sparse LU solve and the numpy calls around it"
+    kind = backend_name(n_states)
+    why = (
+        f"models below {COMPILE_MIN_STATES:,} states run the numpy kernels, no compiler"
+        if kind == "numpy"
+        else "compiled"
+    )
+    return (
+        f"a sweep is one call into the {kind} sweep kernel ({why}) and the stopping test around it"
+    )
 
 
-def _cost_text(out: dict[str, Any], unit: str, nnz: dict[str, int]) -> str:
+def _cost_text(out: dict[str, Any], unit: str, nnz: dict[str, int], n_states: int) -> str:
     per = {n: out[n]["iteration_seconds"] for n in WORLDS}
     lo, hi = min(per.values()), max(per.values())
     work = max(nnz.values()) / min(nnz.values())
     head = (
         f"Cost {unit}: between {lo * 1e6:.1f} and {hi * 1e6:.1f} µs over the four worlds "
         f"(ratio {hi / lo:.2f}). The worlds have 15 or 16 states and {min(nnz.values())} to "
-        f"{max(nnz.values())} stored transitions (ratio {work:.2f}); {STEP_CALLS[unit]}"
+        f"{max(nnz.values())} stored transitions (ratio {work:.2f}); "
+        f"{_step_call(unit, n_states)}"
     )
     if hi < 2 * lo:
         return head + (
@@ -557,7 +574,14 @@ def build_2_3(ctx: Context) -> tuple[list[Block], dict[str, Any]]:
             + load_text(ctx.cache["planner_load"]),
             align=("l", "r", "r", "r", "r", "r", "r", "l", "r", "l"),
         ),
-        Text(_cost_text(pi_out, "per PI step", {n: ctx.world(n).nnz for n in WORLDS})),
+        Text(
+            _cost_text(
+                pi_out,
+                "per PI step",
+                {n: ctx.world(n).nnz for n in WORLDS},
+                max(ctx.world(n).n_states for n in WORLDS),
+            )
+        ),
         img,
         Text(_pi_text(out)),
         img2,

@@ -13,7 +13,7 @@ from types import ModuleType
 
 from mdpkit._compile import loading
 
-__all__ = ["COMPILE_MIN_STATES", "compiled", "kernels", "single_thread"]
+__all__ = ["COMPILE_MIN_STATES", "backend_name", "compiled", "kernels", "single_thread"]
 
 #: From this many states on, the planners run the numba kernels; below, the numpy ones.
 #: Measured with ``benchmarks/startup.py --threshold`` on grid worlds (gamma = 0.99, one
@@ -29,6 +29,11 @@ COMPILE_MIN_STATES = 1_000
 def compiled(n_states: int) -> bool:
     """Whether a model of ``n_states`` states runs on the compiled (numba) kernels."""
     return n_states >= COMPILE_MIN_STATES
+
+
+def backend_name(n_states: int) -> str:
+    """``"numba"`` or ``"numpy"``: the kernels a model of ``n_states`` states runs on."""
+    return "numba" if compiled(n_states) else "numpy"
 
 
 def kernels(n_states: int) -> ModuleType:
