@@ -73,7 +73,11 @@ def test_the_bracket_holds_exact_bounds_on_random_models(seed, S, A, Z, gamma):
     b0 = p.start
     scale = 1e-9 * (1.0 + float(np.abs(r).max()) / (1.0 - gamma))
     blind = float((blind_lower_bound(p) @ b0).max())
-    full = float(b0 @ mdpkit.policy_iteration(p.mdp, tol=1e-12 * scale).V)
+    with warnings.catch_warnings():
+        # a stable policy evaluated by LU is exact, even where gamma near 1 leaves the
+        # certifying sweeps' bound above this tiny tol
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        full = float(b0 @ mdpkit.policy_iteration(p.mdp, tol=1e-12 * scale).V)
     assert sol.value <= sol.upper + scale
     assert sol.value <= full + scale
     assert sol.upper >= blind - scale
