@@ -18,14 +18,15 @@ from mdpkit.errors import MDPKitError
 __all__ = ["COMMANDS", "build_parser", "main", "requested_command"]
 
 #: Subcommand modules under ``mdpkit.commands``, in the order ``mdpkit --help`` lists them,
-#: with their one-line summaries (``mdpkit --help`` prints them without importing a module).
+#: with their one-line summaries (``mdpkit --help`` prints them without importing a module;
+#: each module's parser takes its ``help`` from here).
 COMMANDS: dict[str, str] = {
     "solve": "solve a lab world or model file with any planner (--method)",
     "scaling": "time sequential tasks of length 1..K (assignment 1.3 f)",
     "irl": "recover a reward from a policy (LP) or from demonstrations (ML, MaxEnt)",
     "learn": "learn values or a policy from samples (TD(0), TD(λ), Q-learning, RTDP)",
     "lab": "run all 13 assignments of the lab and write one report (HTML, Markdown, JSON)",
-    "pomdp": "evaluate a belief rule (MLS, QMDP, point-based) on a POMDP",
+    "pomdp": "evaluate a belief rule (MLS, QMDP, point-based) or an online planner on a POMDP",
 }
 
 

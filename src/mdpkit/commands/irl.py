@@ -9,6 +9,7 @@ import argparse
 
 import numpy as np
 
+from mdpkit.cli import COMMANDS
 from mdpkit.commands._common import (
     add_world_argument,
     check_plot_path,
@@ -32,7 +33,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``irl`` subcommand to the CLI's subparsers."""
     p = sub.add_parser(
         "irl",
-        help="recover a reward from a policy (LP) or from demonstrations (ML, MaxEnt)",
+        help=COMMANDS["irl"],
         description=(
             "Inverse RL on a world: recover a reward from its optimal policy (--method lp) or "
             "from softmax demonstrations (--method ml | maxent), print it beside the true "

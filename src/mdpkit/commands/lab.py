@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from mdpkit._progress import is_terminal, progress
+from mdpkit.cli import COMMANDS
 from mdpkit.errors import ValidationError
 from mdpkit.lab import SECTION_IDS, Section, run_lab
 
@@ -16,7 +17,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``lab`` subcommand to ``sub``."""
     p = sub.add_parser(
         "lab",
-        help="run all 13 assignments of the lab and write one report (HTML, Markdown, JSON)",
+        help=COMMANDS["lab"],
         description=(
             "Work through the lab handout's assignments in order and write DIR/index.html (one "
             "self-contained page), DIR/report.md, DIR/results.json (every number shown) and "

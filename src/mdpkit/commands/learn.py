@@ -7,6 +7,7 @@ from typing import Any
 
 from mdpkit._progress import progress
 from mdpkit._result import Progress
+from mdpkit.cli import COMMANDS
 from mdpkit.commands._common import (
     add_world_argument,
     check_plot_path,
@@ -30,7 +31,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``learn`` subcommand to the CLI's subparsers."""
     p = sub.add_parser(
         "learn",
-        help="learn values or a policy from samples (TD(0), TD(λ), Q-learning, RTDP)",
+        help=COMMANDS["learn"],
         description="Learn from simulated samples and compare with the exact answer: max error "
         "and policy agreement (judged by values, so tied actions agree).",
     )

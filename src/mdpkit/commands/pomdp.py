@@ -12,6 +12,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+from mdpkit.cli import COMMANDS
 from mdpkit.commands._common import check_plot_path, count, emit_json, number
 from mdpkit.errors import ValidationError
 from mdpkit.pomdp import (
@@ -44,7 +45,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``pomdp`` subcommand to the CLI."""
     p = sub.add_parser(
         "pomdp",
-        help="evaluate a belief rule (MLS, QMDP, point-based) on a POMDP",
+        help=COMMANDS["pomdp"],
         description="Simulate a belief rule on the hidden state and compare it with the fully "
         "observed optimal MDP policy (assignment 1.4). 'lab' is the goal-sensor "
         "POMDP on the stochastic world; a lab world name puts the goal sensor on "

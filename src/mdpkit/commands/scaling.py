@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from mdpkit._progress import progress
+from mdpkit.cli import COMMANDS
 from mdpkit.commands._common import check_plot_path, count, emit_json, load_world
 from mdpkit.errors import ValidationError
 from mdpkit.scaling import ScalingResult, planners, scaling_study
@@ -18,7 +19,7 @@ def register(subparsers: Any) -> None:
     """Add the ``scaling`` subcommand to the CLI's subparsers."""
     p = subparsers.add_parser(
         "scaling",
-        help="time sequential tasks of length 1..K (assignment 1.3 f)",
+        help=COMMANDS["scaling"],
         description=(
             "For each length L = 1..K, solve R tasks 'visit L random goals in order, then "
             "stop' on WORLD and report the states (L * S), the iterations and the median "

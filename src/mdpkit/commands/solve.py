@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 
+from mdpkit.cli import COMMANDS
 from mdpkit.commands import distributed
 from mdpkit.commands._common import (
     add_world_argument,
@@ -29,7 +30,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``solve`` subcommand to ``sub``."""
     p = sub.add_parser(
         "solve",
-        help="solve a lab world or model file with any planner (--method)",
+        help=COMMANDS["solve"],
         description="Solve an MDP, print the handout-style summary and the policy on the grid.",
     )
     add_world_argument(p)

@@ -191,8 +191,9 @@ class AlphaVectorPolicy(BeliefRule):
         if self.factor is None or self.observed is None:
             return B @ self.alphas.T
         f = self.factor
-        mass = np.zeros((B.shape[0], f.n_x))
-        np.add.at(mass.T, f.x, B.T)
+        # B[:, f.states] is the belief as (N, X, Y); the padding (-1) reads an appended zero
+        Bxy = np.concatenate((B, np.zeros((B.shape[0], 1))), axis=1)[:, f.states]
+        mass = Bxy.sum(axis=2)
         xs = np.argmax(mass, axis=1)
         rows = np.arange(B.shape[0])
         total = B.sum(axis=1)
@@ -203,9 +204,7 @@ class AlphaVectorPolicy(BeliefRule):
                 f"belief {i} spreads over several observed values; a factored policy needs "
                 "the observed value known (all mass on one x)"
             )
-        idx = f.states[xs]
-        By = np.where(idx >= 0, B[rows[:, None], np.maximum(idx, 0)], 0.0)
-        scores = By @ self.alphas.T
+        scores = Bxy[rows, xs] @ self.alphas.T
         own = self.observed[None, :] == xs[:, None]
         missing = ~own.any(axis=1)
         if missing.any():
