@@ -10,13 +10,25 @@ import socket
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, BinaryIO
 
 import numpy as np
 
 from mdpkit._typing import IntArray
 from mdpkit._validate import integer
-from mdpkit.errors import ValidationError
+from mdpkit.errors import ParseError, ValidationError
+
+
+def open_input(path: str | os.PathLike[str]) -> tuple[BinaryIO, str]:
+    """``path`` opened for binary reading, with its name; a ``ParseError`` where it cannot be."""
+    from mdpkit._validate import path as check_path
+
+    check_path(path, "path")
+    name = os.fspath(path)
+    try:
+        return open(path, "rb"), name  # noqa: SIM115 (the caller closes it)
+    except OSError as exc:
+        raise ParseError(f"{name}: cannot read the file ({exc.strerror})") from None
 
 
 def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], object]) -> Path:

@@ -68,8 +68,7 @@ from typing import Any, BinaryIO, cast
 import numpy as np
 import scipy.sparse as sp
 
-from mdpkit._util import atomic_write_text
-from mdpkit._validate import path as check_path
+from mdpkit._util import atomic_write_text, open_input
 from mdpkit._validate import text as check_text
 from mdpkit.errors import ParseError, ValidationError
 from mdpkit.io import _lexer
@@ -245,12 +244,7 @@ def _open(path: str | os.PathLike[str]) -> Iterator[_Source]:
 
     A file that is not a regular one (a pipe, a device) is read whole first.
     """
-    check_path(path, "path")
-    name = os.fspath(path)
-    try:
-        file = open(path, "rb")  # noqa: SIM115 (closed by the with block below)
-    except OSError as exc:
-        raise ParseError(f"{name}: cannot read the file ({exc.strerror})") from None
+    file, name = open_input(path)
     with file:
         try:
             info = os.fstat(file.fileno())

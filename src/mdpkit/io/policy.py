@@ -23,9 +23,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mdpkit._util import atomic_write_text
+from mdpkit._util import atomic_write_text, open_input
 from mdpkit._validate import path as check_path
-from mdpkit.errors import ParseError, ValidationError
+from mdpkit.errors import ValidationError
 from mdpkit.io.pomdpx import _Fail, xml_events
 from mdpkit.model import POMDP, Factor
 
@@ -155,15 +155,10 @@ def read_policy(path: str | os.PathLike[str], *, model: POMDP | None = None) -> 
         With ``path:line:`` and the element at fault (a missing attribute, a vector of the
         wrong length, an ``obsValue`` out of range, malformed or refused XML).
     """
-    check_path(path, "path")
-    name = os.fspath(path)
-    fail = _Fail(name)
     if model is not None and not isinstance(model, POMDP):
         raise ValidationError(f"model must be an mdpkit.POMDP, got {type(model).__name__}")
-    try:
-        file = open(path, "rb")  # noqa: SIM115 (closed by the with block below)
-    except OSError as exc:
-        raise ParseError(f"{name}: cannot read the file ({exc.strerror})") from None
+    file, name = open_input(path)
+    fail = _Fail(name)
     vectors: list[np.ndarray] = []
     actions: list[int] = []
     observed: list[int] = []

@@ -71,7 +71,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 import scipy.sparse as sp
 
-from mdpkit._util import atomic_write_text
+from mdpkit._util import atomic_write_text, open_input
 from mdpkit._validate import path as check_path
 from mdpkit._validate import text as check_text
 from mdpkit.errors import ParseError, ValidationError
@@ -1052,12 +1052,7 @@ def read_pomdpx(path: str | os.PathLike[str]) -> POMDP:
     >>> m.n_states, m.n_actions, m.n_observations, m.mdp.r.tolist()
     (2, 2, 1, [[0.0, 0.0], [1.0, 1.0]])
     """
-    check_path(path, "path")
-    name = os.fspath(path)
-    try:
-        file = open(path, "rb")  # noqa: SIM115 (closed by the with block below)
-    except OSError as exc:
-        raise ParseError(f"{name}: cannot read the file ({exc.strerror})") from None
+    file, name = open_input(path)
     with file:
         return _read(file, name)
 
