@@ -13,7 +13,7 @@ from numba import njit
 from numba.core.registry import CPUDispatcher
 
 from mdpkit._typing import FloatArray
-from mdpkit._validate import integer, positive
+from mdpkit._validate import choice, integer, positive
 from mdpkit.errors import MDPKitError, ValidationError
 
 __all__ = [
@@ -216,6 +216,15 @@ class OnlinePlanner:
     ) -> PlanStep:  # pragma: no cover - abstract
         """Choose the action at ``belief`` within the budget (the planner's own by default)."""
         raise NotImplementedError
+
+    def _check_shared(self) -> None:
+        """Check the fields every planner has: particles, belief update and budget."""
+        integer(self.n_particles, "n_particles")
+        choice(self.belief_update, "belief_update", ("rejection", "importance"))
+        if self.seconds is not None:
+            positive(self.seconds, "seconds")
+        if self.n_simulations is not None:
+            integer(self.n_simulations, "n_simulations")
 
     def _budget(self, n_simulations: int | None, seconds: float | None) -> Budget:
         if n_simulations is None and seconds is None:

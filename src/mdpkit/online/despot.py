@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from mdpkit._validate import choice, integer, nonnegative, positive, probability
+from mdpkit._validate import integer, nonnegative, probability
 from mdpkit.errors import ValidationError
 from mdpkit.online._builtin import sim_default, sim_step, sim_upper
 from mdpkit.online._tree import (
@@ -343,16 +343,11 @@ class DESPOT(OnlinePlanner):
 
     def __post_init__(self) -> None:
         """Check the configuration."""
+        self._check_shared()
         integer(self.n_scenarios, "n_scenarios")
         integer(self.max_depth, "max_depth")
-        integer(self.n_particles, "n_particles")
         nonnegative(self.regularization, "regularization")
         probability(self.xi, "xi")
-        choice(self.belief_update, "belief_update", ("rejection", "importance"))
-        if self.seconds is not None:
-            positive(self.seconds, "seconds")
-        if self.n_simulations is not None:
-            integer(self.n_simulations, "n_simulations")
 
     def plan(
         self,

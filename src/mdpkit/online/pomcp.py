@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from mdpkit._validate import choice, integer, nonnegative, positive
+from mdpkit._validate import choice, integer, nonnegative
 from mdpkit.online._builtin import sim_default, sim_step
 from mdpkit.online._tree import (
     BAD_STEP,
@@ -223,16 +223,11 @@ class POMCP(OnlinePlanner):
 
     def __post_init__(self) -> None:
         """Check the configuration."""
+        self._check_shared()
         integer(self.max_depth, "max_depth")
-        integer(self.n_particles, "n_particles")
         choice(self.rollout, "rollout", ("default", "random"))
-        choice(self.belief_update, "belief_update", ("rejection", "importance"))
         if self.exploration is not None:
             nonnegative(self.exploration, "exploration")
-        if self.seconds is not None:
-            positive(self.seconds, "seconds")
-        if self.n_simulations is not None:
-            integer(self.n_simulations, "n_simulations")
 
     def plan(
         self,
