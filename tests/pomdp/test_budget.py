@@ -115,3 +115,15 @@ def test_the_deadline_counts_the_set_up(max_seconds):
     assert time.perf_counter() - start <= max_seconds + 0.5
     assert "max_seconds" in sol.message and sol.value <= sol.upper
     assert sol.value <= 1049.5 / (1.0 - p.gamma) <= sol.upper * (1 + 1e-12)
+
+
+def test_a_momdp_stopped_before_its_search_builds_no_search_arrays():
+    from mdpkit.pomdp import _factored
+
+    p = mdpkit.worlds.rocksample(4, 4)
+    assert p.factor is not None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        sol = solve_pomdp(p, max_seconds=1e-9)
+    assert sol.value <= sol.upper and "during the" in sol.message
+    assert _factored._CACHE.get(p) is None

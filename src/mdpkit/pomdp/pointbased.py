@@ -550,7 +550,7 @@ def solve_pomdp(
     lo: Lower | FLower
     if fac is not None:
         m = factored_arrays(pomdp) if start.complete else None
-        lo = FLower.start(start.lower, fac, factored_arrays(pomdp).width)
+        lo = FLower.start(start.lower, fac, m.width if m is not None else 1)
     else:
         m = sparse_arrays(pomdp) if start.complete else None
         lo = Lower.start(start.lower, np.arange(start.lower.shape[0]), pomdp.n_observations)
