@@ -63,11 +63,12 @@ def read_case(path: Path, reader: str = "read_mdp") -> str:
 
     The read's own peak is the high-water mark of the resident set during the read (Linux:
     reset through ``/proc/self/clear_refs`` first) minus the resident set before it, so the
-    interpreter and its imports (about 130 MB) are not counted; ``peak_MB`` stays the whole
-    process's. Sizes in MiB.
+    interpreter and its imports (the reader's modules, scipy and numpy included, are imported
+    before) are not counted; ``peak_MB`` stays the whole process's. Sizes in MiB.
     """
     return (
         "import os, time, mdpkit\n"
+        "import mdpkit.io.cassandra, mdpkit.model  # the reader's imports are not the read\n"
         "def vm(key):\n"
         "    try:\n"
         "        for line in open('/proc/self/status'):\n"
